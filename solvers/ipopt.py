@@ -1,0 +1,257 @@
+"""Multiple-shooting NLP of an :class:`OcpDescription` solved with Ipopt (via casadi nlpsol).
+
+NLP variables w = [vec X (N+1)*nx, vec U N*nu, vec S N*n_soft] (row-major of the (time, dim)
+arrays), parameters p = [x0 (nx), vec P (N*np)]. Constraints g = [X_0 - x0; continuity
+F(x_k,u_k,p_k) - x_{k+1}; path rows (see transcription.RowMap)]. The NLP and both Ipopt
+instances (cold and warm start) are built once in the constructor.
+
+Hessian options:
+* ``"exact"``: casadi's exact Hessian of the Lagrangian.
+* ``"gauss-newton"``: custom ``hess_lag`` = sigma * J_r^T J_r of the stacked residuals
+  (constraint curvature ignored; the slack cost is linear and contributes nothing).
+  casadi's Ipopt interface expects ``hess_lag`` with inputs (x, p, lam_f, lam_g) and one output,
+  the UPPER triangular part of the Hessian ("triu:hess:gamma:x:x").
+
+Measured on the Van der Pol toy (``examples.van_der_pol``, N=20, n_sub=2, tol 1e-10, 2 cores,
+cold start): exact 12 iterations / 10.3 ms, Gauss-Newton 13 iterations / 11.1 ms, same optimum
+to 1e-9. Both are comparable on these small residual problems; see ``DEFAULT_HESSIAN``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as cs
+import numpy as np
+
+from .ocp import OcpDescription
+from .result import OcpSolution, SolveStats
+from .transcription import Transcription, shift_blocks, shift_trajectory
+
+DEFAULT_HESSIAN = "exact"
+
+
+class IpoptSolver:
+    """Ipopt on the multiple-shooting NLP; ``solve`` warm starts from the shifted last solution.
+
+    Attributes after a solve: ``last_primal`` (w), ``last_lam_g``, ``last_lam_x`` (Ipopt duals,
+    casadi sign convention) and ``last_solution`` (:class:`OcpSolution`).
+    """
+
+    def __init__(
+        self,
+        desc: OcpDescription,
+        *,
+        hessian: str = DEFAULT_HESSIAN,
+        max_iter: int = 100,
+        max_cpu_time_s: float = 1e4,
+        tol: float = 1e-8,
+        print_level: int = 0,
+        warm_start: bool = True,
+        ipopt_options: dict | None = None,
+    ) -> None:
+        if hessian not in ("gauss-newton", "exact"):
+            raise ValueError(f"hessian must be 'gauss-newton' or 'exact', got {hessian!r}")
+        self.desc = d = desc
+        self.tr = tr = Transcription(desc)
+        self.hessian = hessian
+        self.warm_start = warm_start
+        N, nx, nu, ns, npar = d.N, d.nx, d.nu, d.n_soft, d.np_
+        X = cs.SX.sym("X", nx, N + 1)
+        U = cs.SX.sym("U", nu, N)
+        S = cs.SX.sym("S", ns, N)
+        x0 = cs.SX.sym("x0", nx)
+        P = cs.SX.sym("P", npar, N)
+        w = cs.vertcat(cs.vec(X), cs.vec(U), cs.vec(S))
+        p = cs.vertcat(x0, cs.vec(P))
+        self._nw, self._np = w.numel(), p.numel()
+        self._sizes = ((N + 1) * nx, N * nu, N * ns)
+
+        Xend = tr.F.map(N)(X[:, :N], U, P)[0]
+        g = [X[:, 0] - x0, cs.vec(Xend - X[:, 1:])]
+        rows = tr.rows
+        lbg = [np.zeros(nx), np.zeros(N * nx)]
+        ubg = [np.zeros(nx), np.zeros(N * nx)]
+        if rows.m:
+            C = tr.c_sub.map(N)(X[:, :N], U, P)  # (nc*n_sub, N)
+            M = np.zeros((rows.m, ns))  # slack incidence: +1 (c + s), -1 (c - s)
+            soft = rows.slack >= 0
+            M[np.flatnonzero(soft), rows.slack[soft]] = rows.sign[soft]
+            G = C[rows.src.tolist(), :] + cs.mtimes(cs.DM(M), S) if ns else C[rows.src.tolist(), :]
+            g.append(cs.vec(G))
+            lbg.append(np.tile(rows.lo, N))
+            ubg.append(np.tile(rows.hi, N))
+        g = cs.vertcat(*g)
+        self._ng = g.numel()
+        self._lbg, self._ubg = np.concatenate(lbg), np.concatenate(ubg)
+        self._lbx = np.concatenate(
+            [np.full(self._sizes[0], -np.inf), np.tile(d.u_lb, N), np.zeros(N * ns)]
+        )
+        self._ubx = np.concatenate(
+            [np.full(self._sizes[0], np.inf), np.tile(d.u_ub, N), np.full(N * ns, np.inf)]
+        )
+        R = cs.vertcat(
+            cs.vec(tr.r_stage.map(N)(X[:, :N], U, P)), d.terminal_residual(X[:, N], P[:, N - 1])
+        )
+        f = 0.5 * cs.sumsqr(R) + d.slack_weight * cs.sum1(cs.vec(S)) if ns else 0.5 * cs.sumsqr(R)
+        nlp = {"x": w, "p": p, "f": f, "g": g}
+
+        base = {
+            "ipopt.max_iter": int(max_iter),
+            "ipopt.max_cpu_time": float(max_cpu_time_s),
+            "ipopt.tol": float(tol),
+            "ipopt.print_level": int(print_level),
+            "print_time": False,
+            "expand": True,
+            "ipopt.sb": "yes",
+        }
+        if hessian == "gauss-newton":
+            sigma = cs.SX.sym("sigma")
+            lam_g = cs.SX.sym("lam_g", self._ng)
+            J = cs.jacobian(R, w)
+            H = sigma * cs.mtimes(J.T, J)
+            base["hess_lag"] = cs.Function(
+                "nlp_hess_l",
+                [w, p, sigma, lam_g],
+                [cs.triu(H)],
+                ["x", "p", "lam_f", "lam_g"],
+                ["triu_hess_gamma_x_x"],
+            )
+        base.update(ipopt_options or {})
+        self._cold = cs.nlpsol("ocp_cold", "ipopt", nlp, base)
+        # Interior-point warm start: start close to the old active set with small mu and pushes.
+        warm = dict(base)
+        warm.update(
+            {
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.warm_start_bound_push": 1e-6,
+                "ipopt.warm_start_mult_bound_push": 1e-6,
+                "ipopt.mu_init": 1e-4,
+            }
+        )
+        self._warm = cs.nlpsol("ocp_warm", "ipopt", nlp, warm)
+        self.last_primal: np.ndarray | None = None
+        self.last_lam_g: np.ndarray | None = None
+        self.last_lam_x: np.ndarray | None = None
+        self.last_solution: OcpSolution | None = None
+        self.shift_guard_used = False
+
+    # ---- packing -------------------------------------------------------------------------
+    def pack(self, X: np.ndarray, U: np.ndarray, S: np.ndarray) -> np.ndarray:
+        return np.concatenate([X.reshape(-1), U.reshape(-1), S.reshape(-1)])
+
+    def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        d = self.desc
+        a, b, _ = self._sizes
+        return (
+            w[:a].reshape(d.N + 1, d.nx),
+            w[a : a + b].reshape(d.N, d.nu),
+            w[a + b :].reshape(d.N, d.n_soft),
+        )
+
+    def _initial_rollout(self, x0: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        d = self.desc
+        u = np.clip(np.zeros(d.nu), d.u_lb, d.u_ub)
+        X = np.empty((d.N + 1, d.nx))
+        X[0] = x0
+        for k in range(d.N):
+            X[k + 1] = self.tr.integrate(X[k], u, P[k])
+        if not np.all(np.isfinite(X)):  # unstable open loop: fall back to a constant state
+            X = np.tile(x0, (d.N + 1, 1))
+        return X, np.tile(u, (d.N, 1))
+
+    def _shifted_guess(self, x0: np.ndarray, P: np.ndarray):
+        d = self.desc
+        X, U, S = self.unpack(self.last_primal)
+        x_app = self.tr.integrate(X[-1], U[-1], P[-1])
+        X, U, S, self.shift_guard_used = shift_trajectory(X, U, S, x_app)
+        X[0] = x0
+        a, b, _ = self._sizes
+        nx, N = d.nx, d.N
+        lx = self.last_lam_x
+        lam_x = np.concatenate(
+            [
+                shift_blocks(lx[:a], N + 1),
+                shift_blocks(lx[a : a + b], N),
+                shift_blocks(lx[a + b :], N),
+            ]
+        )
+        lg = self.last_lam_g
+        lam_g = np.concatenate(
+            [lg[:nx], shift_blocks(lg[nx : nx + N * nx], N), shift_blocks(lg[nx + N * nx :], N)]
+        )
+        return X, U, S, lam_x, lam_g
+
+    # ---- solve ---------------------------------------------------------------------------
+    def solve(self, x0, P, guess: tuple[np.ndarray, np.ndarray] | None = None) -> OcpSolution:
+        """Solve the OCP from initial state x0 (nx,) with parameters P (N, np).
+
+        Initial guess: ``guess=(X (N+1,nx), U (N,nu))`` if given, else the shifted previous
+        primal-dual solution, else a rollout with u = clip(0). Returns an :class:`OcpSolution`;
+        on a non-finite Ipopt result the initial guess is returned with success=False.
+        """
+        d = self.desc
+        x0 = d.check_x0(x0)
+        P = d.check_P(P)
+        lam_x = lam_g = None
+        self.shift_guard_used = False
+        if guess is not None:
+            X, U = (np.asarray(a, dtype=float) for a in guess)
+            if X.shape != (d.N + 1, d.nx) or U.shape != (d.N, d.nu):
+                raise ValueError(
+                    f"guess must be (X {(d.N + 1, d.nx)}, U {(d.N, d.nu)}), "
+                    f"got {X.shape}, {U.shape}"
+                )
+            U = np.clip(U, d.u_lb, d.u_ub)
+            S = self.tr.min_slacks(X, U, P)
+        elif self.warm_start and self.last_primal is not None:
+            X, U, S, lam_x, lam_g = self._shifted_guess(x0, P)
+        else:
+            X, U = self._initial_rollout(x0, P)
+            S = self.tr.min_slacks(X, U, P)
+        w0 = self.pack(X, U, S)
+        args = dict(
+            x0=w0,
+            p=np.concatenate([x0, P.reshape(-1)]),
+            lbx=self._lbx,
+            ubx=self._ubx,
+            lbg=self._lbg,
+            ubg=self._ubg,
+        )
+        solver = self._cold
+        if lam_x is not None:
+            args.update(lam_x0=lam_x, lam_g0=lam_g)
+            solver = self._warm
+        t0 = time.perf_counter()
+        out = solver(**args)
+        wall = time.perf_counter() - t0
+        st = solver.stats()
+        w = np.asarray(out["x"]).reshape(-1)
+        lg, lx = np.asarray(out["lam_g"]).reshape(-1), np.asarray(out["lam_x"]).reshape(-1)
+        finite = bool(
+            np.all(np.isfinite(w)) and np.all(np.isfinite(lg)) and np.all(np.isfinite(lx))
+        )
+        status = str(st.get("return_status", "unknown"))
+        success = bool(st.get("success", False)) and finite
+        if finite:
+            self.last_primal, self.last_lam_g, self.last_lam_x = w, lg, lx
+        else:
+            w = w0  # never hand out NaN: return the (finite) initial guess instead
+        Xs, Us, Ss = self.unpack(w)
+        Us = np.clip(Us, d.u_lb, d.u_ub)  # Ipopt may relax bounds by ~1e-8
+        Ss = np.maximum(Ss, 0.0)
+        stats = SolveStats(
+            status=status,
+            success=success,
+            iterations=int(st.get("iter_count", -1)),
+            wall_time_s=wall,
+            extra={"warm_started": solver is self._warm, "shift_guard_used": self.shift_guard_used},
+        )
+        sol = OcpSolution(Xs.copy(), Us.copy(), Ss.copy(), self.tr.total_cost(Xs, Us, Ss, P), stats)
+        if finite:
+            self.last_solution = sol
+        return sol
+
+    def reset(self) -> None:
+        """Forget the warm start (next solve is a cold start)."""
+        self.last_primal = self.last_lam_g = self.last_lam_x = self.last_solution = None

@@ -1,0 +1,212 @@
+"""Discrete-time optimal-control problem (OCP) description, RK4 integrator and rollout.
+
+The OCP has N intervals of length ``dt``; node k carries the state x_k (nx,), interval k
+carries the input u_k (nu,, held constant over the interval) and the parameter vector p_k (np,).
+Arrays follow the "rows are time" convention: X is (N+1, nx), U is (N, nu), P is (N, np).
+
+Terminal parameter convention: the terminal residual at node N is evaluated with the LAST
+interval's parameters, ``P[N-1]`` (no separate terminal parameter vector).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as cs
+import numpy as np
+
+
+def _io_sizes(f: cs.Function) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+    ins = [(f.size1_in(i), f.size2_in(i)) for i in range(f.n_in())]
+    outs = [(f.size1_out(i), f.size2_out(i)) for i in range(f.n_out())]
+    return ins, outs
+
+
+def _check_function(
+    name: str, f: cs.Function, expected_in: list[tuple[str, int]], n_out: int = 1
+) -> int:
+    """Check that ``f`` takes column vectors of the expected lengths; return its output length."""
+    if not isinstance(f, cs.Function):
+        raise ValueError(f"{name} must be a casadi.Function, got {type(f).__name__}")
+    ins, outs = _io_sizes(f)
+    if len(ins) != len(expected_in):
+        names = ", ".join(n for n, _ in expected_in)
+        raise ValueError(f"{name} must take {len(expected_in)} inputs ({names}), got {len(ins)}")
+    for (arg, size), (r, c) in zip(expected_in, ins, strict=True):
+        if c != 1 or r != size:
+            raise ValueError(f"{name} input '{arg}' must be a ({size}x1) vector, got ({r}x{c})")
+    if len(outs) < n_out:
+        raise ValueError(f"{name} must have at least {n_out} output(s), got {len(outs)}")
+    r, c = outs[0]
+    if c != 1:
+        raise ValueError(f"{name} must return a column vector, got ({r}x{c})")
+    return r
+
+
+def _as_vector(name: str, v, n: int) -> np.ndarray:
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.shape != (n,):
+        raise ValueError(f"{name} must have {n} entries, got shape {np.shape(v)}")
+    return a
+
+
+@dataclass(frozen=True)
+class OcpDescription:
+    """Multiple-shooting OCP given by casadi Functions (see module docstring for shapes).
+
+    ode(x[nx], u[nu], p[np], s[1]) -> xdot[nx]; s in [0, 1] is the normalized time in the interval.
+    stage_residual(x, u, p, x_end) -> r[nr]; stage cost 0.5*||r||^2, x_end = F(x, u, p) is the
+    integrated end state of the interval (so stage k depends on (x_k, u_k, p_k) only).
+    terminal_residual(x, p) -> rN[nrN]; terminal cost 0.5*||rN||^2 with p = P[N-1].
+    path_constraint(x, u, p, s) -> c[nc], lc <= c <= uc at every RK4 sub-step state
+    s = j/n_sub, j = 1..n_sub (node 0 is never constrained). Rows with ``soft[i]`` get one
+    nonnegative L1 slack per interval, cost ``slack_weight`` per unit.
+    """
+
+    ode: cs.Function
+    dt: float
+    N: int
+    n_sub: int
+    stage_residual: cs.Function
+    terminal_residual: cs.Function
+    u_lb: np.ndarray
+    u_ub: np.ndarray
+    path_constraint: cs.Function | None = None
+    lc: np.ndarray | None = None
+    uc: np.ndarray | None = None
+    soft: np.ndarray | None = None
+    slack_weight: float = 1e6
+    # Derived sizes, filled by __post_init__.
+    nx: int = field(init=False)
+    nu: int = field(init=False)
+    np_: int = field(init=False)
+    nr: int = field(init=False)
+    nr_terminal: int = field(init=False)
+    nc: int = field(init=False)
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.N, int | np.integer) and self.N >= 1):
+            raise ValueError(f"N must be a positive integer, got {self.N!r}")
+        if not (isinstance(self.n_sub, int | np.integer) and self.n_sub >= 1):
+            raise ValueError(f"n_sub must be a positive integer, got {self.n_sub!r}")
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"dt must be a positive finite float, got {self.dt!r}")
+        if not isinstance(self.ode, cs.Function) or self.ode.n_in() != 4:
+            raise ValueError("ode must be a casadi.Function (x, u, p, s) -> xdot")
+        nx, nu, np_ = (self.ode.size1_in(i) for i in range(3))
+        nxd = _check_function("ode", self.ode, [("x", nx), ("u", nu), ("p", np_), ("s", 1)])
+        if nxd != nx:
+            raise ValueError(f"ode returns {nxd} rows but x has {nx}")
+        nr = _check_function(
+            "stage_residual",
+            self.stage_residual,
+            [("x", nx), ("u", nu), ("p", np_), ("x_end", nx)],
+        )
+        nrN = _check_function("terminal_residual", self.terminal_residual, [("x", nx), ("p", np_)])
+        u_lb = _as_vector("u_lb", self.u_lb, nu)
+        u_ub = _as_vector("u_ub", self.u_ub, nu)
+        if np.any(u_lb > u_ub):
+            raise ValueError(f"u_lb must be <= u_ub elementwise, got {u_lb} > {u_ub}")
+        if np.isnan(u_lb).any() or np.isnan(u_ub).any():
+            raise ValueError("u_lb/u_ub must not contain NaN")
+        set_ = object.__setattr__  # frozen dataclass: normalize fields once here
+        set_(self, "u_lb", u_lb)
+        set_(self, "u_ub", u_ub)
+        nc = 0
+        if self.path_constraint is not None:
+            nc = _check_function(
+                "path_constraint",
+                self.path_constraint,
+                [("x", nx), ("u", nu), ("p", np_), ("s", 1)],
+            )
+            for bname in ("lc", "uc"):
+                b = getattr(self, bname)
+                if b is None:
+                    raise ValueError(f"path_constraint given but {bname} is None")
+                b = np.asarray(b, dtype=float).reshape(-1)
+                if b.shape != (nc,):
+                    raise ValueError(f"path_constraint returns {nc} rows but {bname} has {b.size}")
+                if np.isnan(b).any():
+                    raise ValueError(f"{bname} must not contain NaN")
+                set_(self, bname, b)
+            if np.any(self.lc > self.uc):
+                raise ValueError("lc must be <= uc elementwise")
+            soft = np.zeros(nc, bool) if self.soft is None else np.asarray(self.soft, bool)
+            if soft.reshape(-1).shape != (nc,):
+                raise ValueError(f"path_constraint returns {nc} rows but soft has {soft.size}")
+            set_(self, "soft", soft.reshape(-1))
+        else:
+            if self.lc is not None or self.uc is not None or self.soft is not None:
+                raise ValueError("lc/uc/soft given without a path_constraint")
+            set_(self, "lc", np.zeros(0))
+            set_(self, "uc", np.zeros(0))
+            set_(self, "soft", np.zeros(0, bool))
+        if not (np.isfinite(self.slack_weight) and self.slack_weight > 0):
+            raise ValueError(f"slack_weight must be positive and finite, got {self.slack_weight}")
+        for name, val in (("nx", nx), ("nu", nu), ("np_", np_), ("nr", nr)):
+            set_(self, name, int(val))
+        set_(self, "nr_terminal", int(nrN))
+        set_(self, "nc", int(nc))
+
+    @property
+    def n_soft(self) -> int:
+        """Number of soft path-constraint rows (= slacks per interval)."""
+        return int(np.count_nonzero(self.soft))
+
+    def check_P(self, P) -> np.ndarray:
+        """Return P as a float (N, np) array; raise ValueError on a wrong shape."""
+        P = np.asarray(P, dtype=float)
+        if self.np_ == 0 and P.size == 0:
+            return np.zeros((self.N, 0))
+        if P.ndim == 1 and P.size == self.np_:
+            P = np.tile(P, (self.N, 1))  # one parameter vector for all intervals
+        if P.shape != (self.N, self.np_):
+            raise ValueError(f"P must have shape (N, np) = ({self.N}, {self.np_}), got {P.shape}")
+        return P
+
+    def check_x0(self, x0) -> np.ndarray:
+        x0 = np.asarray(x0, dtype=float).reshape(-1)
+        if x0.shape != (self.nx,):
+            raise ValueError(f"x0 must have {self.nx} entries, got {x0.size}")
+        return x0
+
+
+def rk4_step(desc: OcpDescription) -> cs.Function:
+    """RK4 over one interval with ``n_sub`` sub-steps of h = dt/n_sub [s].
+
+    Returns the expanded SX Function (x[nx], u[nu], p[np]) -> (x_end[nx], X_sub[nx, n_sub]);
+    column j-1 of X_sub is the state at normalized time s = j/n_sub (the last one equals x_end).
+    """
+    x = cs.SX.sym("x", desc.nx)
+    u = cs.SX.sym("u", desc.nu)
+    p = cs.SX.sym("p", desc.np_)
+    h = desc.dt / desc.n_sub
+    ds = 1.0 / desc.n_sub  # sub-step length in normalized time
+    xk = x
+    cols = []
+    for j in range(desc.n_sub):
+        s0 = j * ds
+        k1 = desc.ode(xk, u, p, s0)
+        k2 = desc.ode(xk + 0.5 * h * k1, u, p, s0 + 0.5 * ds)
+        k3 = desc.ode(xk + 0.5 * h * k2, u, p, s0 + 0.5 * ds)
+        k4 = desc.ode(xk + h * k3, u, p, s0 + ds)
+        xk = xk + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        cols.append(xk)
+    f = cs.Function("rk4", [x, u, p], [xk, cs.horzcat(*cols)], ["x", "u", "p"], ["x_end", "X_sub"])
+    # expand() turns any MX inside the user's Functions into one flat SX graph (fast to evaluate).
+    return f.expand()
+
+
+def simulate(desc: OcpDescription, x0, U, P, integrator: cs.Function | None = None) -> np.ndarray:
+    """Roll out x_{k+1} = F(x_k, u_k, p_k) from x0; U (N', nu), P (N', np) -> X (N'+1, nx).
+
+    ``integrator`` lets callers reuse a prebuilt ``rk4_step(desc)`` (it is built here otherwise).
+    """
+    F = rk4_step(desc) if integrator is None else integrator
+    U = np.atleast_2d(np.asarray(U, dtype=float))
+    P = np.asarray(P, dtype=float).reshape(U.shape[0], desc.np_)
+    X = np.empty((U.shape[0] + 1, desc.nx))
+    X[0] = desc.check_x0(x0)
+    for k in range(U.shape[0]):
+        X[k + 1] = np.asarray(F(X[k], U[k], P[k])[0]).reshape(-1)
+    return X
