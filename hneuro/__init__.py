@@ -1,0 +1,33 @@
+"""hneuro: robust MPC with zeroing control barrier functions for a hybrid neuroprosthesis.
+
+Quick start::
+
+    import hneuro
+    subject = hneuro.load_subject("urdf/subjects/example.toml")
+    leg = hneuro.Leg.from_subject(subject)          # Pinocchio model + casadi twin
+    system = hneuro.Neuroprosthesis(subject, leg)   # actuators, activation, fatigue
+    plant = hneuro.Plant(system, hneuro.Disturbance())
+"""
+
+from .actuation import ACTUATORS
+from .disturbance import Disturbance
+from .errors import ConfigError
+from .leg import GRAVITY, Leg
+from .plant import Plant, PlantStep
+from .subject import Subject, load_subject
+from .system import STATE_NAMES, Neuroprosthesis, pack_state
+
+__all__ = [
+    "ACTUATORS",
+    "ConfigError",
+    "Disturbance",
+    "GRAVITY",
+    "Leg",
+    "Neuroprosthesis",
+    "Plant",
+    "PlantStep",
+    "STATE_NAMES",
+    "Subject",
+    "load_subject",
+    "pack_state",
+]

@@ -1,0 +1,23 @@
+"""Shared fixtures: subjects and their models are built once per test session."""
+
+from __future__ import annotations
+
+import pytest
+
+import hneuro
+from hneuro.examples import subject_path
+
+
+@pytest.fixture(scope="session")
+def example_subject() -> hneuro.Subject:
+    return hneuro.load_subject(subject_path("example"))
+
+
+@pytest.fixture(scope="session")
+def small_subject() -> hneuro.Subject:
+    return hneuro.load_subject(subject_path("small"))
+
+
+@pytest.fixture(scope="session")
+def example_system(example_subject) -> hneuro.Neuroprosthesis:
+    return hneuro.Neuroprosthesis(example_subject)
