@@ -7,6 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from .barriers import SAFETY_FORMS
+from .controller import SOLVERS
 from .errors import ConfigError
 from .examples import DEFAULT_SUBJECT
 
@@ -35,7 +37,31 @@ def _cmd_info(args) -> int:
     return 0
 
 
-COMMANDS = {}
+def _cmd_run(args) -> int:
+    from .closedloop import ClosedLoop
+    from .scenario import load_scenario
+    from .subject import load_subject
+
+    subject = load_subject(args.subject)
+    scenario = load_scenario(args.scenario)
+    loop = ClosedLoop(subject, scenario, solver=args.solver, safety=args.safety,
+                      fatigue_cbf=not args.no_fatigue_cbf)
+    on_step = None
+    if args.view:
+        from .viz.live import LiveView  # viz depends on hneuro, never the other way round
+
+        view = LiveView(loop)
+        print(f"meshcat: {view.url}", flush=True)
+        on_step = view.update
+    result = loop.run(disturbance=not args.no_disturbance, seed=args.seed, on_step=on_step)
+    out = result.save(args.out)
+    s = result.summary
+    print(f"{subject.name} {s['safety']}/{s['solver']}: collided={s['collided']} "
+          f"min_clearance={1000 * s['min_clearance_m']:+.1f} mm reached={s['reached_target']} "
+          f"final_error={1000 * s['final_error_m']:.1f} mm min_mu_df={s['min_mu']['df']:.5f} "
+          f"solve median={1000 * s['solve_time_s']['median']:.1f} ms "
+          f"failures={s['solver_failures']} -> {out}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,8 +77,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("subject", type=Path, nargs="?", default=DEFAULT_SUBJECT)
     p.set_defaults(func=_cmd_info)
 
-    for name, (register, _) in COMMANDS.items():
-        register(sub, name)
+    p = sub.add_parser("run", help="one closed-loop swing; writes summary.json, trajectory.csv")
+    p.add_argument("subject", type=Path, help="subject TOML file")
+    p.add_argument("--scenario", type=Path, default=None, help="scenario TOML file")
+    p.add_argument("--safety", choices=SAFETY_FORMS, default="robust")
+    p.add_argument("--no-fatigue-cbf", action="store_true", help="drop the fatigue ZCBFs")
+    p.add_argument("--solver", choices=SOLVERS, default="ipopt")
+    p.add_argument("--no-disturbance", action="store_true")
+    p.add_argument("--seed", type=int, default=None,
+                   help="draw random disturbance phases from this seed")
+    p.add_argument("--view", action="store_true", help="stream the run to meshcat")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.set_defaults(func=_cmd_run)
     return parser
 
 

@@ -151,6 +151,10 @@ class Table:
             raise self.error(name, f"must be a list of {length} names, got {value!r}")
         return tuple(value)
 
+    def raw(self, name: str):
+        """Take a value out unchecked (for structured values the caller validates)."""
+        return self._data.pop(name)
+
     def done(self) -> None:
         """Reject unknown keys (typos must not be silently ignored)."""
         for name in self._data:
