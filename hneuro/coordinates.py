@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import casadi as cs
 
 from .actuation import full_mu
-from .system import MU, Q, V, Neuroprosthesis
+from .system import MU, Neuroprosthesis, Q, V
 
 
 @dataclass
