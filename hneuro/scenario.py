@@ -137,7 +137,8 @@ def load_scenario(path: str | Path | None) -> Scenario:
                       and all(isinstance(x, int | float) and not isinstance(x, bool)
                               and np.isfinite(x) for x in r) for r in raw))
         fr = [r[0] for r in raw] if ok else []
-        if not ok or fr[0] != 0 or fr[-1] != 1 or any(b <= a for a, b in zip(fr, fr[1:], strict=False)):
+        rising = all(b > a for a, b in zip(fr, fr[1:], strict=False))
+        if not ok or fr[0] != 0 or fr[-1] != 1 or not rising:
             raise t.error("keyframes_deg", "must be rows [fraction, hip, knee, ankle] with "
                           "fractions rising from 0 to 1")
         frames = tuple(tuple(float(x) for x in r) for r in raw)
