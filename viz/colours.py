@@ -9,7 +9,7 @@ FATIGUED_RGB = np.array([0.85, 0.10, 0.10])  # red: μ at or below the floor μ�
 DESIRED_RGB = 0x555555
 ACTUAL_RGB = 0x1F77B4
 PREDICTION_RGB = 0xFF7F0E
-OBSTACLE_RGB = 0xD62728
+OBSTACLE_RGB = 0x8C564B  # brown, so it is not mistaken for a fatigued (red) segment
 
 
 def freshness(mu: dict[str, float], mu_fresh: dict[str, float], mu0: dict[str, float]) -> float:

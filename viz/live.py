@@ -1,0 +1,64 @@
+"""A live meshcat view of the closed loop, updated after every control step.
+
+``view = LiveView(loop); print(view.url); loop.run(on_step=view.update)`` shows the leg, the
+obstacle, the desired toe path, the toe path so far and the MPC's predicted toe path.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from .colours import ACTUAL_RGB, PREDICTION_RGB
+from .scene import ACTUAL, PREDICTION, LegScene, stop_server
+from .server import start_visualizer
+
+MU_SLICE = slice(12, 16)  # state = [q(3), dq(3), a(6), mu(kf, ke, pf, df)]
+FES_MUSCLES = ("kf", "ke", "pf", "df")
+
+
+class LiveView:
+    """Meshcat scene of a :class:`hneuro.closedloop.ClosedLoop`; call :meth:`update` per step.
+
+    Starts a meshcat server on localhost (``port=None``: meshcat picks one from 7000; a busy
+    requested port is replaced by a free one, reported in :attr:`note` and on stderr)."""
+
+    def __init__(self, loop, port: int | None = None):
+        self.vis, self.note = start_visualizer(port)
+        if self.note:
+            print(f"hneuro.viz: {self.note}", file=sys.stderr)
+        try:
+            fat = loop.scenario.fatigue
+            mu_fresh = {m: float(fat.mu_initial[m]) for m in ("pf", "df")}
+            self.scene = LegScene(self.vis, loop.system.leg.urdf, loop.obstacle,
+                                  np.asarray(loop.controller.grid.z), mu_fresh, dict(fat.mu0))
+            self.scene.show(loop.initial_state()[:3], mu_fresh)
+        except BaseException:
+            stop_server(self.vis)
+            raise
+        self._leg = loop.system.leg
+        self._toe: list[np.ndarray] = []
+
+    @property
+    def url(self) -> str:
+        """The viewer's web address (http://127.0.0.1:PORT/static/)."""
+        return self.vis.url()
+
+    def update(self, k: int, state, decision=None, toe_prediction=None) -> None:
+        """Show step ``k``: pose from ``state`` (16,), fatigue colour, toe trail, prediction.
+
+        ``toe_prediction`` is the MPC's predicted toe path (N+1, 2) [m] or None (no solution)."""
+        s = np.asarray(state, float)
+        mu = dict(zip(FES_MUSCLES, s[MU_SLICE], strict=True))
+        self.scene.show(s[:3], mu)
+        if k == 0:
+            self._toe.clear()
+        self._toe.append(np.asarray(self._leg.fk(s[:3]), float))
+        self.scene.set_line(ACTUAL, np.array(self._toe), ACTUAL_RGB)
+        pred = None if toe_prediction is None else np.asarray(toe_prediction, float)
+        self.scene.set_line(PREDICTION, pred, PREDICTION_RGB)
+
+    def close(self) -> None:
+        """Stop the meshcat server."""
+        stop_server(self.vis)
