@@ -1,0 +1,75 @@
+"""The exported replay HTML opens from disk in a real (headless) Chromium and draws the leg.
+
+Two Chromium runs on the same file: a screenshot (the WebGL canvas must not be blank) and a DOM
+dump, in which meshcat's scene-tree panel (built by the viewer's JavaScript at load time) must
+list the leg's links and the obstacle. Software WebGL: ANGLE on SwiftShader.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import matplotlib.image as mpimg
+import numpy as np
+import pytest
+from hneuro.viz.rundata import load_run
+from hneuro.viz.scene import replay
+
+CHROMIUM = shutil.which("chromium")
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None, reason="no chromium binary on PATH (Debian: apt-get install -y chromium)")
+
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         "--enable-unsafe-swiftshader", "--use-gl=angle", "--use-angle=swiftshader",
+         "--window-size=800,600", "--virtual-time-budget=4000"]
+TITLE = re.compile(r'<li class="title">([^<]*)</li>')
+
+
+def _chromium(tmp: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={tmp / 'profile'}", *args],
+                          capture_output=True, timeout=60, check=False)
+
+
+@pytest.fixture(scope="module")
+def html(synthetic_run_dir, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("html") / "replay.html"
+    result = replay(load_run(synthetic_run_dir), html_path=out, open_server=False)
+    assert result.html_path == out and result.url is None
+    return out
+
+
+def test_html_is_self_contained(html):
+    text = html.read_text()
+    assert len(text) > 100_000  # the viewer script is inlined
+    assert not re.search(r"<script[^>]+src=", text)  # nothing to fetch
+    assert "https://" not in text
+
+
+def test_screenshot_draws_the_leg(html, tmp_path):
+    shot = tmp_path / "shot.png"
+    proc = _chromium(tmp_path, f"--screenshot={shot}", html.resolve().as_uri())
+    assert shot.is_file(), proc.stderr.decode()[-2000:]
+    img = mpimg.imread(shot)[..., :3]
+    assert img.shape[:2] == (600, 800)
+    # the background is a smooth vertical gradient: per row it is one colour. Leg, obstacle
+    # and paths break that, so count pixels far from their row's median colour.
+    off = np.abs(img - np.median(img, axis=1, keepdims=True)).sum(axis=2) > 0.15
+    assert off.mean() > 0.01, "nothing drawn over the background"
+    colours = {tuple(c) for c in (img[off] * 8).astype(int)}
+    assert len(colours) >= 6, f"too few distinct colours in the drawing: {colours}"
+    # the fresh (green) shank/foot are drawn: many distinctly green pixels
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    assert ((g > 0.5) & (g > r + 0.2) & (g > b + 0.2)).sum() > 500
+
+
+def test_dom_scene_tree_has_leg_and_obstacle(html, tmp_path):
+    proc = _chromium(tmp_path, "--dump-dom", html.resolve().as_uri())
+    titles = TITLE.findall(proc.stdout.decode())
+    assert titles, "meshcat's control panel was not built (viewer script failed?)"
+    for name in ("leg", "pelvis", "thigh", "shank", "foot", "obstacle", "desired", "actual",
+                 "toe", "Animations"):
+        assert name in titles, f"{name!r} missing from the scene tree {sorted(set(titles))}"
