@@ -1,0 +1,95 @@
+"""Horizon-wide linearization of the multiple-shooting OCP (for Gauss-Newton SQP / RTI).
+
+All Jacobian Functions are built once; one call of a ``Function.map(N)`` evaluates every
+interval at once (no Python loop over k on the per-step path).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as cs
+import numpy as np
+
+from .transcription import Transcription
+
+
+@dataclass
+class Linearization:
+    """Linear model about (X̄, Ū, S̄); k = interval index, m = path rows per interval.
+
+    A (N,nx,nx), B (N,nx,nu): dF/dx, dF/du; d (N,nx): defect F(x̄_k,ū_k,p_k) - x̄_{k+1}.
+    r (N,nr), Jx (N,nr,nx), Ju (N,nr,nu): stage residual and Jacobians (through x_end).
+    rN (nrN,), JN (nrN,nx): terminal residual and Jacobian.
+    c (N,m), Cx (N,m,nx), Cu (N,m,nu): selected path-constraint rows at the sub-steps
+    (values WITHOUT slack terms) and their Jacobians wrt (x_k, u_k) through the integrator.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    d: np.ndarray
+    r: np.ndarray
+    Jx: np.ndarray
+    Ju: np.ndarray
+    rN: np.ndarray
+    JN: np.ndarray
+    c: np.ndarray
+    Cx: np.ndarray
+    Cu: np.ndarray
+
+
+def _blocks(M: cs.DM, N: int, rows: int, cols: int) -> np.ndarray:
+    """Mapped output (rows, cols*N) -> (N, rows, cols)."""
+    return np.asarray(M).reshape(rows, N, cols).transpose(1, 0, 2)
+
+
+class Linearizer:
+    """Builds the mapped Jacobian Functions of a :class:`Transcription` once."""
+
+    def __init__(self, tr: Transcription) -> None:
+        self.tr = tr
+        d = tr.desc
+        x, u, p = cs.SX.sym("x", d.nx), cs.SX.sym("u", d.nu), cs.SX.sym("p", d.np_)
+        xn = cs.SX.sym("x_next", d.nx)
+        x_end = tr.F(x, u, p)[0]
+        r = tr.r_stage(x, u, p)
+        c = tr.c_sub(x, u, p)[tr.rows.src.tolist()] if tr.rows.m else cs.SX(0, 1)
+        outs = [
+            cs.jacobian(x_end, x),
+            cs.jacobian(x_end, u),
+            x_end - xn,
+            r,
+            cs.jacobian(r, x),
+            cs.jacobian(r, u),
+            c,
+            cs.jacobian(c, x),
+            cs.jacobian(c, u),
+        ]
+        # densify so that the mapped outputs have fixed, full shapes
+        outs = [cs.densify(o) for o in outs]
+        self._stage = cs.Function("lin_stage", [x, u, p, xn], outs).expand().map(d.N)
+        rN = d.terminal_residual(x, p)
+        self._term = cs.Function(
+            "lin_term", [x, p], [cs.densify(rN), cs.densify(cs.jacobian(rN, x))]
+        )
+        self._term = self._term.expand()
+
+    def __call__(self, X: np.ndarray, U: np.ndarray, P: np.ndarray) -> Linearization:
+        """Linearize about X (N+1,nx), U (N,nu) with parameters P (N,np)."""
+        d = self.tr.desc
+        N, nx, nu, m, nr = d.N, d.nx, d.nu, self.tr.rows.m, d.nr
+        A, B, dd, r, Jx, Ju, c, Cx, Cu = self._stage(X[:-1].T, U.T, P.T, X[1:].T)
+        rN, JN = self._term(X[-1], P[-1])
+        return Linearization(
+            A=_blocks(A, N, nx, nx),
+            B=_blocks(B, N, nx, nu),
+            d=np.asarray(dd).T,
+            r=np.asarray(r).T.reshape(N, nr),
+            Jx=_blocks(Jx, N, nr, nx),
+            Ju=_blocks(Ju, N, nr, nu),
+            rN=np.asarray(rN).reshape(-1),
+            JN=np.asarray(JN).reshape(d.nr_terminal, nx),
+            c=np.asarray(c).T.reshape(N, m),
+            Cx=_blocks(Cx, N, m, nx),
+            Cu=_blocks(Cu, N, m, nu),
+        )

@@ -1,0 +1,111 @@
+"""Pieces shared by the two ProxQP backends of the RTI solver."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from proxsuite import proxqp
+
+
+@dataclass
+class QpSettings:
+    """ProxQP settings: eps_abs absolute KKT tolerance, max_iter, warm_start on/off,
+    update_preconditioner (re-equilibrate when the matrices change every step)."""
+
+    eps_abs: float = 1e-6
+    eps_rel: float = 0.0
+    max_iter: int = 1000
+    warm_start: bool = True
+    update_preconditioner: bool = True
+    verbose: bool = False
+
+
+@dataclass
+class QpOutcome:
+    """Raw result of one QP solve. x, y, z are in the backend's (possibly scaled) variables."""
+
+    status: str
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    iterations: int
+    solve_time_s: float
+
+    @property
+    def ok(self) -> bool:
+        finite = all(np.all(np.isfinite(a)) for a in (self.x, self.y, self.z))
+        return self.status == "PROXQP_SOLVED" and finite
+
+
+@dataclass
+class QpStep:
+    """Step in OCP coordinates: dX (N+1,nx), dU (N,nu), S absolute slacks (N,n_soft)."""
+
+    dX: np.ndarray
+    dU: np.ndarray
+    S: np.ndarray
+
+
+def apply_settings(qp, s: QpSettings) -> None:
+    qp.settings.eps_abs = s.eps_abs
+    qp.settings.eps_rel = s.eps_rel
+    qp.settings.max_iter = s.max_iter
+    qp.settings.verbose = s.verbose
+    qp.settings.compute_timings = True
+
+
+def run_qp(qp, warm: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> QpOutcome:
+    """Solve an initialized ProxQP object, warm started from (x, y, z) if given."""
+    if warm is not None:
+        qp.settings.initial_guess = proxqp.InitialGuess.WARM_START
+        qp.solve(*warm)
+    else:
+        qp.settings.initial_guess = proxqp.InitialGuess.NO_INITIAL_GUESS
+        qp.solve()
+    res = qp.results
+    return QpOutcome(
+        status=res.info.status.name,
+        x=np.array(res.x),
+        y=np.array(res.y),
+        z=np.array(res.z),
+        iterations=int(res.info.iter),
+        solve_time_s=float(res.info.solve_time) * 1e-6,  # proxsuite reports microseconds
+    )
+
+
+class CscPattern:
+    """Fixed CSC sparsity built once from dense blocks; ``assemble`` only permutes data.
+
+    blocks: list of (row0 (K,), col0 (K,), nrows, ncols) -- K dense blocks of the same size.
+    ``assemble(values)`` takes one array (K, nrows, ncols) per block group, in the same order.
+    Keeping explicit zeros keeps the pattern identical between steps (ProxQP ``update``).
+    """
+
+    def __init__(self, shape: tuple[int, int], blocks, upper_only: bool = False) -> None:
+        rows, cols = [], []
+        for r0, c0, nr, nc in blocks:
+            r0, c0 = np.asarray(r0), np.asarray(c0)
+            ri = r0[:, None, None] + np.arange(nr)[None, :, None] + 0 * np.arange(nc)[None, None, :]
+            ci = c0[:, None, None] + 0 * np.arange(nr)[None, :, None] + np.arange(nc)[None, None, :]
+            rows.append(ri.reshape(-1))
+            cols.append(ci.reshape(-1))
+        rows = np.concatenate(rows) if rows else np.zeros(0, int)
+        cols = np.concatenate(cols) if cols else np.zeros(0, int)
+        keep = rows <= cols if upper_only else np.ones(rows.size, bool)
+        self._keep = np.flatnonzero(keep)
+        rows, cols = rows[keep], cols[keep]
+        order = np.lexsort((rows, cols))
+        if rows.size and np.any((np.diff(rows[order]) == 0) & (np.diff(cols[order]) == 0)):
+            raise ValueError("overlapping blocks in CSC pattern")
+        self._order = order
+        self.indices = rows[order].astype(np.int32)
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=shape[1]))])
+        self.indptr = self.indptr.astype(np.int32)
+        self.shape = shape
+
+    def assemble(self, values: list[np.ndarray]) -> sp.csc_matrix:
+        data = np.concatenate([np.asarray(v, float).reshape(-1) for v in values])
+        data = data[self._keep][self._order]
+        return sp.csc_matrix((data, self.indices, self.indptr), shape=self.shape)

@@ -1,0 +1,117 @@
+"""Sparse (non-condensed) multiple-shooting QP for ProxQP's sparse backend.
+
+Variables, interleaved by interval (banded KKT): z = [dx_0, du_0, s_0, ..., dx_{N-1}, du_{N-1},
+s_{N-1}, dx_N], slacks s_k absolute (>= 0), dx/du steps about the linearization point.
+Equalities (N+1)*nx: dx_0 = x0 - x̄_0, dx_{k+1} - A_k dx_k - B_k du_k = d_k.
+Inequalities per interval (m + nu + ns rows): path rows, u box (as rows: ProxQP's sparse QP
+has no box option), s >= 0. H is passed upper triangular.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from proxsuite import proxqp
+
+from .linearization import Linearization
+from .qp_common import CscPattern, QpOutcome, QpSettings, QpStep, apply_settings, run_qp
+from .transcription import Transcription, shift_blocks
+
+
+class SparseQp:
+    def __init__(self, tr: Transcription, settings: QpSettings, regularization: float) -> None:
+        d = tr.desc
+        self.tr, self.settings, self.reg = tr, settings, regularization
+        N, nx, nu, ns, m = d.N, d.nx, d.nu, d.n_soft, tr.rows.m
+        self.blk = blk = nx + nu + ns
+        self.n = n = N * blk + nx
+        self.n_eq = (N + 1) * nx
+        self.mi = mi = m + nu + ns
+        self.n_in = N * mi
+        k = np.arange(N)
+        ox, ou, os_ = k * blk, k * blk + nx, k * blk + nx + nu
+        self._H = CscPattern(
+            (n, n),
+            [(ox, ox, nx + nu, nx + nu), (os_, os_, ns, ns), ([N * blk], [N * blk], nx, nx)],
+            upper_only=True,
+        )
+        kk = np.arange(N + 1)
+        self._A = CscPattern(
+            (self.n_eq, n),
+            [(kk * nx, kk * blk, nx, nx), ((k + 1) * nx, ox, nx, nx), ((k + 1) * nx, ou, nx, nu)],
+        )
+        self._C = CscPattern(
+            (self.n_in, n),
+            [
+                (k * mi, ox, m, nx),
+                (k * mi, ou, m, nu),
+                (k * mi, os_, m, ns),
+                (k * mi + m, ou, nu, nu),
+                (k * mi + m + nu, os_, ns, ns),
+            ],
+        )
+        M = np.zeros((m, ns))  # slack incidence: +1 for "c + s >= lc", -1 for "c - s <= uc"
+        soft = tr.rows.slack >= 0
+        M[np.flatnonzero(soft), tr.rows.slack[soft]] = tr.rows.sign[soft]
+        self._M = np.broadcast_to(M, (N, m, ns))
+        self._Iu = np.broadcast_to(np.eye(nu), (N, nu, nu))
+        self._Is = np.broadcast_to(np.eye(ns), (N, ns, ns))
+        self._Ix = np.broadcast_to(np.eye(nx), (N + 1, nx, nx))
+        self.qp = proxqp.sparse.QP(n, self.n_eq, self.n_in)
+        apply_settings(self.qp, settings)
+        self._initialized = False
+        self._b = np.zeros(self.n_eq)
+        self._S = np.zeros((N, ns))
+        self.warm: tuple[np.ndarray, np.ndarray] | None = None  # (y, z) of the last good solve
+
+    def prepare(self, lin: Linearization, U: np.ndarray, S: np.ndarray) -> None:
+        """Build H, g, A, C, l, u about (X̄, Ū, S̄) and hand them to ProxQP (b set later)."""
+        d, reg = self.tr.desc, self.reg
+        N, nx, nu, ns = d.N, d.nx, d.nu, d.n_soft
+        J = np.concatenate([lin.Jx, lin.Ju], axis=2)  # (N, nr, nx+nu)
+        Hs = np.einsum("kri,krj->kij", J, J) + reg * np.eye(nx + nu)
+        HN = lin.JN.T @ lin.JN + reg * np.eye(nx)
+        H = self._H.assemble([Hs, np.broadcast_to(reg * np.eye(ns), (N, ns, ns)), HN])
+        gs = np.einsum("kri,kr->ki", J, lin.r)  # (N, nx+nu)
+        g = np.concatenate(
+            [np.hstack([gs, np.full((N, ns), d.slack_weight)]).reshape(-1), lin.JN.T @ lin.rN]
+        )
+        A = self._A.assemble([self._Ix, -lin.A, -lin.B])
+        self._b = np.concatenate([np.zeros(nx), lin.d.reshape(-1)])
+        C = self._C.assemble([lin.Cx, lin.Cu, self._M, self._Iu, self._Is])
+        rows = self.tr.rows
+        lo = np.hstack([rows.lo - lin.c, d.u_lb - U, np.zeros((N, ns))]).reshape(-1)
+        hi = np.hstack([rows.hi - lin.c, d.u_ub - U, np.full((N, ns), np.inf)]).reshape(-1)
+        kw = dict(H=H, g=g, A=A, b=self._b, C=C, l=lo, u=hi)
+        if not self._initialized:
+            self.qp.init(**kw)
+            self._initialized = True
+        else:
+            self.qp.update(**kw, update_preconditioner=self.settings.update_preconditioner)
+        self._S = S
+
+    def solve(self, dx0: np.ndarray) -> QpOutcome:
+        """Set dx_0 = dx0 (nx,) and solve; warm start: zero step, S̄ slacks, previous duals."""
+        self._b[: self.tr.desc.nx] = dx0
+        self.qp.update(b=self._b, update_preconditioner=False)
+        warm = None
+        if self.settings.warm_start and self.warm is not None:
+            x = np.zeros(self.n)
+            d = self.tr.desc
+            x[: d.N * self.blk].reshape(d.N, self.blk)[:, d.nx + d.nu :] = self._S
+            warm = (x, *self.warm)
+        return run_qp(self.qp, warm)
+
+    def accept(self, out: QpOutcome) -> None:
+        self.warm = (out.y, out.z)
+
+    def shift_duals(self) -> None:
+        if self.warm is not None:
+            d = self.tr.desc
+            self.warm = (shift_blocks(self.warm[0], d.N + 1), shift_blocks(self.warm[1], d.N))
+
+    def step(self, out: QpOutcome, dx0: np.ndarray) -> QpStep:
+        d = self.tr.desc
+        N, nx, nu = d.N, d.nx, d.nu
+        zz = out.x[: N * self.blk].reshape(N, self.blk)
+        dX = np.vstack([zz[:, :nx], out.x[N * self.blk :][None, :]])
+        return QpStep(dX=dX, dU=zz[:, nx : nx + nu].copy(), S=zz[:, nx + nu :].copy())
