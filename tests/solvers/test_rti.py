@@ -1,0 +1,115 @@
+"""Real-time iteration: convergence to the Ipopt optimum, warm start, failure handling."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hneuro.solvers.examples import van_der_pol
+from hneuro.solvers.ipopt import IpoptSolver
+from hneuro.solvers.rti import RtiSolver
+
+X0, P = np.array([1.5, 0.5]), np.array([1.0])
+
+
+def _fixed_iterations(rti, n):
+    rti.initialize(X0, P)
+    for _ in range(n):
+        rti.prepare(P, shift=False)
+        sol = rti.feedback(X0)
+        assert sol.success, sol.stats.status
+    return sol
+
+
+@pytest.mark.parametrize("backend", ["sparse", "condensed"])
+def test_rti_fixed_problem_reaches_ipopt_optimum(backend):
+    d = van_der_pol()  # input bound active on several intervals
+    ref = IpoptSolver(d, tol=1e-12).solve(X0, P)
+    sol = _fixed_iterations(RtiSolver(d, backend=backend, qp_eps_abs=1e-10), 15)
+    assert np.isclose(np.abs(ref.U).max(), 0.75)
+    np.testing.assert_allclose(sol.X, ref.X, atol=1e-5)
+    np.testing.assert_allclose(sol.U, ref.U, atol=1e-5)
+    assert np.all(np.abs(sol.U) <= 0.75)
+    assert sol.stats.preparation_time_s > 0 and sol.stats.feedback_time_s > 0
+
+
+def test_rti_condensed_with_soft_path_constraint_reaches_ipopt_optimum():
+    d = van_der_pol(x2_min=-0.6)
+    ref = IpoptSolver(d, tol=1e-12).solve(X0, P)
+    free = IpoptSolver(van_der_pol()).solve(X0, P)
+    assert free.X[:, 1].min() < -0.8 and ref.X[:, 1].min() > -0.6 - 1e-6  # constraint matters
+    sol = _fixed_iterations(RtiSolver(d, backend="condensed", qp_eps_abs=1e-10), 15)
+    np.testing.assert_allclose(sol.X, ref.X, atol=1e-5)
+    np.testing.assert_allclose(sol.U, ref.U, atol=1e-5)
+    # slacks at QP tolerance (~1e-11) times slack_weight 1e6 shift the cost by ~1e-5
+    np.testing.assert_allclose(sol.cost, ref.cost, rtol=1e-5)
+
+
+def _closed_loop(rti, d, steps):
+    rti.initialize(X0, P, sqp_iters=3)
+    x, iters, sols = X0.copy(), [], []
+    for _ in range(steps):
+        rti.prepare(P)
+        sol = rti.feedback(x)
+        assert sol.success, sol.stats.status
+        iters.append(sol.stats.qp_iterations)
+        sols.append(sol)
+        x = rti.tr.integrate(x, sol.U[0], P)
+    return np.array(iters), sols
+
+
+@pytest.mark.parametrize("backend", ["sparse", "condensed"])
+def test_warm_start_reduces_qp_iterations(backend):
+    d = van_der_pol()
+    warm, sols = _closed_loop(RtiSolver(d, backend=backend, warm_start=True), d, 10)
+    cold, _ = _closed_loop(RtiSolver(d, backend=backend, warm_start=False), d, 10)
+    assert warm.sum() < cold.sum()
+    for s in sols:  # bounds hold exactly in closed loop
+        assert np.all(s.U <= d.u_ub) and np.all(s.U >= d.u_lb)
+
+
+@pytest.mark.parametrize("backend", ["sparse", "condensed"])
+@pytest.mark.parametrize("kind", ["status", "nan"])
+def test_injected_qp_failure_is_reported_and_plan_kept(backend, kind):
+    d = van_der_pol()
+    rti = RtiSolver(d, backend=backend)
+    good = rti.initialize(X0, P, sqp_iters=2)
+
+    def hook(out):
+        if kind == "nan":
+            return dataclasses.replace(out, x=out.x * np.nan)
+        return dataclasses.replace(out, status="PROXQP_MAX_ITER_REACHED")
+
+    rti.qp_result_hook = hook
+    rti.prepare(P, shift=False)
+    bad = rti.feedback(X0 + 0.1)
+    assert not bad.success
+    assert bad.stats.status != "PROXQP_SOLVED"
+    np.testing.assert_array_equal(bad.X, good.X)
+    np.testing.assert_array_equal(bad.U, good.U)
+    assert np.all(np.isfinite(bad.X)) and np.isfinite(bad.cost)
+    rti.qp_result_hook = None  # the solver recovers on the next step
+    rti.prepare(P, shift=False)
+    assert rti.feedback(X0).success
+
+
+def test_shift_guard_in_rti(monkeypatch):
+    d = van_der_pol()
+    rti = RtiSolver(d)
+    rti.initialize(X0, P, sqp_iters=1)
+    rti.prepare(P)
+    rti.feedback(X0)
+    last = rti.X[-1].copy()
+    monkeypatch.setattr(rti.tr, "integrate", lambda x, u, p: np.full(2, np.inf))
+    rti.prepare(P)  # shifts: the appended node would be inf
+    assert rti.shift_guard_used
+    np.testing.assert_array_equal(rti.X[-1], last)
+    np.testing.assert_array_equal(rti.X[-2], last)
+    assert rti.feedback(X0).success
+
+
+def test_rti_rejects_bad_usage():
+    rti = RtiSolver(van_der_pol())
+    with pytest.raises(RuntimeError, match="initialize"):
+        rti.prepare(P)
+    with pytest.raises(ValueError, match="backend"):
+        RtiSolver(van_der_pol(), backend="dense")
