@@ -10,15 +10,25 @@ Quick start::
 """
 
 from .actuation import ACTUATORS
+from .closedloop import ClosedLoop, RunResult, run
 from .disturbance import Disturbance
 from .errors import ConfigError
 from .leg import GRAVITY, Leg
 from .plant import Plant, PlantStep
+from .reference import Reference, SwingSpec
+from .scenario import Scenario, load_scenario
 from .subject import Subject, load_subject
 from .system import STATE_NAMES, Neuroprosthesis, pack_state
 
 __all__ = [
     "ACTUATORS",
+    "ClosedLoop",
+    "Reference",
+    "RunResult",
+    "Scenario",
+    "SwingSpec",
+    "load_scenario",
+    "run",
     "ConfigError",
     "Disturbance",
     "GRAVITY",

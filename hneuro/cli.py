@@ -64,8 +64,54 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _cmd_paper(args) -> int:
+    from .experiments import run_paper
+
+    results = run_paper(args.out, solver=args.solver, quick=args.quick)
+    try:
+        from .viz.paper import paper_figures  # the CLI is the composition root: viz is optional
+    except ImportError as exc:  # pragma: no cover - viz ships with the package
+        print(f"hneuro: figures skipped ({exc})", file=sys.stderr)
+    else:
+        for path in paper_figures(results):
+            print(f"wrote {path}")
+    print(f"wrote {Path(args.out) / 'results.md'}")
+    return 0
+
+
+def _cmd_view(args) -> int:
+    from .viz.rundata import load_run
+    from .viz.scene import replay
+
+    run = load_run(args.run_dir)
+    url = replay(run, html_path=args.html, open_server=args.html is None)
+    if args.html:
+        print(f"wrote {args.html} (self-contained, opens offline)")
+    else:
+        print(f"meshcat: {url}  (Ctrl-C to stop)")
+        try:
+            import time
+
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+    return 0
+
+
+def _cmd_plot(args) -> int:
+    from .viz.plots import plot_run
+    from .viz.rundata import load_run
+
+    run = load_run(args.run_dir)
+    for path in plot_run(run, args.out or args.run_dir):
+        print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hneuro", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="hneuro", description="Robust MPC with zeroing CBFs for a hybrid neuroprosthesis.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("urdf", help="write a subject's URDF")
@@ -89,6 +135,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--view", action="store_true", help="stream the run to meshcat")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("paper", help="the paper's Section V experiment, figures and sweeps")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--solver", choices=SOLVERS, default="ipopt")
+    p.add_argument("--quick", action="store_true", help="two points per sweep instead of six")
+    p.set_defaults(func=_cmd_paper)
+
+    p = sub.add_parser("view", help="replay a run folder in meshcat, or export one HTML file")
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("--html", type=Path, default=None, help="write a self-contained HTML file")
+    p.set_defaults(func=_cmd_view)
+
+    p = sub.add_parser("plot", help="write a run folder's figures (PNG)")
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("--out", type=Path, default=None, help="folder for the PNGs (default: run)")
+    p.set_defaults(func=_cmd_plot)
     return parser
 
 
