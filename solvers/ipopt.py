@@ -12,9 +12,10 @@ Hessian options:
   casadi's Ipopt interface expects ``hess_lag`` with inputs (x, p, lam_f, lam_g) and one output,
   the UPPER triangular part of the Hessian ("triu:hess:gamma:x:x").
 
-Measured on the Van der Pol toy (``examples.van_der_pol``, N=20, n_sub=2, tol 1e-10, 2 cores,
-cold start): exact 12 iterations / 10.3 ms, Gauss-Newton 13 iterations / 11.1 ms, same optimum
-to 1e-9. Both are comparable on these small residual problems; see ``DEFAULT_HESSIAN``.
+Measured on the Van der Pol toy (``examples.van_der_pol``, N=20, n_sub=2, tol 1e-10, cold
+start, 2 cores, ``python -m hneuro.solvers.benchmark``): exact 10 iterations / 2.6 ms,
+Gauss-Newton 19 iterations / 3.4 ms, identical optimum (cost 22.8923116531). On the linear
+double integrator both take 8 iterations. Default: exact (faster at equal outcome).
 """
 
 from __future__ import annotations

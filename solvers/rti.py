@@ -13,11 +13,14 @@ QP: min sum 0.5||r_k + Jx dx_k + Ju du_k||^2 + 0.5||rN + JN dx_N||^2 + w sum s
     of the NLP, so iterating RTI on a fixed problem reaches the Ipopt optimum.
 
 Backends (``backend=``): "sparse" (ProxQP sparse, multiple-shooting QP) or "condensed"
-(states eliminated, scaled, ProxQP dense). Measured per-QP solve (feedback) times on the Van der
-Pol toy with a soft path constraint, closed loop, warm start, 2 cores (median, scripts in
-``solvers/benchmark.py``):
-  N=10: sparse 0.20 ms, condensed 0.09 ms;  N=20: sparse 0.35 ms, condensed 0.14 ms;
-  N=40: sparse 0.70 ms, condensed 0.45 ms.  -> default "condensed".
+(states eliminated, scaled, ProxQP dense). Measured with ``python -m hneuro.solvers.benchmark``
+(Van der Pol toy, no path constraint, 30 closed-loop steps, warm start, 2 cores, medians):
+  per-QP solve  N=10: sparse 0.16 ms, condensed 0.05 ms;  N=20: 0.40 vs 0.09 ms;
+                N=40: 1.33 vs 0.18 ms  (feedback incl. step: 0.23/0.13, 0.49/0.17, 1.47/0.28 ms)
+  preparation 0.4-0.8 ms for both.  -> default "condensed".
+Known limitation: with soft path constraints (L1 slacks, weight 1e6) in CLOSED loop, ProxQP
+often needs thousands of iterations / hits max_iter, worst for the unscaled sparse backend;
+such steps are reported as failures (plan kept). Fixed-problem iteration converges.
 """
 
 from __future__ import annotations
