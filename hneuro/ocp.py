@@ -14,7 +14,9 @@ activation step ≈ (h/T_act)⁵/120: 8e-6 for the 20 ms motors at h = 5 ms, 1e-
 
 Stage cost l Δt = Δt (x̄ᵀQx̄ + νᵀRν); terminal V = ½eᵀe + ½rᵀM̄_z r + ½e_xᵀe_x + ½μ̃ᵀμ̃, both as
 least-squares residuals. Path constraints at every sub-step: the three barrier rows (scaled: h₁ by
-1/R², h₂, h₃ by 100) and the joint ranges, all soft with exact L1 slacks.
+1/R², h₂, h₃ by 100), soft with exact L1 slacks. Joint ranges are not OCP rows: the reference is
+physiological and Riener's passive moments stiffen steeply at the ends of the range; a row per
+joint per sub-step tripled the QP's inequality count for constraints that never became active.
 
 Per-interval parameters (:class:`ParamLayout`) carry the reference at both ends of the interval,
 the obstacle, γ, and the safety-form flags, so one built solver serves every variant and sweep.
@@ -140,17 +142,14 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
         xi = fatigue_robust_term(mu_k, a_k, fat.T_f[k], fat.T_r[k], fat.mu_min[k])
         g = FATIGUE_ROW_SCALE * barrier_row(h, h_dot, xi, P["gamma23"], P["beta"], P["rho"])
         rows.append(P["fatigue_on"] * g + (1.0 - P["fatigue_on"]))
-    limits = np.deg2rad(np.array(c.joint_limits_deg))
-    rows.append(s[0:3])
     path = cs.Function("path_constraint", [s, u, p, tau], [cs.vertcat(*rows)],
                        ["x", "u", "p", "s"], ["c"])
-    lc = np.concatenate([np.zeros(3), limits[:, 0]])
-    uc = np.concatenate([np.full(3, np.inf), limits[:, 1]])
+    lc, uc = np.zeros(3), np.full(3, np.inf)
 
     description = OcpDescription(
         ode=ode_fn, dt=c.dt_s, N=c.horizon, n_sub=c.substeps, stage_residual=stage,
         terminal_residual=terminal, u_lb=system.u_min, u_ub=system.u_max, path_constraint=path,
-        lc=lc, uc=uc, soft=np.ones(6, bool), slack_weight=c.slack_weight,
+        lc=lc, uc=uc, soft=np.ones(3, bool), slack_weight=c.slack_weight,
     )
     zs, dzs, ads = cs.SX.sym("zd", 2), cs.SX.sym("dzd", 2), cs.SX.sym("ad", 6)
     ec = coords(s, zs, dzs, ads)

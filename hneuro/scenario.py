@@ -78,8 +78,6 @@ class ControllerSettings:
     max_iter: int = 100
     max_cpu_time_s: float = 2.0
     hessian: str = "gauss-newton"
-    joint_limits_deg: tuple[tuple[float, float], ...] = ((-20.0, 120.0), (0.0, 130.0),
-                                                         (-20.0, 40.0))
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -19,7 +20,10 @@ from pathlib import Path
 
 import casadi as cs
 
-DEFAULT_FLAGS = ("-O1",)
+# -O3 with the host's instruction set ran the leg model's linearization 3x faster than -O1
+# (0.66 vs 2.0 ms for 20 intervals) at ~30 s of one-off compilation; the cache key includes the
+# CPU model so a copied cache never runs foreign instructions.
+DEFAULT_FLAGS = ("-O3", "-march=native")
 
 
 def cache_dir() -> Path:
@@ -31,22 +35,42 @@ def cache_dir() -> Path:
     return Path(base) / "hneuro"
 
 
+def _host_id() -> str:
+    """CPU model and architecture (part of the cache key: -march=native code is host-specific)."""
+    model = platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return model + line
+    except OSError:
+        pass
+    return model + platform.processor()
+
+
 def codegen_enabled() -> bool:
     return os.environ.get("HNEURO_CODEGEN", "1") != "0" and shutil.which("gcc") is not None
 
 
-def compile_function(fn: cs.Function, flags: tuple[str, ...] = DEFAULT_FLAGS) -> cs.Function:
-    """``fn`` compiled to a cached shared object, or ``fn`` itself if compilation is off/fails."""
+def compile_function(fn: cs.Function, flags: tuple[str, ...] = DEFAULT_FLAGS,
+                     with_jacobian: bool = False) -> cs.Function:
+    """``fn`` compiled to a cached shared object, or ``fn`` itself if compilation is off/fails.
+
+    ``with_jacobian`` also compiles ``fn.jacobian()`` into the same object, where casadi's
+    ``external`` finds it (as ``jac_<name>``) when an MX graph around the call is differentiated.
+    """
     if not codegen_enabled():
         return fn
     name = fn.name()
     with tempfile.TemporaryDirectory() as tmp:
         cg = cs.CodeGenerator(f"{name}.c", {"with_header": False})
         cg.add(fn)
+        if with_jacobian:
+            cg.add(fn.jacobian())
         cg.generate(tmp + os.sep)
         src = Path(tmp) / f"{name}.c"
         text = src.read_bytes()
-        key = hashlib.sha256(text + " ".join(flags).encode() + cs.__version__.encode())
+        key = hashlib.sha256(text + " ".join(flags).encode() + cs.__version__.encode()
+                             + _host_id().encode())
         target = cache_dir() / f"{name}_{key.hexdigest()[:20]}.so"
         if not target.is_file():
             target.parent.mkdir(parents=True, exist_ok=True)

@@ -25,6 +25,7 @@ import time
 import casadi as cs
 import numpy as np
 
+from .codegen import codegen_enabled, compile_function
 from .ocp import OcpDescription
 from .result import OcpSolution, SolveStats
 from .transcription import Transcription, shift_blocks, shift_trajectory
@@ -50,6 +51,7 @@ class IpoptSolver:
         print_level: int = 0,
         warm_start: bool = True,
         ipopt_options: dict | None = None,
+        compiled: bool = True,
     ) -> None:
         if hessian not in ("gauss-newton", "exact"):
             raise ValueError(f"hessian must be 'gauss-newton' or 'exact', got {hessian!r}")
@@ -57,24 +59,56 @@ class IpoptSolver:
         self.tr = tr = Transcription(desc)
         self.hessian = hessian
         self.warm_start = warm_start
-        N, nx, nu, ns, npar = d.N, d.nx, d.nu, d.n_soft, d.np_
-        X = cs.SX.sym("X", nx, N + 1)
-        U = cs.SX.sym("U", nu, N)
-        S = cs.SX.sym("S", ns, N)
-        x0 = cs.SX.sym("x0", nx)
-        P = cs.SX.sym("P", npar, N)
-        w = cs.vertcat(cs.vec(X), cs.vec(U), cs.vec(S))
+        N, nx, nu, ns, npar, nsub = d.N, d.nx, d.nu, d.n_soft, d.np_, d.n_sub
+        # Gauss-Newton needs first derivatives only: the RK4 sub-step and its Jacobian are then
+        # compiled to C (cached on disk) and called from an MX graph; the exact Hessian needs
+        # second derivatives and stays a fully expanded SX graph.
+        substep, path, stage = tr.substep, d.path_constraint, d.stage_residual
+        self.compiled = bool(compiled and hessian == "gauss-newton" and codegen_enabled())
+        if self.compiled:
+            substep = compile_function(tr.substep, with_jacobian=True)
+            stage = compile_function(stage.expand(), with_jacobian=True)
+            if path is not None:
+                path = compile_function(path.expand(), with_jacobian=True)
+            self.compiled = substep is not tr.substep
+        sym = cs.MX.sym if self.compiled else cs.SX.sym
+        X = sym("X", nx, N + 1)
+        U = sym("U", nu, N)
+        S = sym("S", ns, N)
+        # Lifted sub-step states Z (all but the last sub-step of each interval, interval-major):
+        # every RK4 sub-step becomes its own shooting interval with the input held over the
+        # interval's n_sub sub-steps. Path constraints and residuals then depend on local
+        # variables only, so the NLP Jacobian never differentiates through a chain of sub-steps
+        # (on the 16-state leg model that cut the constraint Jacobian ~4x).
+        nz = N * (nsub - 1)
+        Z = sym("Z", nx, nz)
+        x0 = sym("x0", nx)
+        P = sym("P", npar, N)
+        w = cs.vertcat(cs.vec(X), cs.vec(U), cs.vec(S), cs.vec(Z))
         p = cs.vertcat(x0, cs.vec(P))
         self._nw, self._np = w.numel(), p.numel()
-        self._sizes = ((N + 1) * nx, N * nu, N * ns)
+        self._sizes = ((N + 1) * nx, N * nu, N * ns, nz * nx)
 
-        Xend = tr.F.map(N)(X[:, :N], U, P)[0]
-        g = [X[:, 0] - x0, cs.vec(Xend - X[:, 1:])]
+        # Sub-step grid: columns k*n_sub + j, j = 0..n_sub-1 (start states and end states).
+        starts, ends = [], []
+        for k in range(N):
+            zk = [Z[:, k * (nsub - 1) + j] for j in range(nsub - 1)]
+            starts += [X[:, k]] + zk
+            ends += zk + [X[:, k + 1]]
+        Ystart, Yend = cs.horzcat(*starts), cs.horzcat(*ends)
+        Urep = cs.repmat(U, 1, 1) if nsub == 1 else cs.horzcat(
+            *[cs.repmat(U[:, k], 1, nsub) for k in range(N)])
+        Prep = P if nsub == 1 else cs.horzcat(*[cs.repmat(P[:, k], 1, nsub) for k in range(N)])
+        s0 = cs.DM(np.tile(np.arange(nsub) / nsub, N)).T
+        Yint = substep.map(N * nsub)(Ystart, Urep, Prep, s0)
+        g = [X[:, 0] - x0, cs.vec(Yint - Yend)]
         rows = tr.rows
-        lbg = [np.zeros(nx), np.zeros(N * nx)]
-        ubg = [np.zeros(nx), np.zeros(N * nx)]
+        lbg = [np.zeros(nx), np.zeros(N * nsub * nx)]
+        ubg = [np.zeros(nx), np.zeros(N * nsub * nx)]
         if rows.m:
-            C = tr.c_sub.map(N)(X[:, :N], U, P)  # (nc*n_sub, N)
+            s_end = cs.DM(np.tile(np.arange(1, nsub + 1) / nsub, N)).T
+            Csub = path.map(N * nsub)(Yend, Urep, Prep, s_end)  # (nc, N*n_sub)
+            C = cs.reshape(Csub, d.nc * nsub, N)  # sub-step major within each interval
             M = np.zeros((rows.m, ns))  # slack incidence: +1 (c + s), -1 (c - s)
             soft = rows.slack >= 0
             M[np.flatnonzero(soft), rows.slack[soft]] = rows.sign[soft]
@@ -86,13 +120,17 @@ class IpoptSolver:
         self._ng = g.numel()
         self._lbg, self._ubg = np.concatenate(lbg), np.concatenate(ubg)
         self._lbx = np.concatenate(
-            [np.full(self._sizes[0], -np.inf), np.tile(d.u_lb, N), np.zeros(N * ns)]
+            [np.full(self._sizes[0], -np.inf), np.tile(d.u_lb, N), np.zeros(N * ns),
+             np.full(nz * nx, -np.inf)]
         )
         self._ubx = np.concatenate(
-            [np.full(self._sizes[0], np.inf), np.tile(d.u_ub, N), np.full(N * ns, np.inf)]
+            [np.full(self._sizes[0], np.inf), np.tile(d.u_ub, N), np.full(N * ns, np.inf),
+             np.full(nz * nx, np.inf)]
         )
+        # The stage residual sees the next node as x_end (equal to F(x_k, u_k) when feasible).
         R = cs.vertcat(
-            cs.vec(tr.r_stage.map(N)(X[:, :N], U, P)), d.terminal_residual(X[:, N], P[:, N - 1])
+            cs.vec(stage.map(N)(X[:, :N], U, P, X[:, 1:])),
+            d.terminal_residual(X[:, N], P[:, N - 1]),
         )
         f = 0.5 * cs.sumsqr(R) + d.slack_weight * cs.sum1(cs.vec(S)) if ns else 0.5 * cs.sumsqr(R)
         nlp = {"x": w, "p": p, "f": f, "g": g}
@@ -103,12 +141,12 @@ class IpoptSolver:
             "ipopt.tol": float(tol),
             "ipopt.print_level": int(print_level),
             "print_time": False,
-            "expand": True,
+            "expand": not self.compiled,
             "ipopt.sb": "yes",
         }
         if hessian == "gauss-newton":
-            sigma = cs.SX.sym("sigma")
-            lam_g = cs.SX.sym("lam_g", self._ng)
+            sigma = sym("sigma")
+            lam_g = sym("lam_g", self._ng)
             J = cs.jacobian(R, w)
             H = sigma * cs.mtimes(J.T, J)
             base["hess_lag"] = cs.Function(
@@ -138,17 +176,25 @@ class IpoptSolver:
         self.shift_guard_used = False
 
     # ---- packing -------------------------------------------------------------------------
-    def pack(self, X: np.ndarray, U: np.ndarray, S: np.ndarray) -> np.ndarray:
-        return np.concatenate([X.reshape(-1), U.reshape(-1), S.reshape(-1)])
+    def pack(self, X: np.ndarray, U: np.ndarray, S: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        return np.concatenate([X.reshape(-1), U.reshape(-1), S.reshape(-1), Z.reshape(-1)])
 
     def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(X, U, S) of a primal vector (the lifted sub-states are internal)."""
         d = self.desc
-        a, b, _ = self._sizes
+        a, b, c, _ = self._sizes
         return (
             w[:a].reshape(d.N + 1, d.nx),
             w[a : a + b].reshape(d.N, d.nu),
-            w[a + b :].reshape(d.N, d.n_soft),
+            w[a + b : a + b + c].reshape(d.N, d.n_soft),
         )
+
+    def substates(self, X: np.ndarray, U: np.ndarray, P: np.ndarray) -> np.ndarray:
+        """Lifted sub-step states (N*(n_sub-1), nx) integrated from the nodes of (X, U)."""
+        d = self.desc
+        Xsub = np.asarray(self.tr._F_map(X[:-1].T, U.T, P.T)[1])  # (nx, N*n_sub)
+        Xsub = Xsub.T.reshape(d.N, d.n_sub, d.nx)[:, : d.n_sub - 1]
+        return Xsub.reshape(-1, d.nx)
 
     def _initial_rollout(self, x0: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         d = self.desc
@@ -167,19 +213,21 @@ class IpoptSolver:
         x_app = self.tr.integrate(X[-1], U[-1], P[-1])
         X, U, S, self.shift_guard_used = shift_trajectory(X, U, S, x_app)
         X[0] = x0
-        a, b, _ = self._sizes
+        a, b, c, _ = self._sizes
         nx, N = d.nx, d.N
         lx = self.last_lam_x
         lam_x = np.concatenate(
             [
                 shift_blocks(lx[:a], N + 1),
                 shift_blocks(lx[a : a + b], N),
-                shift_blocks(lx[a + b :], N),
+                shift_blocks(lx[a + b : a + b + c], N),
+                shift_blocks(lx[a + b + c :], N),
             ]
         )
         lg = self.last_lam_g
+        nd = N * d.n_sub * nx  # lifted continuity rows, interval-major
         lam_g = np.concatenate(
-            [lg[:nx], shift_blocks(lg[nx : nx + N * nx], N), shift_blocks(lg[nx + N * nx :], N)]
+            [lg[:nx], shift_blocks(lg[nx : nx + nd], N), shift_blocks(lg[nx + nd :], N)]
         )
         return X, U, S, lam_x, lam_g
 
@@ -210,7 +258,7 @@ class IpoptSolver:
         else:
             X, U = self._initial_rollout(x0, P)
             S = self.tr.min_slacks(X, U, P)
-        w0 = self.pack(X, U, S)
+        w0 = self.pack(X, U, S, self.substates(X, U, P))
         args = dict(
             x0=w0,
             p=np.concatenate([x0, P.reshape(-1)]),

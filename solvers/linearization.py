@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import casadi as cs
 import numpy as np
 
+from .codegen import compile_function
 from .transcription import Transcription
 
 
@@ -46,32 +47,56 @@ def _blocks(M: cs.DM, N: int, rows: int, cols: int) -> np.ndarray:
 class Linearizer:
     """Builds the mapped Jacobian Functions of a :class:`Transcription` once."""
 
-    def __init__(self, tr: Transcription) -> None:
+    def __init__(self, tr: Transcription, compiled: bool = True) -> None:
         self.tr = tr
         d = tr.desc
-        x, u, p = cs.SX.sym("x", d.nx), cs.SX.sym("u", d.nu), cs.SX.sym("p", d.np_)
-        xn = cs.SX.sym("x_next", d.nx)
-        x_end = tr.F(x, u, p)[0]
-        r = tr.r_stage(x, u, p)
-        c = tr.c_sub(x, u, p)[tr.rows.src.tolist()] if tr.rows.m else cs.SX(0, 1)
-        outs = [
-            cs.jacobian(x_end, x),
-            cs.jacobian(x_end, u),
-            x_end - xn,
-            r,
-            cs.jacobian(r, x),
-            cs.jacobian(r, u),
-            c,
-            cs.jacobian(c, x),
-            cs.jacobian(c, u),
-        ]
+        nx, nu = d.nx, d.nu
+        x, u, p = cs.SX.sym("x", nx), cs.SX.sym("u", nu), cs.SX.sym("p", d.np_)
+        xn = cs.SX.sym("x_next", nx)
+        # Sensitivities by the chain rule, one RK4 sub-step at a time: differentiating each
+        # constraint and the residual through the whole integrator separately repeats the
+        # integrator's derivative for every output (3x the instructions on the leg model).
+        y, s0 = cs.SX.sym("y", nx), cs.SX.sym("s0")
+        y_next = tr.substep(y, u, p, s0)
+        jac_sub = cs.Function("jac_sub", [y, u, p, s0],
+                              [y_next, cs.jacobian(y_next, y), cs.jacobian(y_next, u)])
+        if d.nc:
+            cj = d.path_constraint(y, u, p, s0)
+            jac_path = cs.Function("jac_path", [y, u, p, s0],
+                                   [cj, cs.jacobian(cj, y), cs.jacobian(cj, u)])
+        Sx, Su = cs.SX.eye(nx), cs.SX(nx, nu)
+        yk = x
+        cs_, cxs, cus = [], [], []
+        for j in range(d.n_sub):
+            yk, Fy, Fu = jac_sub(yk, u, p, j / d.n_sub)
+            Sx, Su = Fy @ Sx, Fy @ Su + Fu
+            if d.nc:
+                c, Cy, Cu = jac_path(yk, u, p, (j + 1) / d.n_sub)
+                cs_.append(c)
+                cxs.append(Cy @ Sx)
+                cus.append(Cy @ Su + Cu)
+        x_end = yk
+        xe = cs.SX.sym("x_end", nx)
+        rr = d.stage_residual(x, u, p, xe)
+        jac_r = cs.Function("jac_r", [x, u, p, xe], [rr, cs.jacobian(rr, x), cs.jacobian(rr, u),
+                                                     cs.jacobian(rr, xe)])
+        r, Rx, Ru, Rxe = jac_r(x, u, p, x_end)
+        sel = tr.rows.src.tolist()
+        if tr.rows.m:
+            c, Cx, Cu = (cs.vertcat(*a)[sel, :] for a in (cs_, cxs, cus))
+        else:
+            c, Cx, Cu = cs.SX(0, 1), cs.SX(0, nx), cs.SX(0, nu)
+        outs = [Sx, Su, x_end - xn, r, Rx + Rxe @ Sx, Ru + Rxe @ Su, c, Cx, Cu]
         # densify so that the mapped outputs have fixed, full shapes
         outs = [cs.densify(o) for o in outs]
-        self._stage = cs.Function("lin_stage", [x, u, p, xn], outs).expand().map(d.N)
+        stage = cs.Function("lin_stage", [x, u, p, xn], outs)
+        self.stage = stage  # one interval, uncompiled (for inspection and tests)
+        if compiled:
+            stage = compile_function(stage)
+        self._stage = stage.map(d.N)
         rN = d.terminal_residual(x, p)
-        self._term = cs.Function(
-            "lin_term", [x, p], [cs.densify(rN), cs.densify(cs.jacobian(rN, x))]
-        )
+        self._term = cs.Function("lin_term", [x, p],
+                                 [cs.densify(rN), cs.densify(cs.jacobian(rN, x))])
         self._term = self._term.expand()
 
     def __call__(self, X: np.ndarray, U: np.ndarray, P: np.ndarray) -> Linearization:

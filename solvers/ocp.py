@@ -197,6 +197,25 @@ def rk4_step(desc: OcpDescription) -> cs.Function:
     return f.expand()
 
 
+def rk4_substep(desc: OcpDescription) -> cs.Function:
+    """One RK4 sub-step of h = dt/n_sub: (x, u, p, s0) -> x_next, s0 the sub-step's start in
+    normalized interval time. Composing ``n_sub`` of them from s0 = 0 reproduces :func:`rk4_step`
+    exactly (same arithmetic)."""
+    x = cs.SX.sym("x", desc.nx)
+    u = cs.SX.sym("u", desc.nu)
+    p = cs.SX.sym("p", desc.np_)
+    s0 = cs.SX.sym("s0")
+    h = desc.dt / desc.n_sub
+    ds = 1.0 / desc.n_sub
+    k1 = desc.ode(x, u, p, s0)
+    k2 = desc.ode(x + 0.5 * h * k1, u, p, s0 + 0.5 * ds)
+    k3 = desc.ode(x + 0.5 * h * k2, u, p, s0 + 0.5 * ds)
+    k4 = desc.ode(x + h * k3, u, p, s0 + ds)
+    x_next = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    return cs.Function("rk4_sub", [x, u, p, s0], [x_next], ["x", "u", "p", "s0"],
+                       ["x_next"]).expand()
+
+
 def simulate(desc: OcpDescription, x0, U, P, integrator: cs.Function | None = None) -> np.ndarray:
     """Roll out x_{k+1} = F(x_k, u_k, p_k) from x0; U (N', nu), P (N', np) -> X (N'+1, nx).
 

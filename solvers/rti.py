@@ -64,14 +64,19 @@ class RtiSolver:
         qp_eps_abs: float = 1e-6,
         qp_max_iter: int = 10000,
         warm_start: bool = True,
-        update_preconditioner: bool = True,
+        update_preconditioner: bool | None = None,
+        compiled: bool = True,
     ) -> None:
         if backend not in ("sparse", "condensed"):
             raise ValueError(f"backend must be 'sparse' or 'condensed', got {backend!r}")
         self.desc = desc
         self.backend = backend
         self.tr = Transcription(desc)
-        self.lin = Linearizer(self.tr)
+        self.lin = Linearizer(self.tr, compiled=compiled)
+        if update_preconditioner is None:
+            # The condensed QP is scaled by us; re-equilibrating it every step cost 3 ms of the
+            # leg model's 5 ms preparation at N = 20 for no change in iterations.
+            update_preconditioner = backend == "sparse"
         settings = QpSettings(
             eps_abs=qp_eps_abs,
             max_iter=qp_max_iter,

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import casadi as cs
 import numpy as np
 
-from .ocp import OcpDescription, rk4_step
+from .ocp import OcpDescription, rk4_step, rk4_substep
 
 
 @dataclass(frozen=True)
@@ -82,6 +82,7 @@ class Transcription:
         self.rows = build_row_map(desc)
         d = desc
         self.F = rk4_step(d)
+        self.substep = rk4_substep(d)
         x, u, p = cs.SX.sym("x", d.nx), cs.SX.sym("u", d.nu), cs.SX.sym("p", d.np_)
         x_end, X_sub = self.F(x, u, p)
         r = d.stage_residual(x, u, p, x_end)
