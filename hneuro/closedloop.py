@@ -160,9 +160,8 @@ class ClosedLoop:
             X = d.solution.X if d.solution is not None else None
             toe_pred = np.asarray(fk_fun_map(X[:, :3].T)).T if X is not None else None
             predicted.append(toe_pred)
-            h = ctl.problem.barriers(s, ctl.parameters(k)[0]).full().ravel()
             g = ctl.grid
-            self._record(rec, t, s, z, g.z[k], d, h, np.linalg.norm(z - zc) - R)
+            self._record(rec, t, s, z, g.z[k], d, self._barriers(z, s), np.linalg.norm(z - zc) - R)
             decisions.append(d)
             if on_step is not None:
                 on_step(k, s, d, toe_pred)
@@ -182,9 +181,8 @@ class ClosedLoop:
         s = plant.state.copy()
         k_end = len(rec["t"])
         z = leg.fk(s[:3])
-        h = ctl.problem.barriers(s, ctl.parameters(k_end)[0]).full().ravel()
         self._record(rec, k_end * ctl.dt, s, z, ctl.grid.z[min(k_end, len(ctl.grid.z) - 1)],
-                     None, h, np.linalg.norm(z - zc) - R)
+                     None, self._barriers(z, s), np.linalg.norm(z - zc) - R)
         toe = np.array(sample_toe)
         clearance = np.linalg.norm(toe - zc, axis=1) - R
         cols = {n: np.asarray(v, float) for n, v in rec.items()}
@@ -208,6 +206,7 @@ class ClosedLoop:
             "solver_failures": int(sum(d.fallback for d in decisions)),
             "gamma": {"obstacle": ctl.gamma_obstacle, "fatigue": ctl.gamma_fatigue},
             "obstacle": {"center_m": [float(x) for x in zc], "radius_m": float(R)},
+            "sampling_margin_m": float(ctl.margin),
             "landing_point_m": [float(x) for x in landing],
             "disturbance": bool(disturbance and dist.enabled),
             "disturbance_scale": float(accel_scale),
@@ -222,6 +221,13 @@ class ClosedLoop:
             summary["feedback_time_s"] = _stats([d.feedback_time_s for d in decisions])
         return RunResult(summary, cols, np.array(sample_t), toe, predicted, urdf=leg.urdf,
                          subject_file=self.subject.file, scenario_file=sc.file)
+
+    def _barriers(self, z: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """True h₁ = ‖z − z_c‖² − R² [m²], h₂ = μ_pf − μ₀, h₃ = μ_df − μ₀ (no OCP margin)."""
+        zc, R = self.obstacle
+        mu0 = self.scenario.fatigue.mu0
+        return np.array([np.sum((z - zc) ** 2) - R**2, s[MU][2] - mu0["pf"],
+                         s[MU][3] - mu0["df"]])
 
     @staticmethod
     def _record(rec, t, s, z, zd, d: Decision | None, h, clearance) -> None:

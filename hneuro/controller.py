@@ -27,6 +27,10 @@ from .solvers.rti import RtiSolver
 from .system import MU, NS, Neuroprosthesis
 
 SOLVERS = ("ipopt", "rti")
+# Measured on the default swing at N = 20 (warm-started steps): the monotone barrier update took
+# ~31 iterations per step, the adaptive update with the probing oracle 6-15 (and never hit the
+# iteration limit, which the quality-function oracle did once).
+IPOPT_OPTIONS = {"ipopt.mu_strategy": "adaptive", "ipopt.mu_oracle": "probing"}
 
 
 @dataclass
@@ -73,7 +77,8 @@ class MpcController:
         self.solver_name = solver
         if solver == "ipopt":
             self.solver = IpoptSolver(desc, hessian=c.hessian, max_iter=c.max_iter,
-                                      max_cpu_time_s=c.max_cpu_time_s, tol=1e-6)
+                                      max_cpu_time_s=c.max_cpu_time_s, tol=1e-6,
+                                      ipopt_options=IPOPT_OPTIONS)
         else:
             kw = {"backend": rti_backend} if rti_backend else {}
             self.solver = RtiSolver(desc, **kw)
@@ -97,11 +102,28 @@ class MpcController:
         P[:, sl["zd1"]], P[:, sl["dzd1"]], P[:, sl["ad1"]] = g.z[1:n + 1], g.dz[1:n + 1], \
             ad[1:n + 1]
 
+    def sampling_margin(self, radius: float) -> float:
+        """Inflation δ [m] of the disc in the OCP covering the gap between checked sub-steps.
+
+        The barrier rows hold at the sub-step states, every h = Δt/n_sub; between two samples
+        on the boundary an arc of the toe path can cut into the disc by up to the sagitta
+        (v h)² / (8 R) (v: toe speed, 1.2 × the reference's peak). Without it every form grazed
+        the disc by 0.2 mm even with no disturbance, which says nothing about robustness.
+        """
+        c = self.settings
+        if c.sampling_margin_m is not None:
+            return c.sampling_margin_m
+        v = 1.2 * float(np.max(np.linalg.norm(self.grid.dz, axis=1)))
+        h = c.dt_s / c.substeps
+        return (v * h) ** 2 / (8.0 * radius)
+
     def set_obstacle(self, center: np.ndarray, radius: float) -> None:
+        """The true disc (center [m], radius [m]); the OCP sees it inflated by the margin."""
         sl = LAYOUT.slices
         self.obstacle = (np.asarray(center, float), float(radius))
+        self.margin = self.sampling_margin(radius)
         self.P_all[:, sl["zc"]] = self.obstacle[0]
-        self.P_all[:, sl["radius"]] = radius
+        self.P_all[:, sl["radius"]] = radius + self.margin
 
     def set_variant(self, safety: str, fatigue_cbf: bool, gamma_obstacle: float | None = None,
                     gamma_fatigue: float | None = None) -> None:

@@ -24,7 +24,7 @@ from .scenario import Scenario, load_scenario
 from .subject import Subject, load_subject
 
 GAMMAS = (30.0, 100.0, 300.0, 1000.0, 1500.0, 3000.0)
-DISTURBANCE_SCALES = (0.0, 1.0, 2.0, 4.0)
+DISTURBANCE_SCALES = (0.0, 1.0, 2.0, 4.0, 8.0)
 
 
 @dataclass

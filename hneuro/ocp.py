@@ -84,7 +84,6 @@ class MpcProblem:
     description: OcpDescription
     layout: ParamLayout
     xbar: cs.Function  # (s, zd, dzd, ad) -> x̄ (12,)
-    barriers: cs.Function  # (s, p) -> (h1, h2, h3) at the interval's start reference
     a_v: cs.Function  # (s, zd, dzd, ad) -> a_v (6,)
     settings: ControllerSettings
 
@@ -153,14 +152,9 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     )
     zs, dzs, ads = cs.SX.sym("zd", 2), cs.SX.sym("dzd", 2), cs.SX.sym("ad", 6)
     ec = coords(s, zs, dzs, ads)
-    h1n, _ = obstacle_barrier(ec.z, ec.dz, P["zc"], radius)
-    barriers = cs.Function("barriers", [s, p],
-                           [cs.vertcat(h1n, s[MU][2] - P["mu0_pf"], s[MU][3] - P["mu0_df"])],
-                           ["s", "p"], ["h"])
     return MpcProblem(
         description=description, layout=L,
         xbar=cs.Function("xbar", [s, zs, dzs, ads], [ec.xbar], ["s", "zd", "dzd", "ad"], ["xbar"]),
-        barriers=barriers,
         a_v=cs.Function("a_v", [s, zs, dzs, ads], [ec.a_v], ["s", "zd", "dzd", "ad"], ["a_v"]),
         settings=c,
     )

@@ -11,7 +11,8 @@ documented on each field. Schema (SI units; ``_deg`` at the edges only):
 - ``[fatigue]``: ``mu_initial = {kf, ke, pf, df}``, ``mu0 = {pf, df}``
 - ``[controller]``: ``dt_s``, ``horizon``, ``substeps``, ``alpha``, ``k1``, ``gamma_obstacle``,
   ``gamma_fatigue``, ``q_e``, ``q_r``, ``q_ex``, ``q_mu``, ``r_nu``, ``slack_weight``,
-  ``max_iter``, ``max_cpu_time_s``, ``hessian`` (``gauss-newton`` | ``exact``)
+  ``max_iter``, ``max_cpu_time_s``, ``hessian`` (``gauss-newton`` | ``exact``),
+  ``sampling_margin_m`` (default: computed, see ``MpcController.sampling_margin``)
 - ``[disturbance]``: ``enabled``, ``accel_amplitude_deg_s2``, ``activation_amplitude``,
   ``frequency_hz``, ``phase_deg``, ``random_phase``, ``seed``
 - ``[plant]``: ``dt_int_s``
@@ -59,7 +60,7 @@ class ControllerSettings:
     """MPC settings. Weights: l = x̄ᵀQx̄ + νᵀRν with Q = diag(q_e, q_r, q_ex, q_mu) blocks.
 
     Defaults worked in the planning prototype (design.md §5): α = 10, k₁ = 50, Δt = 20 ms,
-    N = 20 with 4 sub-steps (barriers checked every 5 ms), slack weight 1e6 on scaled rows.
+    N = 20 with 4 sub-steps (barriers checked every 5 ms).
     """
 
     dt_s: float = 0.02
@@ -74,10 +75,14 @@ class ControllerSettings:
     q_ex: float = 1.0
     q_mu: float = 10.0
     r_nu: float = 1e-3
-    slack_weight: float = 1e6
+    # Exact L1 penalty: any weight above the rows' multipliers gives the unsoftened solution.
+    # 1e3 (on rows scaled to ~unit size) gave the same Ipopt swings as 1e6 (toe paths within
+    # 0.03 mm, no active slacks) and kept ProxQP at 3-6 iterations instead of hundreds.
+    slack_weight: float = 1e3
     max_iter: int = 100
     max_cpu_time_s: float = 2.0
     hessian: str = "gauss-newton"
+    sampling_margin_m: float | None = None  # None: the inter-sample sagitta (controller.py)
 
 
 @dataclass(frozen=True)
@@ -173,6 +178,7 @@ def load_scenario(path: str | Path | None) -> Scenario:
         max_iter=t.integer("max_iter", d_ctl.max_iter, lo=1),
         max_cpu_time_s=t.number("max_cpu_time_s", d_ctl.max_cpu_time_s, positive=True),
         hessian=t.string("hessian", d_ctl.hessian, choices=("gauss-newton", "exact")),
+        sampling_margin_m=t.number("sampling_margin_m", None, nonneg=True),
     )
     t.done()
 
