@@ -109,6 +109,14 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+def _cmd_bench(args) -> int:
+    from .bench import run_bench
+
+    horizons = tuple(int(n) for n in args.horizons.split(","))
+    run_bench(args.out, horizons=horizons, peer=not args.no_peer)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hneuro", description="Robust MPC with zeroing CBFs for a hybrid neuroprosthesis.")
@@ -141,6 +149,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--solver", choices=SOLVERS, default="ipopt")
     p.add_argument("--quick", action="store_true", help="two points per sweep instead of six")
     p.set_defaults(func=_cmd_paper)
+
+    p = sub.add_parser("bench", help="per-step cost of Ipopt, RTI and a do-mpc peer")
+    p.add_argument("--out", type=Path, default=Path("out/bench"))
+    p.add_argument("--horizons", default="10,20,40", help="comma-separated N values")
+    p.add_argument("--no-peer", action="store_true", help="skip the do-mpc peer")
+    p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("view", help="replay a run folder in meshcat, or export one HTML file")
     p.add_argument("run_dir", type=Path)

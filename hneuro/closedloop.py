@@ -31,7 +31,8 @@ TRAJECTORY_COLUMNS = (
     ["t"] + STATE_NAMES[:6] + ["x_toe", "z_toe", "x_d", "z_d"]
     + [f"mu_{m}" for m in ("kf", "ke", "pf", "df")]
     + [f"a_{n}" for n in ACTUATORS] + [f"u_{n}" for n in ACTUATORS]
-    + ["h1", "h2", "h3", "clearance_m", "solve_time_s", "iterations", "fallback", "slack_active"]
+    + ["h1", "h2", "h3", "clearance_m", "solve_time_s", "preparation_time_s", "feedback_time_s",
+       "iterations", "fallback", "slack_active"]
 )
 
 
@@ -248,6 +249,8 @@ class ClosedLoop:
         rec["h3"].append(h[2])
         rec["clearance_m"].append(clearance)
         rec["solve_time_s"].append(d.solve_time_s if d is not None else np.nan)
+        rec["preparation_time_s"].append(d.preparation_time_s if d is not None else np.nan)
+        rec["feedback_time_s"].append(d.feedback_time_s if d is not None else np.nan)
         rec["iterations"].append(d.iterations if d is not None else np.nan)
         rec["fallback"].append(float(d.fallback) if d is not None else np.nan)
         rec["slack_active"].append(float(d.slack_active) if d is not None else np.nan)

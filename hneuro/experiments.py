@@ -24,7 +24,7 @@ from .scenario import Scenario, load_scenario
 from .subject import Subject, load_subject
 
 GAMMAS = (30.0, 100.0, 300.0, 1000.0, 1500.0, 3000.0)
-DISTURBANCE_SCALES = (0.0, 1.0, 2.0, 4.0, 8.0)
+DISTURBANCE_SCALES = (0.0, 1.0, 4.0, 16.0, 32.0)
 
 
 @dataclass
@@ -56,8 +56,8 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
     subject = subject or load_subject(subject_path("example"))
     fatigue_subject = fatigue_subject or load_subject(subject_path("fatigue_prone"))
     scenario = scenario or load_scenario(None)
-    gammas = (100.0, 1500.0) if quick else GAMMAS
-    scales = (0.0, 2.0) if quick else DISTURBANCE_SCALES
+    gammas = (300.0, 1500.0) if quick else GAMMAS
+    scales = (1.0, 16.0) if quick else DISTURBANCE_SCALES
     res = PaperResults(out, gammas=gammas, scales=scales)
 
     log(f"building the controller for {subject.name} ({solver}) …")
@@ -77,15 +77,15 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
             if form == "euclidean" and res.gamma_sweep[form]:  # h ≥ 0 has no γ
                 res.gamma_sweep[form].append(res.gamma_sweep[form][0])
                 continue
-            r = loop.run(safety=form, gamma_obstacle=g, progress=progress)
+            r = loop.run(safety=form, fatigue_cbf=True, gamma_obstacle=g, progress=progress)
             name = f"gamma_{form}_{g:g}"
             _save(res, name, r, "gamma_sweep")
             res.gamma_sweep[form].append(r.summary["min_clearance_m"])
             log(_line(name, r.summary))
         res.disturbance_sweep[form] = []
         for scale in scales:
-            r = loop.run(safety=form, accel_scale=scale, disturbance=scale > 0,
-                         progress=progress)
+            r = loop.run(safety=form, fatigue_cbf=True, accel_scale=scale,
+                         disturbance=scale > 0, progress=progress)
             name = f"disturbance_{form}_x{scale:g}"
             _save(res, name, r, "disturbance_sweep")
             res.disturbance_sweep[form].append(r.summary["min_clearance_m"])
