@@ -8,8 +8,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from hneuro.closedloop import TRAJECTORY_COLUMNS, ClosedLoop
 from hneuro.cli import main
+from hneuro.closedloop import TRAJECTORY_COLUMNS, ClosedLoop
 from hneuro.examples import subject_path
 from hneuro.scenario import Scenario
 from hneuro.solvers.qp_common import QpOutcome

@@ -7,12 +7,12 @@ from dataclasses import replace
 import casadi as cs
 import numpy as np
 import pytest
-from hneuro.solvers.ocp import simulate
 
 import hneuro
 from hneuro.barriers import form_flags
 from hneuro.ocp import LAYOUT, build_problem
 from hneuro.scenario import ControllerSettings, FatigueSpec
+from hneuro.solvers.ocp import simulate
 from hneuro.system import pack_state
 
 SETTINGS = ControllerSettings(horizon=6, substeps=4)

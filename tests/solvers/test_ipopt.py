@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from hneuro.solvers.examples import double_integrator, van_der_pol
 from hneuro.solvers.ipopt import IpoptSolver
 from hneuro.solvers.transcription import Transcription

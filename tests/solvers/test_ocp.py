@@ -3,6 +3,7 @@
 import casadi as cs
 import numpy as np
 import pytest
+
 from hneuro.solvers.examples import double_integrator
 from hneuro.solvers.ocp import OcpDescription, rk4_step, simulate
 from hneuro.solvers.transcription import Transcription, shift_blocks, shift_trajectory

@@ -4,6 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+
 from hneuro.solvers.examples import van_der_pol
 from hneuro.solvers.ipopt import IpoptSolver
 from hneuro.solvers.rti import RtiSolver

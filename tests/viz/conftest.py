@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hneuro.viz.rundata import ACTUATORS, FES_MUSCLES, JOINTS, MOTORS
 
 import hneuro
 from hneuro.examples import subject_path
 from hneuro.reference import Reference
+from hneuro.viz.rundata import ACTUATORS, FES_MUSCLES, JOINTS, MOTORS
 
 DT_S = 0.02
 HORIZON = 6

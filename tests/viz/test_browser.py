@@ -15,6 +15,7 @@ from pathlib import Path
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
+
 from hneuro.viz.rundata import load_run
 from hneuro.viz.scene import replay
 

@@ -5,11 +5,12 @@ from __future__ import annotations
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
-from hneuro.viz import plots
-from hneuro.viz.rundata import load_run
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
+
+from hneuro.viz import plots
+from hneuro.viz.rundata import load_run
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hneuro.viz.rundata import REQUIRED_COLUMNS, load_run
 
 from hneuro.errors import ConfigError
+from hneuro.viz.rundata import REQUIRED_COLUMNS, load_run
 
 
 @pytest.fixture

@@ -8,12 +8,12 @@ import urllib.request
 
 import numpy as np
 import pytest
-from hneuro.viz.colours import FATIGUED_RGB, FRESH_RGB, fatigue_rgb, freshness
-from hneuro.viz.live import LiveView
-from hneuro.viz.scene import LegKinematics
 
 from hneuro.reference import Reference
 from hneuro.scenario import Scenario
+from hneuro.viz.colours import FATIGUED_RGB, FRESH_RGB, fatigue_rgb, freshness
+from hneuro.viz.live import LiveView
+from hneuro.viz.scene import LegKinematics
 
 
 def test_pose_matches_the_leg_model(viz_system):
