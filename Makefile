@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/hneuro demo --out out/demo
+	$(BIN)/hneuro paper --out out/paper
 
 test: $(STAMP)
 	$(BIN)/ruff check .

@@ -84,11 +84,11 @@ def _cmd_view(args) -> int:
     from .viz.scene import replay
 
     run = load_run(args.run_dir)
-    url = replay(run, html_path=args.html, open_server=args.html is None)
+    shown = replay(run, html_path=args.html, open_server=args.html is None)
     if args.html:
         print(f"wrote {args.html} (self-contained, opens offline)")
     else:
-        print(f"meshcat: {url}  (Ctrl-C to stop)")
+        print(f"meshcat: {shown.url}  (Ctrl-C to stop)")
         try:
             import time
 
