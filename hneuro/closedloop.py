@@ -167,6 +167,7 @@ class ClosedLoop:
             if on_step is not None:
                 on_step(k, s, d, toe_pred)
             step = plant.step(d.u, ctl.dt)
+            ctl.prepare(k + 1)  # RTI: the next linearization while the plant moves
             for ts, ss in zip(step.times[1:], step.samples[1:], strict=True):
                 sample_t.append(ts)
                 sample_toe.append(leg.fk(ss[:3]))

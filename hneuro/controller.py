@@ -153,6 +153,7 @@ class MpcController:
         self._plan: np.ndarray | None = None
         self._plan_age = 0
         self._started = False
+        self._prepared: tuple[int, float] | None = None  # (step, preparation time [s])
         self.failures = 0
 
     # ------------------------------------------------------------ guesses
@@ -170,12 +171,17 @@ class MpcController:
 
     # ------------------------------------------------------------ the step
     def prepare(self, k: int) -> float:
-        """RTI preparation for step k (before the state is measured); 0 for Ipopt."""
+        """RTI preparation phase for step k, before its state is measured (linearize, condense).
+
+        Call it while the plant runs step k-1; :meth:`step` then only solves the feedback QP.
+        Returns its wall time [s] (0 for Ipopt, or before the first step).
+        """
         if self.solver_name != "rti" or not self._started:
             return 0.0
-        return self.solver.prepare(self.parameters(k))
+        self._prepared = (k, self.solver.prepare(self.parameters(k)))
+        return self._prepared[1]
 
-    def step(self, k: int, s: np.ndarray, prepared: bool = False) -> Decision:
+    def step(self, k: int, s: np.ndarray) -> Decision:
         """Decide the input for control step k from the measured state s (16,)."""
         P = self.parameters(k)
         prep = 0.0
@@ -185,14 +191,15 @@ class MpcController:
             sol = self.solver.solve(s, P, guess=guess)
             fb = sol.stats.wall_time_s
         else:
-            if not self._started:
-                self.solver.initialize(s, P, guess=self.reference_guess(k, s),
-                                       sqp_iters=self.rti_init_iters)
-                prep = self.solver.prepare(P)
-            elif not prepared:
-                prep = self.solver.prepare(P)
+            if not self._started:  # first step: 10 SQP iterations from the reference guess,
+                self.solver.initialize(s, P, guess=self.reference_guess(k, s),  # counted as
+                                       sqp_iters=self.rti_init_iters)  # its preparation
+                prep = time.perf_counter() - t0 + self.solver.prepare(P)
+            elif self._prepared is not None and self._prepared[0] == k:
+                prep = self._prepared[1]
             else:
-                prep = self.solver._prep_time
+                prep = self.solver.prepare(P)
+            self._prepared = None
             sol = self.solver.feedback(s)
             fb = sol.stats.feedback_time_s
         wall = time.perf_counter() - t0
