@@ -192,7 +192,7 @@ class IpoptSolver:
     def substates(self, X: np.ndarray, U: np.ndarray, P: np.ndarray) -> np.ndarray:
         """Lifted sub-step states (N*(n_sub-1), nx) integrated from the nodes of (X, U)."""
         d = self.desc
-        Xsub = np.asarray(self.tr._F_map(X[:-1].T, U.T, P.T)[1])  # (nx, N*n_sub)
+        Xsub = self.tr._F_map(X[:-1].T, U.T, P.T)[1].full()  # (nx, N*n_sub)
         Xsub = Xsub.T.reshape(d.N, d.n_sub, d.nx)[:, : d.n_sub - 1]
         return Xsub.reshape(-1, d.nx)
 
@@ -275,8 +275,8 @@ class IpoptSolver:
         out = solver(**args)
         wall = time.perf_counter() - t0
         st = solver.stats()
-        w = np.asarray(out["x"]).reshape(-1)
-        lg, lx = np.asarray(out["lam_g"]).reshape(-1), np.asarray(out["lam_x"]).reshape(-1)
+        w = out["x"].full().reshape(-1)
+        lg, lx = out["lam_g"].full().reshape(-1), out["lam_x"].full().reshape(-1)
         finite = bool(
             np.all(np.isfinite(w)) and np.all(np.isfinite(lg)) and np.all(np.isfinite(lx))
         )

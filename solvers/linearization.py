@@ -39,9 +39,9 @@ class Linearization:
     Cu: np.ndarray
 
 
-def _blocks(M: cs.DM, N: int, rows: int, cols: int) -> np.ndarray:
+def _blocks(M: np.ndarray, N: int, rows: int, cols: int) -> np.ndarray:
     """Mapped output (rows, cols*N) -> (N, rows, cols)."""
-    return np.asarray(M).reshape(rows, N, cols).transpose(1, 0, 2)
+    return np.reshape(M, (rows, N, cols)).transpose(1, 0, 2).copy()
 
 
 class Linearizer:
@@ -94,6 +94,15 @@ class Linearizer:
         if compiled:
             stage = compile_function(stage)
         self._stage = stage.map(d.N)
+        # Evaluate into preallocated column-major numpy buffers: converting nine DM outputs to
+        # numpy cost more than the compiled evaluation itself (1.0 vs 0.65 ms at N = 20).
+        self._buf, self._trigger = self._stage.buffer()
+        flat = [np.zeros(self._stage.nnz_out(i)) for i in range(self._stage.n_out())]
+        for i, o in enumerate(flat):
+            self._buf.set_res(i, memoryview(o))
+        self._flat = flat  # the buffers casadi writes into; _out are 2-D column-major views
+        self._out = [o.reshape((self._stage.size1_out(i), self._stage.size2_out(i)), order="F")
+                     for i, o in enumerate(flat)]
         rN = d.terminal_residual(x, p)
         self._term = cs.Function("lin_term", [x, p],
                                  [cs.densify(rN), cs.densify(cs.jacobian(rN, x))])
@@ -103,18 +112,22 @@ class Linearizer:
         """Linearize about X (N+1,nx), U (N,nu) with parameters P (N,np)."""
         d = self.tr.desc
         N, nx, nu, m, nr = d.N, d.nx, d.nu, self.tr.rows.m, d.nr
-        A, B, dd, r, Jx, Ju, c, Cx, Cu = self._stage(X[:-1].T, U.T, P.T, X[1:].T)
-        rN, JN = self._term(X[-1], P[-1])
+        args = [np.ravel(a, order="F") for a in (X[:-1].T, U.T, P.T, X[1:].T)]
+        for i, a in enumerate(args):  # ``args`` keeps the inputs alive through the call
+            self._buf.set_arg(i, memoryview(a))
+        self._trigger()
+        A, B, dd, r, Jx, Ju, c, Cx, Cu = self._out
+        rN, JN = (o.full() for o in self._term(X[-1], P[-1]))
         return Linearization(
             A=_blocks(A, N, nx, nx),
             B=_blocks(B, N, nx, nu),
-            d=np.asarray(dd).T,
-            r=np.asarray(r).T.reshape(N, nr),
+            d=dd.T.copy(),
+            r=r.T.reshape(N, nr).copy(),
             Jx=_blocks(Jx, N, nr, nx),
             Ju=_blocks(Ju, N, nr, nu),
-            rN=np.asarray(rN).reshape(-1),
-            JN=np.asarray(JN).reshape(d.nr_terminal, nx),
-            c=np.asarray(c).T.reshape(N, m),
+            rN=rN.reshape(-1),
+            JN=JN.reshape(d.nr_terminal, nx),
+            c=c.T.reshape(N, m).copy(),
             Cx=_blocks(Cx, N, m, nx),
             Cu=_blocks(Cu, N, m, nu),
         )

@@ -40,6 +40,7 @@ class CondensedQp:
         self._cu = (k * self.blk)[:, None] + np.arange(nu)[None, :]  # (N, nu)
         self._cs = (k * self.blk + nu)[:, None] + np.arange(ns)[None, :]  # (N, ns)
         self.qp = proxqp.dense.QP(self.nv, 0, self.n_in)
+        self._Ct = np.vstack([np.zeros((self.n_path, self.nv)), np.eye(self.nv)])
         apply_settings(self.qp, settings)
         self._initialized = False
         self.warm: tuple[np.ndarray, np.ndarray] | None = None  # unscaled (z_in, z_box)
@@ -60,28 +61,28 @@ class CondensedQp:
             mm[k + 1] = lin.A[k] @ mm[k] + lin.d[k]
         kidx = np.arange(N)[:, None, None]
         # --- residuals R = R0 + Rx dx0 + Rv v
-        Rv_s = np.einsum("kri,kiv->krv", lin.Jx, G[:N])  # (N, nr, nv)
+        Rv_s = lin.Jx @ G[:N]  # (N, nr, nv)
         Rv_s[kidx, np.arange(d.nr)[None, :, None], self._cu[:, None, :]] += lin.Ju
         Rv = np.vstack([Rv_s.reshape(N * d.nr, nv), lin.JN @ G[N]])
         R0 = np.concatenate(
-            [(lin.r + np.einsum("kri,ki->kr", lin.Jx, mm[:N])).reshape(-1), lin.rN + lin.JN @ mm[N]]
+            [(lin.r + (lin.Jx @ mm[:N, :, None])[..., 0]).reshape(-1), lin.rN + lin.JN @ mm[N]]
         )
-        Rx = np.vstack([np.einsum("kri,kij->krj", lin.Jx, E[:N]).reshape(-1, nx), lin.JN @ E[N]])
+        Rx = np.vstack([(lin.Jx @ E[:N]).reshape(-1, nx), lin.JN @ E[N]])
         H = Rv.T @ Rv + reg * np.eye(nv)
         g0 = Rv.T @ R0
         g0[self._cs.reshape(-1)] += d.slack_weight
         self._Gx0 = Rv.T @ Rx  # (nv, nx)
         self._g0 = g0
         # --- path rows: lo - c <= Cx dX_k + Cu du_k + M s_k <= hi - c
-        Cv = np.einsum("kri,kiv->krv", lin.Cx, G[:N])  # (N, m, nv)
+        Cv = lin.Cx @ G[:N]  # (N, m, nv)
         ridx = np.arange(m)[None, :, None]
         Cv[kidx, ridx, self._cu[:, None, :]] += lin.Cu
         Cv[kidx, ridx, self._cs[:, None, :]] += self._M
         Cv = Cv.reshape(N * m, nv)
-        off = lin.c + np.einsum("kri,ki->kr", lin.Cx, mm[:N])  # (N, m)
+        off = lin.c + (lin.Cx @ mm[:N, :, None])[..., 0]  # (N, m)
         self._l0 = (tr.rows.lo - off).reshape(-1)
         self._u0 = (tr.rows.hi - off).reshape(-1)
-        self._L = np.einsum("kri,kij->krj", lin.Cx, E[:N]).reshape(N * m, nx)
+        self._L = (lin.Cx @ E[:N]).reshape(N * m, nx)
         self._E, self._G, self._m = E, G, mm
         # --- scaling
         dg = np.diag(H).copy()
@@ -99,7 +100,7 @@ class CondensedQp:
         lb[cu] = (d.u_lb - U).reshape(-1)
         ub[cu] = (d.u_ub - U).reshape(-1)
         self._lbox, self._ubox = lb / D, ub / D
-        self._Ct = np.vstack([Ct, np.eye(nv)])
+        self._Ct[: self.n_path] = Ct  # the identity (box) rows below never change
         kw = dict(H=Ht, g=D * g0, A=None, b=None, C=self._Ct, l=None, u=None)
         kw["l"], kw["u"] = self._scaled_bounds(np.zeros(nx))
         if not self._initialized:
@@ -140,5 +141,5 @@ class CondensedQp:
     def step(self, out: QpOutcome, dx0: np.ndarray) -> QpStep:
         d = self.tr.desc
         v = self._D * out.x
-        dX = np.einsum("kij,j->ki", self._E, dx0) + np.einsum("kiv,v->ki", self._G, v) + self._m
+        dX = self._E @ dx0 + self._G @ v + self._m
         return QpStep(dX=dX, dU=v[self._cu], S=v[self._cs].reshape(d.N, d.n_soft))

@@ -115,7 +115,7 @@ class Transcription:
         d = self.desc
         if d.nc == 0:
             return np.zeros((d.N, d.n_sub, 0))
-        c = np.asarray(self._c_map(X[:-1].T, U.T, P.T))  # (nc*n_sub, N)
+        c = self._c_map(X[:-1].T, U.T, P.T).full()  # (nc*n_sub, N)
         return c.T.reshape(d.N, d.n_sub, d.nc)
 
     def min_slacks(self, X: np.ndarray, U: np.ndarray, P: np.ndarray) -> np.ndarray:
@@ -129,11 +129,11 @@ class Transcription:
         return viol.max(axis=1)
 
     def integrate(self, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
-        return np.asarray(self.F(x, u, p)[0]).reshape(-1)
+        return self.F(x, u, p)[0].full().reshape(-1)
 
     def defects(self, X: np.ndarray, U: np.ndarray, P: np.ndarray) -> np.ndarray:
         """Continuity defects F(x_k, u_k, p_k) - x_{k+1}: (N, nx)."""
-        Xe = np.asarray(self._F_map(X[:-1].T, U.T, P.T)[0]).T
+        Xe = self._F_map(X[:-1].T, U.T, P.T)[0].full().T
         return Xe - X[1:]
 
 
