@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -46,7 +47,9 @@ def _path_gap(a: np.ndarray, b: np.ndarray) -> float:
 def peer_do_mpc(loop: ClosedLoop, n_steps: int) -> dict | None:
     """The same OCP in do-mpc, closed loop on the same (undisturbed) plant for ``n_steps``."""
     try:
-        import do_mpc
+        with warnings.catch_warnings():  # do-mpc announces every optional feature it lacks
+            warnings.simplefilter("ignore")
+            import do_mpc
     except ImportError:
         return None
     ctl = loop.controller

@@ -188,7 +188,6 @@ class ClosedLoop:
         toe = np.array(sample_toe)
         clearance = np.linalg.norm(toe - zc, axis=1) - R
         cols = {n: np.asarray(v, float) for n, v in rec.items()}
-        mu_all = cols
         summary = {
             "subject": self.subject.name,
             "safety": ctl.safety,
@@ -198,7 +197,7 @@ class ClosedLoop:
             "min_clearance_m": float(clearance.min()),
             "reached_target": bool(reached),
             "final_error_m": float(np.linalg.norm(z - landing)),
-            "min_mu": {"pf": float(mu_all["mu_pf"].min()), "df": float(mu_all["mu_df"].min())},
+            "min_mu": {"pf": float(cols["mu_pf"].min()), "df": float(cols["mu_df"].min())},
             "mu0": dict(sc.fatigue.mu0),
             "u_within_bounds": bool(u_ok),
             "solve_time_s": _stats([d.solve_time_s for d in decisions]),

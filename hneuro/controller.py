@@ -154,7 +154,6 @@ class MpcController:
         self._plan_age = 0
         self._started = False
         self._prepared: tuple[int, float] | None = None  # (step, preparation time [s])
-        self.failures = 0
 
     # ------------------------------------------------------------ guesses
     def reference_guess(self, k: int, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -210,7 +209,6 @@ class MpcController:
             self._plan, self._plan_age = sol.U.copy(), 0
             u = sol.U[0]
         else:
-            self.failures += 1
             self._plan_age += 1
             if self._plan is not None:
                 u = self._plan[min(self._plan_age, len(self._plan) - 1)]

@@ -75,7 +75,7 @@ def error_coordinates(system: Neuroprosthesis, s, z_d, dz_d, a_d, mu_d, alpha: f
 
 
 def task_space_inertia_sqrt(system: Neuroprosthesis, q, J):
-    """U with Uᵀ U = M_z = (Jᵀ)† M J† (2x... factor as chol(M) J†), so rᵀ M_z r = ‖U r‖²."""
+    """U = chol(M) J† (3x2): Uᵀ U = (Jᵀ)† M J† = M_z, so rᵀ M_z r = ‖U r‖²."""
     M = system.leg.casadi()["M"](q)
     J_pinv = J.T @ cs.inv(J @ J.T)
     return cs.chol(M) @ J_pinv

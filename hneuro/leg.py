@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import ConfigError
-from .subject import SEGMENTS, Subject
+from .subject import Subject
 from .urdfgen import ENDPOINT_LINK, prepare_urdf, subject_urdf
 
 GRAVITY = 9.81  # m/s², everywhere (adam's default is 9.80665)
@@ -245,5 +245,3 @@ def _cpin():
         return None
     return cpin
 
-
-__all__ = ["Leg", "GRAVITY", "SEGMENTS"]
