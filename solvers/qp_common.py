@@ -56,6 +56,15 @@ def apply_settings(qp, s: QpSettings) -> None:
     qp.settings.compute_timings = True
 
 
+def load_qp(qp, kw: dict, initialized: bool, settings: QpSettings) -> bool:
+    """``init`` a ProxQP object the first time, ``update`` it afterwards; returns True."""
+    if not initialized:
+        qp.init(**kw)
+    else:
+        qp.update(**kw, update_preconditioner=settings.update_preconditioner)
+    return True
+
+
 def run_qp(qp, warm: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> QpOutcome:
     """Solve an initialized ProxQP object, warm started from (x, y, z) if given."""
     if warm is not None:

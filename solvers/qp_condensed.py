@@ -18,7 +18,7 @@ import numpy as np
 from proxsuite import proxqp
 
 from .linearization import Linearization
-from .qp_common import QpOutcome, QpSettings, QpStep, apply_settings, run_qp
+from .qp_common import QpOutcome, QpSettings, QpStep, apply_settings, load_qp, run_qp
 from .transcription import Transcription, shift_blocks
 
 
@@ -103,11 +103,7 @@ class CondensedQp:
         self._Ct[: self.n_path] = Ct  # the identity (box) rows below never change
         kw = dict(H=Ht, g=D * g0, A=None, b=None, C=self._Ct, l=None, u=None)
         kw["l"], kw["u"] = self._scaled_bounds(np.zeros(nx))
-        if not self._initialized:
-            self.qp.init(**kw)
-            self._initialized = True
-        else:
-            self.qp.update(**kw, update_preconditioner=self.settings.update_preconditioner)
+        self._initialized = load_qp(self.qp, kw, self._initialized, self.settings)
         self._S = S
 
     def _scaled_bounds(self, dx0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

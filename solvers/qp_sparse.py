@@ -13,7 +13,7 @@ import numpy as np
 from proxsuite import proxqp
 
 from .linearization import Linearization
-from .qp_common import CscPattern, QpOutcome, QpSettings, QpStep, apply_settings, run_qp
+from .qp_common import CscPattern, QpOutcome, QpSettings, QpStep, apply_settings, load_qp, run_qp
 from .transcription import Transcription, shift_blocks
 
 
@@ -82,11 +82,7 @@ class SparseQp:
         lo = np.hstack([rows.lo - lin.c, d.u_lb - U, np.zeros((N, ns))]).reshape(-1)
         hi = np.hstack([rows.hi - lin.c, d.u_ub - U, np.full((N, ns), np.inf)]).reshape(-1)
         kw = dict(H=H, g=g, A=A, b=self._b, C=C, l=lo, u=hi)
-        if not self._initialized:
-            self.qp.init(**kw)
-            self._initialized = True
-        else:
-            self.qp.update(**kw, update_preconditioner=self.settings.update_preconditioner)
+        self._initialized = load_qp(self.qp, kw, self._initialized, self.settings)
         self._S = S
 
     def solve(self, dx0: np.ndarray) -> QpOutcome:
