@@ -28,9 +28,14 @@ from .system import MU, NS, Neuroprosthesis
 
 SOLVERS = ("ipopt", "rti")
 # Measured on the default swing at N = 20 (warm-started steps): the monotone barrier update took
-# ~31 iterations per step, the adaptive update with the probing oracle 6-15 (and never hit the
-# iteration limit, which the quality-function oracle did once).
-IPOPT_OPTIONS = {"ipopt.mu_strategy": "adaptive", "ipopt.mu_oracle": "probing"}
+# ~31 iterations per step, the adaptive update with the probing oracle 6-15. The Gauss-Newton
+# Hessian leaves a dual-infeasibility floor (~1e-2, scaled) at points whose cost and constraints
+# have converged; accepting after 5 such iterations with constraints met to 1e-6 removed the
+# robust run's one 100-iteration failure and cut the cold start from 71 to 20 iterations, with
+# identical clearances.
+IPOPT_OPTIONS = {"ipopt.mu_strategy": "adaptive", "ipopt.mu_oracle": "probing",
+                 "ipopt.acceptable_tol": 1e-1, "ipopt.acceptable_iter": 5,
+                 "ipopt.acceptable_constr_viol_tol": 1e-6}
 
 
 @dataclass
