@@ -32,4 +32,5 @@ HUMAN_LEFT_LEG = {
     "endpoint_offset_m": (0.17, -0.07, 0.0),  # toe tip in the foot frame (estimate)
     "forward_axis": "x",
     "up_axis": "y",
+    "joint_signs": (1.0, 1.0, -1.0),  # its ankle axis is dorsiflexion-positive
 }

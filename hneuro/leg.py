@@ -90,14 +90,17 @@ class Leg:
         forward_axis: str = "x",
         up_axis: str = "z",
         exo_masses_kg: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        joint_signs: tuple[float, float, float] = (1.0, 1.0, 1.0),
     ) -> Leg:
         """A leg from any URDF: the named hip, knee, ankle joints move; all others lock at zero.
 
         ``endpoint_frame`` is a link; the toe point sits at ``endpoint_offset_m`` [m] in it.
+        ``joint_signs`` flips joint axes into hneuro's sign convention (see README).
         """
         if len(joints) != 3:
             raise ConfigError(path, "joints", f"need hip, knee, ankle (3 names), got {joints!r}")
-        text = prepare_urdf(path, tuple(joints), endpoint_frame, endpoint_offset_m, exo_masses_kg)
+        text = prepare_urdf(path, tuple(joints), endpoint_frame, endpoint_offset_m, exo_masses_kg,
+                            joint_signs=tuple(joint_signs))
         return cls(text, tuple(joints), ENDPOINT_LINK, forward_axis, up_axis,
                    name=Path(path).stem, source=path)
 

@@ -10,7 +10,8 @@ Nothing in the code changes per subject. The schema (all SI units):
   ``c5_rad_s``, ``c6``, ``T_act_s``, ``T_f_s``, ``T_r_s``, ``mu_min``
 - ``[passive]``: ``enabled``, ``hip_damping_Nms``, ``knee_damping_Nms``, ``ankle_damping_Nms``
 - ``[model]``: ``urdf``, ``joints`` (hip, knee, ankle), ``endpoint_frame``,
-  ``endpoint_offset_m``, ``forward_axis``, ``up_axis``
+  ``endpoint_offset_m``, ``forward_axis``, ``up_axis``, ``joint_signs`` (±1: flip an axis into
+  hneuro's convention)
 """
 
 from __future__ import annotations
@@ -112,6 +113,7 @@ class UrdfSource:
     endpoint_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     forward_axis: str = "x"
     up_axis: str = "z"
+    joint_signs: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -234,10 +236,13 @@ def load_subject(path: str | Path) -> Subject:
         offset = mt.vector("endpoint_offset_m", (0.0, 0.0, 0.0), 3)
         fwd = mt.string("forward_axis", "x", choices=AXES)
         up = mt.string("up_axis", "z", choices=AXES)
+        signs = mt.vector("joint_signs", (1.0, 1.0, 1.0), 3)
+        if any(x not in (1.0, -1.0) for x in signs):
+            raise mt.error("joint_signs", f"must be three of 1 or -1, got {list(signs)}")
         if fwd.lstrip("-") == up.lstrip("-"):
             raise mt.error("up_axis", f"must differ from forward_axis ({fwd!r}), got {up!r}")
         mt.done()
-        model = UrdfSource(urdf_path, joints, frame, offset, fwd, up)
+        model = UrdfSource(urdf_path, joints, frame, offset, fwd, up, signs)
     root.done()
     return Subject(
         name=name,

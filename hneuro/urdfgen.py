@@ -133,12 +133,15 @@ def prepare_urdf(
     endpoint_offset_m=(0.0, 0.0, 0.0),
     exo_masses_kg: tuple[float, float, float] = (0.0, 0.0, 0.0),
     file_for_errors: str | Path | None = None,
+    joint_signs: tuple[float, float, float] = (1.0, 1.0, 1.0),
 ) -> str:
     """A user's URDF with an ``hneuro_endpoint`` link at the toe point and exoskeleton masses.
 
     The endpoint link hangs from ``endpoint_frame`` (a link name) at ``endpoint_offset_m``.
     Exoskeleton masses [kg] (thigh, shank, foot) are added as point masses at the centre of mass
-    of the child link of the hip, knee and ankle joint respectively.
+    of the child link of the hip, knee and ankle joint respectively. ``joint_signs`` (±1 each)
+    flips joint axes so that the model follows hneuro's convention (hip flexion, knee flexion,
+    ankle plantar flexion positive), which the muscle and passive-moment models assume.
     """
     where = file_for_errors or urdf_path
     try:
@@ -158,6 +161,9 @@ def prepare_urdf(
     if endpoint_frame not in lmap:
         raise ConfigError(where, "model.endpoint_frame",
                           f"link {endpoint_frame!r} not in {Path(urdf_path).name}")
+    for name, sign in zip(joints, joint_signs, strict=True):
+        if sign < 0:
+            jmap[name].axis = -np.asarray(jmap[name].axis, float)
     for name, extra in zip(joints, exo_masses_kg, strict=True):
         if extra <= 0:
             continue
@@ -183,7 +189,7 @@ def subject_urdf(subject: Subject) -> str:
     m = subject.model
     exo = tuple(subject.exoskeleton.mass_of(s) for s in SEGMENTS)
     return prepare_urdf(m.urdf, m.joints, m.endpoint_frame, m.endpoint_offset_m, exo,
-                        file_for_errors=subject.file)
+                        file_for_errors=subject.file, joint_signs=m.joint_signs)
 
 
 def _slug(name: str) -> str:

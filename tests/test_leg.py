@@ -67,3 +67,15 @@ def test_human_leg_is_y_up():
     leg = _human_leg()
     np.testing.assert_allclose(leg.model.gravity.linear, [0, -9.81, 0])
     assert leg.fk(np.zeros(3))[1] < -0.8  # the toe hangs below the hip along +y up
+
+
+def test_joint_signs_bring_a_foreign_leg_into_the_convention():
+    plain = hneuro.Leg.from_urdf(example_robot_data_urdf(),
+                                 **{**HUMAN_LEFT_LEG, "joint_signs": (1.0, 1.0, 1.0)})
+    leg = _human_leg()  # ankle flipped: plantar flexion positive, as hneuro assumes
+    q = np.array([0.3, 0.5, 0.2])
+    np.testing.assert_allclose(leg.fk(q), plain.fk(q * np.array([1.0, 1.0, -1.0])), atol=1e-12)
+    z0 = leg.fk(np.zeros(3))
+    assert leg.fk([0.3, 0, 0])[0] > z0[0]  # hip flexion: toe forward
+    assert leg.fk([0, 0.5, 0])[0] < z0[0]  # knee flexion: toe back
+    assert leg.fk([0, 0, 0.3])[1] < z0[1]  # plantar flexion: toe down

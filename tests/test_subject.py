@@ -63,6 +63,7 @@ endpoint_frame = "{cfg['endpoint_frame']}"
 endpoint_offset_m = {list(cfg['endpoint_offset_m'])}
 forward_axis = "{cfg['forward_axis']}"
 up_axis = "{cfg['up_axis']}"
+joint_signs = {list(cfg['joint_signs'])}
 """
     return _write(tmp_path, text, "model.toml")
 
@@ -80,6 +81,7 @@ def test_model_subject_loads_and_adds_exoskeleton(tmp_path):
     ({"joints": ("left_hip_Z", "left_knee_Q", "left_ankle_Z")}, "model.joints[1]",
      "'left_knee_Q' not in"),
     ({"endpoint_frame": "left_toe"}, "model.endpoint_frame", "'left_toe' not in"),
+    ({"joint_signs": (1.0, 0.5, 1.0)}, "model.joint_signs", "1 or -1"),
 ])
 def test_wrong_names_in_model(tmp_path, capsys, override, key, problem):
     path = _model_toml(tmp_path, **override)
