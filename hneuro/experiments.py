@@ -119,6 +119,12 @@ def results_markdown(res: PaperResults) -> str:
     lines = ["# Paper experiment (Section V) and sweeps", "",
              "One row per closed-loop swing. Clearance is the minimum over 1 ms plant samples of",
              "‖z_toe − z_c‖ − R; negative means the toe entered the obstacle disc.", ""]
+    first = next(iter(res.runs.values()), None)
+    if first is not None and "horizon" in first:
+        lines += [f"Solver {first['solver']}, N = {first['horizon']}, Δt = {first['dt_s']} s, "
+                  f"γ = {first['gamma']['obstacle']:g} unless swept, μ₀ = {first['mu0']['df']}, "
+                  f"the paper's disturbance unless swept (γ sweep: {list(res.gammas)}; "
+                  f"disturbance scales: {list(res.scales)}).", ""]
     head = ("| run | safety | fatigue ZCBF | collided | min clearance [mm] | reached | "
             "min μ_pf | min μ_df | solve median [ms] | solve p95 [ms] | iters median | "
             "failures |")
