@@ -176,6 +176,10 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"hneuro: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # an output folder that cannot be written, a file that vanished
+        where = exc.filename or "<output>"
+        print(f"hneuro: error: {where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("hneuro: interrupted", file=sys.stderr)
         return 130

@@ -9,7 +9,7 @@ import pytest
 
 import hneuro
 from hneuro.cli import main
-from hneuro.examples import HUMAN_LEFT_LEG, example_robot_data_urdf
+from hneuro.examples import HUMAN_LEFT_LEG, example_robot_data_urdf, subject_path
 
 GOOD = """
 [subject]
@@ -97,3 +97,11 @@ def test_missing_file_exit_status_from_real_process(tmp_path):
     assert proc.returncode == 2
     assert "file not found" in proc.stderr and str(missing) in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_unwritable_output_is_a_clean_error(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    code = main(["urdf", str(subject_path("example")), "-o", str(blocker / "leg.urdf")])
+    err = capsys.readouterr().err
+    assert code == 2 and str(blocker) in err and "Traceback" not in err
