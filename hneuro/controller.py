@@ -86,7 +86,9 @@ class MpcController:
                                       ipopt_options=IPOPT_OPTIONS)
         else:
             kw = {"backend": rti_backend} if rti_backend else {}
-            self.solver = RtiSolver(desc, **kw)
+            # A real-time step must end: 3-6 QP iterations are typical, so a QP still going
+            # after 200 is a failure (fallback), not a reason to spin for seconds.
+            self.solver = RtiSolver(desc, qp_max_iter=200, **kw)
         self.rti_init_iters = rti_init_iters
         # Reference on the whole control grid (+ one horizon): steps only slice it.
         n_steps = int(np.ceil(scenario.time_limit / self.dt)) + 1

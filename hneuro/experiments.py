@@ -17,6 +17,8 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from .barriers import SAFETY_FORMS
 from .closedloop import ClosedLoop, RunResult
 from .examples import subject_path
@@ -24,6 +26,8 @@ from .scenario import Scenario, load_scenario
 from .subject import Subject, load_subject
 
 GAMMAS = (30.0, 100.0, 300.0, 1000.0, 1500.0, 3000.0)
+CAMPAIGN_SEEDS = tuple(range(5))
+CAMPAIGN_SCALE = 4.0  # the largest scale at which every form still cleared at the paper's phase
 DISTURBANCE_SCALES = (0.0, 1.0, 4.0, 16.0, 32.0)
 
 
@@ -38,6 +42,8 @@ class PaperResults:
     gammas: tuple[float, ...] = GAMMAS
     scales: tuple[float, ...] = DISTURBANCE_SCALES
     groups: dict[str, list[str]] = field(default_factory=dict)
+    campaign: dict[str, list[float]] = field(default_factory=dict)  # form -> min clearances
+    campaign_scale: float = CAMPAIGN_SCALE
 
 
 def _save(results: PaperResults, name: str, result: RunResult, group: str) -> None:
@@ -91,6 +97,18 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
             res.disturbance_sweep[form].append(r.summary["min_clearance_m"])
             log(_line(name, r.summary))
 
+    # The sweep above uses the paper's one phase; the outcome depends on where the sinusoid
+    # stands when the toe passes the obstacle. Random phases (seeded) per channel:
+    for form in SAFETY_FORMS:
+        res.campaign[form] = []
+        for seed in (CAMPAIGN_SEEDS[:2] if quick else CAMPAIGN_SEEDS):
+            r = loop.run(safety=form, fatigue_cbf=True, seed=seed, accel_scale=CAMPAIGN_SCALE,
+                         progress=progress)
+            res.campaign[form].append(r.summary["min_clearance_m"])
+        c = res.campaign[form]
+        log(f"  campaign {form:<10} x{CAMPAIGN_SCALE:g}, {len(c)} phases: "
+            f"{sum(x < 0 for x in c)} collided, worst {1e3 * min(c):+.2f} mm")
+
     log(f"building the controller for {fatigue_subject.name} …")
     floop = ClosedLoop(fatigue_subject, scenario, solver=solver)
     for on in (True, False):
@@ -102,6 +120,7 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
     (out / "results.json").write_text(json.dumps({
         "runs": res.runs, "gamma_sweep": {"gamma": list(gammas), **res.gamma_sweep},
         "disturbance_sweep": {"scale": list(scales), **res.disturbance_sweep},
+        "phase_campaign": {"scale": CAMPAIGN_SCALE, **res.campaign},
         "groups": res.groups}, indent=2) + "\n")
     (out / "results.md").write_text(results_markdown(res))
     return res
@@ -139,5 +158,14 @@ def results_markdown(res: PaperResults) -> str:
                 f"{s['min_mu']['df']:.5f} | {1e3 * s['solve_time_s']['median']:.1f} | "
                 f"{1e3 * s['solve_time_s']['p95']:.1f} | {s['iterations']['median']:.0f} | "
                 f"{s['solver_failures']} |")
+        lines.append("")
+    if res.campaign:
+        lines += [f"## phase campaign (disturbance × {res.campaign_scale:g}, random phases, "
+                  "seeds 0…)", "", "| safety | runs | collided | median clearance [mm] | "
+                  "worst clearance [mm] |", "|---|---|---|---|---|"]
+        for form, c in res.campaign.items():
+            arr = np.asarray(c)
+            lines.append(f"| {form} | {arr.size} | {int(np.sum(arr < 0))} | "
+                         f"{1e3 * np.median(arr):+.2f} | {1e3 * arr.min():+.2f} |")
         lines.append("")
     return "\n".join(lines)
