@@ -141,6 +141,7 @@ class IpoptSolver:
             "ipopt.tol": float(tol),
             "ipopt.print_level": int(print_level),
             "print_time": False,
+            "show_eval_warnings": False,  # NaN at rejected trial points is Ipopt's business
             "expand": not self.compiled,
             "ipopt.sb": "yes",
         }
