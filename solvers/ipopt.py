@@ -297,7 +297,8 @@ class IpoptSolver:
             wall_time_s=wall,
             extra={"warm_started": solver is self._warm, "shift_guard_used": self.shift_guard_used},
         )
-        sol = OcpSolution(Xs.copy(), Us.copy(), Ss.copy(), self.tr.total_cost(Xs, Us, Ss, P), stats)
+        Xs, Us, Ss = Xs.copy(), Us.copy(), Ss.copy()
+        sol = OcpSolution(Xs, Us, Ss, stats, lambda: self.tr.total_cost(Xs, Us, Ss, P))
         if finite:
             self.last_solution = sol
         return sol

@@ -200,8 +200,8 @@ class RtiSolver:
             qp_iterations=out.iterations,
             extra={"qp_solve_time_s": out.solve_time_s, "shift_guard_used": self.shift_guard_used},
         )
-        cost = self.tr.total_cost(self.X, self.U, self.S, self.P)
-        return OcpSolution(self.X.copy(), self.U.copy(), self.S.copy(), cost, stats)
+        X, U, S, P = self.X.copy(), self.U.copy(), self.S.copy(), self.P
+        return OcpSolution(X, U, S, stats, lambda: self.tr.total_cost(X, U, S, P))
 
     def step(self, x0, P) -> OcpSolution:
         """prepare(P) followed by feedback(x0) (when preparation cannot be done in advance)."""
