@@ -18,8 +18,3 @@ def activation_step(a, u, T_act, dt, exp=np.exp):
     """Exact activation after holding ``u`` for ``dt`` [s] (pass ``exp=casadi.exp`` for SX)."""
     return u + (a - u) * exp(-dt / T_act)
 
-
-def input_for_activation(a0, a1, T_act, dt):
-    """The held input that takes the activation from a0 to a1 in dt: inverse of the exact step."""
-    decay = np.exp(-dt / np.asarray(T_act))
-    return (np.asarray(a1) - np.asarray(a0) * decay) / (1.0 - decay)

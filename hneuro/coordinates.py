@@ -38,11 +38,6 @@ class ErrorCoordinates:
     mu_tilde: cs.SX
     J: cs.SX
 
-    @property
-    def xbar(self) -> cs.SX:
-        """x̄ = [e, r, e_x, μ̃] ∈ R¹²."""
-        return cs.vertcat(self.e, self.r, self.e_x, self.mu_tilde)
-
 
 def pinv_rows(A):
     """Right pseudo-inverse Aᵀ (A Aᵀ)⁻¹ of a full-row-rank matrix (casadi)."""

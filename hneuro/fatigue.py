@@ -21,8 +21,3 @@ def fatigue_closed_form(mu0, a, t, T_f, T_r, mu_min):
     mu_inf = (mu_min * a / T_f + (1.0 - a) / T_r) / rate
     return mu_inf + (np.asarray(mu0) - mu_inf) * np.exp(-rate * np.asarray(t))
 
-
-def neutral_activation(mu, T_f, T_r, mu_min):
-    """The activation at which μ neither fatigues nor recovers (μ̇ = 0) at fatigue state μ."""
-    up = (1.0 - mu) / T_r
-    return up / (up + (mu - mu_min) / T_f)

@@ -129,10 +129,6 @@ class Leg:
         return pin.rnea(self.model, self.data, np.asarray(q, float), np.asarray(v, float),
                         np.zeros(3)).copy()
 
-    def gravity_torque(self, q) -> np.ndarray:
-        """G(q) (3,) [N·m]."""
-        return pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, float)).copy()
-
     def fk(self, q) -> np.ndarray:
         """Toe position in the sagittal plane, (forward, up) [m]."""
         pin.framesForwardKinematics(self.model, self.data, np.asarray(q, float))
@@ -161,12 +157,6 @@ class Leg:
         kin = pin.computeKineticEnergy(self.model, self.data, q, v)
         pot = pin.computePotentialEnergy(self.model, self.data, q)
         return float(kin + pot)
-
-    def link_placements(self, q) -> dict[str, np.ndarray]:
-        """World placement (4x4) of every body frame, for visualisation."""
-        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, float))
-        return {f.name: self.data.oMf[i].homogeneous.copy()
-                for i, f in enumerate(self.model.frames) if f.type == pin.FrameType.BODY}
 
     @property
     def total_mass(self) -> float:

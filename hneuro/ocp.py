@@ -83,7 +83,6 @@ class MpcProblem:
 
     description: OcpDescription
     layout: ParamLayout
-    xbar: cs.Function  # (s, zd, dzd, ad) -> x̄ (12,)
     a_v: cs.Function  # (s, zd, dzd, ad) -> a_v (6,)
     settings: ControllerSettings
 
@@ -154,7 +153,6 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     ec = coords(s, zs, dzs, ads)
     return MpcProblem(
         description=description, layout=L,
-        xbar=cs.Function("xbar", [s, zs, dzs, ads], [ec.xbar], ["s", "zd", "dzd", "ad"], ["xbar"]),
         a_v=cs.Function("a_v", [s, zs, dzs, ads], [ec.a_v], ["s", "zd", "dzd", "ad"], ["a_v"]),
         settings=c,
     )

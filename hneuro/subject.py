@@ -16,7 +16,7 @@ Nothing in the code changes per subject. The schema (all SI units):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import anthropometry as anth
@@ -135,13 +135,6 @@ class Subject:
         """A template subject from height [m] and body mass [kg] alone (Winter's fractions)."""
         segs = {s: Segment(*anth.segment_defaults(s, height_m, mass_kg)) for s in SEGMENTS}
         return cls(name=name, file=None, height_m=height_m, mass_kg=mass_kg, segments=segs, **kw)
-
-    def with_muscles(self, **changes: dict[str, float]) -> Subject:
-        """A copy with some muscle parameters changed, e.g. ``with_muscles(df={"T_f_s": 5})``."""
-        muscles = dict(self.muscles)
-        for group, values in changes.items():
-            muscles[group] = replace(muscles[group], **values)
-        return replace(self, muscles=muscles)
 
 
 def _read_muscle(tab: Table, base: MuscleParams) -> MuscleParams:

@@ -72,10 +72,6 @@ class Neuroprosthesis:
             mu_min=np.array([m[g].mu_min for g in FES_MUSCLES]),
         )
 
-    @classmethod
-    def from_subject(cls, subject: Subject) -> Neuroprosthesis:
-        return cls(subject)
-
     # -------------------------------------------------------------- symbolic pieces
     def actuation_terms(self, q, v, a, mu4):
         """(Γ, F, b): active torque b μ a, passive torque F, and b itself (casadi)."""

@@ -90,7 +90,6 @@ class Linearizer:
         # densify so that the mapped outputs have fixed, full shapes
         outs = [cs.densify(o) for o in outs]
         stage = cs.Function("lin_stage", [x, u, p, xn], outs)
-        self.stage = stage  # one interval, uncompiled (for inspection and tests)
         if compiled:
             stage = compile_function(stage)
         self._stage = stage.map(d.N)

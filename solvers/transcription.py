@@ -131,11 +131,6 @@ class Transcription:
     def integrate(self, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
         return self.F(x, u, p)[0].full().reshape(-1)
 
-    def defects(self, X: np.ndarray, U: np.ndarray, P: np.ndarray) -> np.ndarray:
-        """Continuity defects F(x_k, u_k, p_k) - x_{k+1}: (N, nx)."""
-        Xe = self._F_map(X[:-1].T, U.T, P.T)[0].full().T
-        return Xe - X[1:]
-
 
 def shift_trajectory(
     X: np.ndarray, U: np.ndarray, S: np.ndarray, x_append: np.ndarray
