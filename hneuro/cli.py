@@ -66,15 +66,11 @@ def _cmd_run(args) -> int:
 
 def _cmd_paper(args) -> int:
     from .experiments import run_paper
+    from .viz.paper import paper_figures  # the CLI is the composition root of hneuro and viz
 
     results = run_paper(args.out, solver=args.solver, quick=args.quick)
-    try:
-        from .viz.paper import paper_figures  # the CLI is the composition root: viz is optional
-    except ImportError as exc:  # pragma: no cover - viz ships with the package
-        print(f"hneuro: figures skipped ({exc})", file=sys.stderr)
-    else:
-        for path in paper_figures(results):
-            print(f"wrote {path}")
+    for path in paper_figures(results):
+        print(f"wrote {path}")
     print(f"wrote {Path(args.out) / 'results.md'}")
     return 0
 

@@ -32,26 +32,8 @@ def double_integrator(
     Wq = np.sqrt(np.asarray(q))
     stage = cs.Function("r", [x, u, p, xe], [cs.vertcat(Wq * (xe - ref), np.sqrt(r_u) * u)])
     term = cs.Function("rN", [x, p], [np.sqrt(np.asarray(q_terminal)) * (x - ref)])
-    kw = {}
-    if p_max is not None:
-        kw = dict(
-            path_constraint=cs.Function("c", [x, u, p, s], [x[0]]),
-            lc=np.array([-np.inf]),
-            uc=np.array([p_max]),
-            soft=np.array([soft]),
-        )
-    return OcpDescription(
-        ode=ode,
-        dt=dt,
-        N=N,
-        n_sub=n_sub,
-        stage_residual=stage,
-        terminal_residual=term,
-        u_lb=np.array([-u_max]),
-        u_ub=np.array([u_max]),
-        **kw,
-    )
-
+    bound = None if p_max is None else (x[0], -np.inf, p_max, soft)
+    return _one_input_ocp(ode, stage, term, (x, u, p, s), bound, u_max, dt, N, n_sub)
 
 def van_der_pol(
     *,
@@ -72,22 +54,17 @@ def van_der_pol(
     xe = cs.SX.sym("xe", 2)
     stage = cs.Function("r", [x, u, p, xe], [cs.vertcat(x, 0.3 * u)])
     term = cs.Function("rN", [x, p], [3.0 * x])
+    bound = None if x2_min is None else (x[1] + 0.0 * s, x2_min, np.inf, True)
+    return _one_input_ocp(ode, stage, term, (x, u, p, s), bound, u_max, dt, N, n_sub)
+
+
+def _one_input_ocp(ode, stage, term, syms, bound, u_max, dt, N, n_sub) -> OcpDescription:
+    """The toys' common description: u in [-u_max, u_max], optional path row lc <= c <= uc."""
     kw = {}
-    if x2_min is not None:
-        kw = dict(
-            path_constraint=cs.Function("c", [x, u, p, s], [x[1] + 0.0 * s]),
-            lc=np.array([x2_min]),
-            uc=np.array([np.inf]),
-            soft=np.array([True]),
-        )
-    return OcpDescription(
-        ode=ode,
-        dt=dt,
-        N=N,
-        n_sub=n_sub,
-        stage_residual=stage,
-        terminal_residual=term,
-        u_lb=np.array([-u_max]),
-        u_ub=np.array([u_max]),
-        **kw,
-    )
+    if bound is not None:
+        expr, lo, hi, soft = bound
+        kw = dict(path_constraint=cs.Function("c", list(syms), [expr]), lc=np.array([lo]),
+                  uc=np.array([hi]), soft=np.array([soft]))
+    return OcpDescription(ode=ode, dt=dt, N=N, n_sub=n_sub, stage_residual=stage,
+                          terminal_residual=term, u_lb=np.array([-u_max]),
+                          u_ub=np.array([u_max]), **kw)
