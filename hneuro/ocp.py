@@ -96,7 +96,7 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     u = cs.SX.sym("u", NA)
     p = cs.SX.sym("p", L.size)
     s_end = cs.SX.sym("s_end", NS)
-    tau = cs.SX.sym("tau")
+    frac = cs.SX.sym("frac")  # normalized time inside the interval, [0, 1]
     P = L.split(p)
     mu_d = cs.DM(mu_d)
 
@@ -104,7 +104,7 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
         return error_coordinates(system, state, zd, dzd, ad, mu_d, c.alpha, c.k1)
 
     ode = system.function("ode")
-    ode_fn = cs.Function("ode", [s, u, p, tau], [ode(s, u)], ["x", "u", "p", "s"], ["xdot"])
+    ode_fn = cs.Function("ode", [s, u, p, frac], [ode(s, u)], ["x", "u", "p", "s"], ["xdot"])
 
     # Stage cost: x̄ at the interval start, ν from e_x at both ends.
     e0 = coords(s, P["zd0"], P["dzd0"], P["ad0"])
@@ -123,8 +123,8 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     rN = np.sqrt(0.5) * cs.vertcat(eN.e, U @ eN.r, eN.e_x, eN.mu_tilde)
     terminal = cs.Function("terminal_residual", [s, p], [rN], ["x", "p"], ["rN"])
 
-    # Path constraints at sub-step time tau ∈ (0, 1] of the interval.
-    zd, dzd = _hermite(P["zd0"], P["dzd0"], P["zd1"], P["dzd1"], tau, c.dt_s)
+    # Path constraints at the sub-step times frac ∈ (0, 1] of the interval.
+    zd, dzd = _hermite(P["zd0"], P["dzd0"], P["zd1"], P["dzd1"], frac, c.dt_s)
     fk, J = system.leg.casadi()["fk"], system.leg.casadi()["J"]
     z, dz = fk(s[0:3]), J(s[0:3]) @ s[3:6]
     radius = P["radius"]
@@ -140,7 +140,7 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
         xi = fatigue_robust_term(mu_k, a_k, fat.T_f[k], fat.T_r[k], fat.mu_min[k])
         g = FATIGUE_ROW_SCALE * barrier_row(h, h_dot, xi, P["gamma23"], P["beta"], P["rho"])
         rows.append(P["fatigue_on"] * g + (1.0 - P["fatigue_on"]))
-    path = cs.Function("path_constraint", [s, u, p, tau], [cs.vertcat(*rows)],
+    path = cs.Function("path_constraint", [s, u, p, frac], [cs.vertcat(*rows)],
                        ["x", "u", "p", "s"], ["c"])
     lc, uc = np.zeros(3), np.full(3, np.inf)
 
