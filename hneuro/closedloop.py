@@ -19,10 +19,13 @@ from tqdm import tqdm
 
 from .actuation import ACTUATORS
 from .controller import Decision, MpcController, place_obstacle
-from .disturbance import NO_DISTURBANCE
-from .plant import Plant
+from .disturbance import NO_DISTURBANCE, Disturbance
+from .files import atomic_path, write_text_atomic
+from .plant import Plant, PlantDiverged
 from .reference import Reference
+from .robustness import OmegaMeter, TheoremInputs, theorem_check
 from .scenario import Scenario
+from .solvers.ocp import rk4_step
 from .subject import Subject
 from .system import MU, STATE_NAMES, Neuroprosthesis, pack_state
 
@@ -61,30 +64,35 @@ class RunResult:
         return self.columns[name]
 
     def save(self, out_dir: str | Path) -> Path:
-        """Write ``summary.json`` and ``trajectory.csv`` into ``out_dir``."""
+        """Write ``summary.json``, ``trajectory.csv`` (and the rest) into ``out_dir``.
+
+        Each file is replaced atomically, so a killed run leaves old or new files, never half
+        of one."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "summary.json").write_text(json.dumps(self.summary, indent=2) + "\n")
+        write_text_atomic(out / "summary.json", json.dumps(self.summary, indent=2) + "\n")
         names = list(self.columns)
         rows = np.column_stack([np.asarray(self.columns[n], float) for n in names])
-        with open(out / "trajectory.csv", "w", newline="") as fh:
+        with atomic_path(out / "trajectory.csv") as tmp, open(tmp, "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(names)
             for row in rows:
                 w.writerow([f"{v:.10g}" for v in row])
-        np.savetxt(out / "toe_samples.csv", np.column_stack([self.samples_t, self.samples_toe]),
-                   delimiter=",", header="t,x_toe,z_toe", comments="", fmt="%.10g")
+        with atomic_path(out / "toe_samples.csv") as tmp:
+            np.savetxt(tmp, np.column_stack([self.samples_t, self.samples_toe]), delimiter=",",
+                       header="t,x_toe,z_toe", comments="", fmt="%.10g")
         pred = [np.column_stack([np.full(len(z), k), np.arange(len(z)), z])
                 for k, z in enumerate(self.predicted_toe) if z is not None]
         if pred:
-            np.savetxt(out / "prediction.csv", np.vstack(pred), delimiter=",",
-                       header="step,node,x_toe,z_toe", comments="", fmt="%.10g")
+            with atomic_path(out / "prediction.csv") as tmp:
+                np.savetxt(tmp, np.vstack(pred), delimiter=",",
+                           header="step,node,x_toe,z_toe", comments="", fmt="%.10g")
         if self.urdf:
-            (out / "leg.urdf").write_text(self.urdf)
+            write_text_atomic(out / "leg.urdf", self.urdf)
         for src, name in ((self.subject_file, "subject.toml"),
                           (self.scenario_file, "scenario.toml")):
             if src is not None and Path(src).is_file():
-                (out / name).write_text(Path(src).read_text())
+                write_text_atomic(out / name, Path(src).read_text())
         return out
 
 
@@ -97,7 +105,8 @@ class ClosedLoop:
 
     def __init__(self, subject: Subject, scenario: Scenario | None = None, *,
                  solver: str = "ipopt", safety: str = "robust", fatigue_cbf: bool = True,
-                 system: Neuroprosthesis | None = None, rti_backend: str | None = None):
+                 system: Neuroprosthesis | None = None, rti_backend: str | None = None,
+                 compiled: bool = True):
         self.subject = subject
         self.scenario = scenario or Scenario()
         self.system = system or Neuroprosthesis(subject)
@@ -107,7 +116,15 @@ class ClosedLoop:
         self.obstacle = place_obstacle(sc, self.reference)
         self.controller = MpcController(self.system, sc, self.reference, self.obstacle,
                                         solver=solver, safety=safety, fatigue_cbf=fatigue_cbf,
-                                        rti_backend=rti_backend)
+                                        rti_backend=rti_backend, compiled=compiled)
+        desc = self.controller.problem.description
+        self.omega = OmegaMeter(self.system.leg, rk4_step(desc), desc.n_sub,
+                                self.scenario.controller.alpha)
+
+    def set_obstacle(self, center, radius: float) -> None:
+        """Move the obstacle disc (center (2,) [m], radius [m]); nothing is rebuilt."""
+        self.controller.set_obstacle(center, radius)
+        self.obstacle = self.controller.obstacle
 
     def initial_state(self) -> np.ndarray:
         """Toe-off: on the reference at rest, activations at the reference, μ(t₀)."""
@@ -118,23 +135,30 @@ class ClosedLoop:
                           [m["kf"], m["ke"], m["pf"], m["df"]])
 
     def run(self, *, safety: str | None = None, fatigue_cbf: bool | None = None,
-            disturbance: bool = True, seed: int | None = None, gamma_obstacle: float | None = None,
-            gamma_fatigue: float | None = None, accel_scale: float = 1.0,
-            progress: bool | None = None, on_step=None) -> RunResult:
+            disturbance: bool | Disturbance = True, seed: int | None = None,
+            gamma_obstacle: float | None = None, gamma_fatigue: float | None = None,
+            accel_scale: float = 1.0, progress: bool | None = None, on_step=None) -> RunResult:
         """One swing. ``on_step(k, state, decision, toe_prediction)`` is called after each
-        solve (for live views). ``accel_scale`` multiplies both disturbance amplitudes."""
+        solve (for live views). ``disturbance``: on/off for the scenario's, or a
+        :class:`Disturbance` to use instead; ``accel_scale`` multiplies both its amplitudes.
+
+        If the plant's state becomes non-finite the swing stops there: the result holds the
+        trajectory so far, ``summary["status"] == "diverged"`` and ``summary["error"]`` says
+        when and which states.
+        """
         ctl, sc, sys = self.controller, self.scenario, self.system
         ctl.set_variant(safety or ctl.safety,
                         ctl.fatigue_cbf if fatigue_cbf is None else fatigue_cbf,
                         gamma_obstacle, gamma_fatigue)
         ctl.reset()
-        dist = sc.disturbance
+        self.omega.reset()
+        dist = disturbance if isinstance(disturbance, Disturbance) else sc.disturbance
+        disturbed = bool(disturbance is not False and dist.enabled)
         if seed is not None:
             dist = replace(dist, seed=seed, random_phase=True)
         dist = replace(dist, accel_amplitude_rad_s2=dist.accel_amplitude_rad_s2 * accel_scale,
                        activation_amplitude=dist.activation_amplitude * accel_scale)
-        plant = Plant(sys, dist if disturbance and dist.enabled else NO_DISTURBANCE,
-                      dt_int=sc.plant_dt_s)
+        plant = Plant(sys, dist if disturbed else NO_DISTURBANCE, dt_int=sc.plant_dt_s)
         plant.reset(self.initial_state())
         leg, zc, R = sys.leg, *self.obstacle
         landing = self.reference.landing_point
@@ -142,8 +166,10 @@ class ClosedLoop:
         rec: dict[str, list] = {name: [] for name in TRAJECTORY_COLUMNS}
         decisions: list[Decision] = []
         sample_t, sample_toe = [0.0], [leg.fk(plant.state[:3])]
+        mu_min = plant.state[MU].copy()  # over every plant sample
         predicted = []
         reached = False
+        error: str | None = None
         wall0 = time.perf_counter()
         bar = tqdm(total=n_max, desc=f"{self.subject.name} {ctl.safety}/{ctl.solver_name}",
                    unit="step", disable=(None if progress is None else not progress),
@@ -166,11 +192,17 @@ class ClosedLoop:
             decisions.append(d)
             if on_step is not None:
                 on_step(k, s, d, toe_pred)
-            step = plant.step(d.u, ctl.dt)
+            try:
+                step = plant.step(d.u, ctl.dt)
+            except PlantDiverged as exc:
+                error = f"{exc} at control step {k}; the run stopped there"
+                break
             ctl.prepare(k + 1)  # RTI: the next linearization while the plant moves
+            self.omega.update(s, d.u, ctl.parameters(k)[0], step.samples)
             for ts, ss in zip(step.times[1:], step.samples[1:], strict=True):
                 sample_t.append(ts)
                 sample_toe.append(leg.fk(ss[:3]))
+            np.minimum(mu_min, step.samples[1:, MU].min(axis=0), out=mu_min)
             bar.update(1)
             z_new = leg.fk(plant.state[:3])
             if np.sum((z_new - landing) ** 2) <= STOP_TOLERANCE_M2 and (k + 1) * ctl.dt >= \
@@ -188,7 +220,24 @@ class ClosedLoop:
         toe = np.array(sample_toe)
         clearance = np.linalg.norm(toe - zc, axis=1) - R
         cols = {n: np.asarray(v, float) for n, v in rec.items()}
+        n_slack = int(sum(d.slack_active for d in decisions))
+        n_fail = int(sum(d.fallback for d in decisions))
+        mu0 = sc.fatigue.mu0
+        fat = sys.fatigue
+        theorems = theorem_check(TheoremInputs(
+            omega_inf=self.omega.norm_max, alpha=sc.controller.alpha,
+            gamma_obstacle=ctl.gamma_obstacle, gamma_fatigue=ctl.gamma_fatigue,
+            radius_m=float(R), mu0=dict(mu0),
+            T_f={"pf": float(fat.T_f[2]), "df": float(fat.T_f[3])},
+            T_r={"pf": float(fat.T_r[2]), "df": float(fat.T_r[3])},
+            min_h1_m2=float(np.min(np.sum((toe - zc) ** 2, axis=1)) - R**2),
+            min_h={"pf": float(mu_min[2] - mu0["pf"]), "df": float(mu_min[3] - mu0["df"])},
+            robust_obstacle=ctl.safety == "robust",
+            robust_fatigue=ctl.safety == "robust" and ctl.fatigue_cbf,
+            exact=n_slack == 0 and n_fail == 0))
         summary = {
+            "status": "ok" if error is None else "diverged",
+            "error": error,
             "subject": self.subject.name,
             "safety": ctl.safety,
             "fatigue_cbf": ctl.fatigue_cbf,
@@ -197,25 +246,28 @@ class ClosedLoop:
             "min_clearance_m": float(clearance.min()),
             "reached_target": bool(reached),
             "final_error_m": float(np.linalg.norm(z - landing)),
-            "min_mu": {"pf": float(cols["mu_pf"].min()), "df": float(cols["mu_df"].min())},
-            "mu0": dict(sc.fatigue.mu0),
+            "min_mu": {"pf": float(mu_min[2]), "df": float(mu_min[3])},
+            "mu0": dict(mu0),
             "u_within_bounds": bool(u_ok),
             "solve_time_s": _stats([d.solve_time_s for d in decisions]),
             "iterations": _stats([d.iterations for d in decisions]),
             "n_steps": len(decisions),
-            "slack_steps": int(sum(d.slack_active for d in decisions)),
-            "solver_failures": int(sum(d.fallback for d in decisions)),
+            "slack_steps": n_slack,
+            "solver_failures": n_fail,
             "gamma": {"obstacle": ctl.gamma_obstacle, "fatigue": ctl.gamma_fatigue},
             "obstacle": {"center_m": [float(x) for x in zc], "radius_m": float(R)},
             "sampling_margin_m": float(ctl.margin),
             "landing_point_m": [float(x) for x in landing],
-            "disturbance": bool(disturbance and dist.enabled),
+            "disturbance": disturbed,
             "disturbance_scale": float(accel_scale),
             "seed": seed,
             "dt_s": ctl.dt,
             "horizon": ctl.N,
             "simulated_time_s": float(len(decisions) * ctl.dt),
             "wall_time_s": float(wall),
+            "omega_inf": self.omega.norm_max,
+            "omega_parts_inf": dict(self.omega.part_max),
+            "theorems": theorems,
         }
         if ctl.solver_name == "rti":
             summary["preparation_time_s"] = _stats([d.preparation_time_s for d in decisions])

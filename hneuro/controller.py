@@ -64,12 +64,17 @@ def place_obstacle(scenario: Scenario, reference: Reference) -> tuple[np.ndarray
 
 
 class MpcController:
-    """Robust MPC with zeroing CBFs for one subject and scenario."""
+    """Robust MPC with zeroing CBFs for one subject and scenario.
+
+    ``compiled=False`` skips the C compilation of the derivative functions (≈35 s once per new
+    subject, then cached): right for a subject used for one swing only.
+    """
 
     def __init__(self, system: Neuroprosthesis, scenario: Scenario, reference: Reference,
                  obstacle: tuple[np.ndarray, float], *, solver: str = "ipopt",
                  safety: str = "robust", fatigue_cbf: bool = True, rti_backend: str | None = None,
-                 rti_init_iters: int = 10, problem: MpcProblem | None = None):
+                 rti_init_iters: int = 10, problem: MpcProblem | None = None,
+                 compiled: bool = True):
         if solver not in SOLVERS:
             raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
         self.system, self.scenario, self.reference = system, scenario, reference
@@ -83,12 +88,12 @@ class MpcController:
         if solver == "ipopt":
             self.solver = IpoptSolver(desc, hessian=c.hessian, max_iter=c.max_iter,
                                       max_cpu_time_s=c.max_cpu_time_s, tol=1e-6,
-                                      ipopt_options=IPOPT_OPTIONS)
+                                      ipopt_options=IPOPT_OPTIONS, compiled=compiled)
         else:
             kw = {"backend": rti_backend} if rti_backend else {}
             # A real-time step must end: 3-6 QP iterations are typical, so a QP still going
             # after 200 is a failure (fallback), not a reason to spin for seconds.
-            self.solver = RtiSolver(desc, qp_max_iter=200, **kw)
+            self.solver = RtiSolver(desc, qp_max_iter=200, compiled=compiled, **kw)
         self.rti_init_iters = rti_init_iters
         # Reference on the whole control grid (+ one horizon): steps only slice it.
         n_steps = int(np.ceil(scenario.time_limit / self.dt)) + 1

@@ -14,7 +14,16 @@ import numpy as np
 
 from .actuation import FES_INDEX
 from .disturbance import NO_DISTURBANCE, Disturbance
-from .system import NS, Neuroprosthesis
+from .system import NS, STATE_NAMES, Neuroprosthesis
+
+
+class PlantDiverged(RuntimeError):
+    """The integrated state became non-finite; ``t`` [s] and the last finite ``state``."""
+
+    def __init__(self, t: float, state: np.ndarray, bad: list[str]):
+        self.t, self.state, self.bad = t, state, bad
+        super().__init__(f"plant state became non-finite at t = {t:.4f} s "
+                         f"({', '.join(bad[:4])}{' …' if len(bad) > 4 else ''})")
 
 
 @dataclass
@@ -63,7 +72,10 @@ class Plant:
         return out
 
     def step(self, u, dt: float) -> PlantStep:
-        """Hold input ``u`` (6,) for ``dt`` [s]. Non-finite input raises; out-of-range saturates."""
+        """Hold input ``u`` (6,) for ``dt`` [s]. Non-finite input raises; out-of-range saturates.
+
+        A non-finite state raises :class:`PlantDiverged`; the plant then holds the last finite
+        state and its time."""
         u = np.asarray(u, dtype=float)
         if u.shape != (6,) or not np.all(np.isfinite(u)):
             raise ValueError(f"plant input must be 6 finite numbers, got {u}")
@@ -82,8 +94,13 @@ class Plant:
             k2 = f(t + 0.5 * h, s + 0.5 * h * k1, u_sat)
             k3 = f(t + 0.5 * h, s + 0.5 * h * k2, u_sat)
             k4 = f(t + h, s + h * k3, u_sat)
-            s = sys.clip_state(s + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4))
+            s_new = sys.clip_state(s + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4))
             t = times[i + 1]
+            if not np.all(np.isfinite(s_new)):  # stop here: the last finite state is kept
+                self.state, self.t = s, float(times[i])
+                raise PlantDiverged(float(t), s.copy(),
+                                    [STATE_NAMES[j] for j in np.flatnonzero(~np.isfinite(s_new))])
+            s = s_new
             samples[i + 1] = s
         self.state, self.t = s, float(times[-1])
         return PlantStep(s.copy(), times, samples, bool(np.any(u_sat != u)))

@@ -39,12 +39,20 @@ class CondensedQp:
         k = np.arange(N)
         self._cu = (k * self.blk)[:, None] + np.arange(nu)[None, :]  # (N, nu)
         self._cs = (k * self.blk + nu)[:, None] + np.arange(ns)[None, :]  # (N, ns)
-        self.qp = proxqp.dense.QP(self.nv, 0, self.n_in)
+        self._dims = (self.nv, 0, self.n_in)
+        self.reset()
         self._Ct = np.vstack([np.zeros((self.n_path, self.nv)), np.eye(self.nv)])
-        apply_settings(self.qp, settings)
-        self._initialized = False
         self.warm: tuple[np.ndarray, np.ndarray] | None = None  # unscaled (z_in, z_box)
         self._S = np.zeros((N, ns))
+
+    def reset(self) -> None:
+        """A fresh ProxQP object: no warm start, and a preconditioner computed from the next QP
+        (ProxQP keeps the first one it sees, so without this a solve would depend on every
+        earlier problem the object saw)."""
+        self.qp = proxqp.dense.QP(*self._dims)
+        apply_settings(self.qp, self.settings)
+        self._initialized = False
+        self.warm = None
 
     def prepare(self, lin: Linearization, U: np.ndarray, S: np.ndarray) -> None:
         d, reg, tr = self.tr.desc, self.reg, self.tr

@@ -56,12 +56,20 @@ class SparseQp:
         self._Iu = np.broadcast_to(np.eye(nu), (N, nu, nu))
         self._Is = np.broadcast_to(np.eye(ns), (N, ns, ns))
         self._Ix = np.broadcast_to(np.eye(nx), (N + 1, nx, nx))
-        self.qp = proxqp.sparse.QP(n, self.n_eq, self.n_in)
-        apply_settings(self.qp, settings)
-        self._initialized = False
+        self._dims = (n, self.n_eq, self.n_in)
+        self.reset()
         self._b = np.zeros(self.n_eq)
         self._S = np.zeros((N, ns))
         self.warm: tuple[np.ndarray, np.ndarray] | None = None  # (y, z) of the last good solve
+
+    def reset(self) -> None:
+        """A fresh ProxQP object: no warm start, and a preconditioner computed from the next QP
+        (ProxQP keeps the first one it sees, so without this a solve would depend on every
+        earlier problem the object saw)."""
+        self.qp = proxqp.sparse.QP(*self._dims)
+        apply_settings(self.qp, self.settings)
+        self._initialized = False
+        self.warm = None
 
     def prepare(self, lin: Linearization, U: np.ndarray, S: np.ndarray) -> None:
         """Build H, g, A, C, l, u about (X̄, Ū, S̄) and hand them to ProxQP (b set later)."""

@@ -125,7 +125,7 @@ class RtiSolver:
                 X = np.tile(x0, (d.N + 1, 1))
         self.X, self.U, self.P = X, U, P
         self.S = self.tr.min_slacks(X, U, P)
-        self.qp.warm = None
+        self.qp.reset()  # a new problem: nothing of earlier ones may shape this one's solves
         self._needs_shift = False
         sol = None
         for _ in range(sqp_iters):
