@@ -289,18 +289,16 @@ def _closed_loop(spec: CampaignSpec, setting: TrialSetting, solver: str):
 
 
 def _inject_fault(index: int, attempt: int) -> None:
-    """Test hook: ``HNEURO_CAMPAIGN_FAULT=raise:3`` makes trial 3 raise on every attempt,
-    ``raise-once:3`` on the first only, ``exit:3`` kill its worker process."""
-    spec = os.environ.get(FAULT_ENV, "")
-    if not spec:
-        return
-    kind, _, which = spec.partition(":")
-    if str(index) not in which.split(","):
-        return
-    if kind == "raise" or (kind == "raise-once" and attempt == 1):
-        raise RuntimeError(f"injected fault in trial {index} (attempt {attempt})")
-    if kind == "exit":
-        os._exit(17)
+    """Test hook: ``HNEURO_CAMPAIGN_FAULT="raise:3;raise-once:0,4;exit:5"`` makes trial 3 raise
+    on every attempt, trials 0 and 4 on their first only, and trial 5 kill its worker process."""
+    for directive in filter(None, os.environ.get(FAULT_ENV, "").split(";")):
+        kind, _, which = directive.partition(":")
+        if str(index) not in which.split(","):
+            continue
+        if kind == "raise" or (kind == "raise-once" and attempt == 1):
+            raise RuntimeError(f"injected fault in trial {index} (attempt {attempt})")
+        if kind == "exit":
+            os._exit(17)
 
 
 def run_trial(spec: CampaignSpec, variant: Variant, index: int, attempt: int = 1) -> dict:

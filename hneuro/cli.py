@@ -56,6 +56,10 @@ def _cmd_run(args) -> int:
     result = loop.run(disturbance=not args.no_disturbance, seed=args.seed, on_step=on_step)
     out = result.save(args.out)
     s = result.summary
+    if s["status"] != "ok":
+        print(f"hneuro: error: {s['error']}; the partial trajectory is in {out}",
+              file=sys.stderr)
+        return 1
     print(f"{subject.name} {s['safety']}/{s['solver']}: collided={s['collided']} "
           f"min_clearance={1000 * s['min_clearance_m']:+.1f} mm reached={s['reached_target']} "
           f"final_error={1000 * s['final_error_m']:.1f} mm min_mu_df={s['min_mu']['df']:.5f} "
@@ -72,6 +76,32 @@ def _cmd_paper(args) -> int:
     for path in paper_figures(results):
         print(f"wrote {path}")
     print(f"wrote {Path(args.out) / 'results.md'}")
+    return 0
+
+
+def _cmd_campaign(args) -> int:
+    from .campaign import load_campaign
+    from .campaign_report import write_report
+    from .cluster import run_campaign
+    from .trials import read_trials
+    from .viz.campaign import campaign_figures
+
+    spec = load_campaign(args.spec)
+    if args.workers is not None and args.scheduler:
+        raise ConfigError(None, "--workers", "give --workers or --scheduler, not both")
+    done = run_campaign(spec, args.out, workers=args.workers, scheduler=args.scheduler,
+                        resume=args.resume)
+    rows = read_trials(Path(args.out) / "trials.csv")
+    variants = [v.name for v in spec.variants]
+    report = write_report(args.out, rows, variants, title=f"Campaign {Path(args.spec).name}",
+                          spec_file=str(args.spec), wall_time_s=done.wall_time_s,
+                          workers=done.workers)
+    figures = campaign_figures(rows, variants, args.out)
+    print(f"{done.ran} trial(s) run ({done.errors} recorded as errors, {done.retried} retried), "
+          f"{done.skipped} already done, in {done.wall_time_s:.1f} s on {done.workers} "
+          f"worker(s)")
+    for path in [Path(args.out) / "trials.csv", report, *figures]:
+        print(f"wrote {path}")
     return 0
 
 
@@ -113,6 +143,16 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hneuro", description="Robust MPC with zeroing CBFs for a hybrid neuroprosthesis.")
@@ -151,6 +191,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--horizons", default="10,20,40", help="comma-separated N values")
     p.add_argument("--no-peer", action="store_true", help="skip the do-mpc peer")
     p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("campaign", help="many disturbed swings on Dask: trials.csv, report.md")
+    p.add_argument("spec", type=Path, help="campaign TOML file")
+    p.add_argument("--out", type=Path, required=True, help="campaign folder")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="local Dask worker processes (default: one per CPU)")
+    p.add_argument("--scheduler", default=None,
+                   help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the campaign in --out, skipping its finished trials")
+    p.set_defaults(func=_cmd_campaign)
 
     p = sub.add_parser("view", help="replay a run folder in meshcat, or export one HTML file")
     p.add_argument("run_dir", type=Path)

@@ -7,8 +7,9 @@ A trial that raises, or whose worker process dies, is submitted once more; if th
 is recorded as an ``error`` row with its message. Nothing stops the campaign but the caller.
 
 On the local cluster the scheduler's own retry of tasks on dead workers is switched off
-(``allowed-failures = 0``) so both kinds of failure get the same single retry; an external
-scheduler keeps its own setting, on top of ours.
+(``allowed-failures = 0``) so both kinds of failure get the same single retry, and each worker
+holds one task at a time so a dying worker takes no bystander with it; an external scheduler
+keeps its own settings, and its retries come on top of ours.
 """
 
 from __future__ import annotations
@@ -64,16 +65,29 @@ def dask_client(workers: int | None = None, scheduler: str | None = None):
             client.close()
         return
     n = workers or os.cpu_count() or 1
+    # One task per worker at a time (saturation 1.0): a worker that dies then takes only the
+    # trial that killed it, not the next one already queued on it.
     with dask.config.set({"distributed.scheduler.allowed-failures": 0,
-                          "distributed.worker.daemon": False}):
+                          "distributed.scheduler.worker-saturation": 1.0}):
+        # Failed tasks are recorded in trials.csv; the workers' own error logs would only
+        # repeat them on the terminal.
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.ERROR)
+                               dashboard_address=":0", silence_logs=logging.CRITICAL)
         client = Client(cluster)
         try:
             yield client
         finally:
             client.close()
             cluster.close()
+
+
+def _describe(exc: BaseException) -> str:
+    from distributed import KilledWorker
+
+    if isinstance(exc, KilledWorker):
+        return ("KilledWorker: the worker process died while running this trial, on each of "
+                f"its {MAX_ATTEMPTS} attempts")
+    return f"{type(exc).__name__}: {exc}"
 
 
 def _prepare_folder(spec: CampaignSpec, out: Path, resume: bool) -> None:
@@ -151,8 +165,7 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int | None
                         fut.release()
                         continue
                     else:
-                        exc = fut.exception()
-                        message = f"{type(exc).__name__}: {exc}"
+                        message = _describe(fut.exception())
                         row = error_row(variants[key[1]], sample_trial(spec, key[0]), message,
                                         attempt)
                         errors += 1

@@ -6,8 +6,11 @@ by the kill (or any row that does not parse) is dropped when the file is read ba
 trial it held simply runs again. Rows are keyed by (trial, variant) and kept once. When a
 campaign ends the file is rewritten (atomically) in trial order.
 
-Values are written exactly (``repr`` of floats round-trips), so two campaigns agree on every
-column but the timings (:data:`TIMING_COLUMNS`) to the last bit.
+Values are written exactly (``repr`` of floats round-trips). Two runs of a campaign agree on
+every sampled value, status and verdict; their computed floats agree to about 1e-12 relative,
+not to the bit, because Eigen's vectorized kernels inside ProxQP sum in an order that depends on
+where the solver's memory lies, which differs between processes. Timings
+(:data:`TIMING_COLUMNS`) differ, of course.
 """
 
 from __future__ import annotations

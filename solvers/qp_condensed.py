@@ -46,11 +46,16 @@ class CondensedQp:
         self._S = np.zeros((N, ns))
 
     def reset(self) -> None:
-        """A fresh ProxQP object: no warm start, and a preconditioner computed from the next QP
-        (ProxQP keeps the first one it sees, so without this a solve would depend on every
-        earlier problem the object saw)."""
-        self.qp = proxqp.dense.QP(*self._dims)
-        apply_settings(self.qp, self.settings)
+        """Forget every earlier problem: no warm start, and the next QP re-``init``s the ProxQP
+        object, so its preconditioner comes from that QP (ProxQP keeps the first one it sees).
+
+        The object itself is kept, so repeated swings on one solver agree to the bit; a new
+        object lands at another address, where Eigen's vectorized kernels sum in another order
+        (results then differ in the last bits, ~1e-12 relative).
+        """
+        if not hasattr(self, "qp"):
+            self.qp = proxqp.dense.QP(*self._dims)
+            apply_settings(self.qp, self.settings)
         self._initialized = False
         self.warm = None
 

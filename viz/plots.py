@@ -16,6 +16,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from hneuro.files import atomic_path
+
 from .rundata import ACTUATORS, FES_MUSCLES, JOINTS, MOTORS, RunData
 
 CM = 100.0  # m -> cm for toe-position axes
@@ -34,8 +36,8 @@ def _figure(nrows: int = 1, ncols: int = 1, size=(6.4, 4.8), **kw) -> tuple[Figu
 
 def _save(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
+    with atomic_path(path) as tmp:  # a killed run leaves the old figure or the new one
+        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png")
     return path
 
 
