@@ -91,9 +91,12 @@ class MpcController:
                                       ipopt_options=IPOPT_OPTIONS, compiled=compiled)
         else:
             kw = {"backend": rti_backend} if rti_backend else {}
-            # A real-time step must end: 3-6 QP iterations are typical, so a QP still going
-            # after 200 is a failure (fallback), not a reason to spin for seconds.
-            self.solver = RtiSolver(desc, qp_max_iter=200, compiled=compiled, **kw)
+            # A real-time step must end. Converging QPs of the default swing and of campaign
+            # trials took at most 16 outer and ~200 inner iterations in all; a QP that does
+            # not converge ran 200 outer x 1500 inner (~17 s) with ProxQP's inner cap. 40 x 50
+            # bounds a failing QP to ~0.1 s; it is then a fallback, not a stall.
+            self.solver = RtiSolver(desc, qp_max_iter=40, qp_max_iter_in=50, compiled=compiled,
+                                    **kw)
         self.rti_init_iters = rti_init_iters
         # Reference on the whole control grid (+ one horizon): steps only slice it.
         n_steps = int(np.ceil(scenario.time_limit / self.dt)) + 1
@@ -165,6 +168,7 @@ class MpcController:
         self._plan: np.ndarray | None = None
         self._plan_age = 0
         self._started = False
+        self._restart = False  # RTI: the last QP failed; start over from the reference guess
         self._prepared: tuple[int, float] | None = None  # (step, preparation time [s])
 
     # ------------------------------------------------------------ guesses
@@ -187,7 +191,7 @@ class MpcController:
         Call it while the plant runs step k-1; :meth:`step` then only solves the feedback QP.
         Returns its wall time [s] (0 for Ipopt, or before the first step).
         """
-        if self.solver_name != "rti" or not self._started:
+        if self.solver_name != "rti" or not self._started or self._restart:
             return 0.0
         self._prepared = (k, self.solver.prepare(self.parameters(k)))
         return self._prepared[1]
@@ -202,9 +206,12 @@ class MpcController:
             sol = self.solver.solve(s, P, guess=guess)
             fb = sol.stats.wall_time_s
         else:
-            if not self._started:  # first step: 10 SQP iterations from the reference guess,
-                self.solver.initialize(s, P, guess=self.reference_guess(k, s),  # counted as
-                                       sqp_iters=self.rti_init_iters)  # its preparation
+            # The first step, and the step after a failed QP, start from the reference guess
+            # with a few full SQP iterations (counted as preparation): a plan whose QP failed
+            # is a poor linearization point, and shifting it again failed again and again.
+            if not self._started or self._restart:
+                self.solver.initialize(s, P, guess=self.reference_guess(k, s),
+                                       sqp_iters=self.rti_init_iters)
                 prep = time.perf_counter() - t0 + self.solver.prepare(P)
             elif self._prepared is not None and self._prepared[0] == k:
                 prep = self._prepared[1]
@@ -216,6 +223,7 @@ class MpcController:
         wall = time.perf_counter() - t0
         self._started = True
         ok = sol.success and np.all(np.isfinite(sol.U))
+        self._restart = self.solver_name == "rti" and not ok
         lo, hi = self.system.u_min, self.system.u_max
         if ok:
             self._plan, self._plan_age = sol.U.copy(), 0

@@ -91,7 +91,7 @@ def result_row(variant, setting, s: dict, attempts: int) -> dict:
 
 def error_row(variant, setting, message: str, attempts: int) -> dict:
     row = setting_columns(variant, setting, attempts)
-    one_line = " | ".join(str(message).split("\n")).strip() or "unknown error"
+    one_line = " | ".join(str(message).splitlines()).strip() or "unknown error"
     row.update({"status": "error", "error": one_line[:MAX_ERROR_CHARS]})
     return row
 
@@ -103,6 +103,8 @@ def _format(value, kind: type) -> str:
         return "true" if value else "false"
     if kind is float:
         return repr(float(value))
+    if kind is str:  # one physical line per row: the reader splits on newlines
+        return " | ".join(str(value).splitlines())
     return str(value)
 
 

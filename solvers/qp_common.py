@@ -11,12 +11,16 @@ from proxsuite import proxqp
 
 @dataclass
 class QpSettings:
-    """ProxQP settings: eps_abs absolute KKT tolerance, max_iter, warm_start on/off,
-    update_preconditioner (re-equilibrate when the matrices change every step)."""
+    """ProxQP settings: eps_abs absolute KKT tolerance, max_iter (outer, proximal-point
+    iterations), max_iter_in (inner iterations per outer one), warm_start on/off,
+    update_preconditioner (re-equilibrate when the matrices change every step).
+
+    A QP's work is bounded by about max_iter × (max_iter_in + 1) inner iterations."""
 
     eps_abs: float = 1e-6
     eps_rel: float = 0.0
     max_iter: int = 1000
+    max_iter_in: int = 1500
     warm_start: bool = True
     update_preconditioner: bool = True
     verbose: bool = False
@@ -52,6 +56,7 @@ def apply_settings(qp, s: QpSettings) -> None:
     qp.settings.eps_abs = s.eps_abs
     qp.settings.eps_rel = s.eps_rel
     qp.settings.max_iter = s.max_iter
+    qp.settings.max_iter_in = s.max_iter_in
     qp.settings.verbose = s.verbose
     qp.settings.compute_timings = True
 

@@ -63,6 +63,7 @@ class RtiSolver:
         regularization: float = 1e-8,
         qp_eps_abs: float = 1e-6,
         qp_max_iter: int = 10000,
+        qp_max_iter_in: int = 1500,
         warm_start: bool = True,
         update_preconditioner: bool | None = None,
         compiled: bool = True,
@@ -80,6 +81,7 @@ class RtiSolver:
         settings = QpSettings(
             eps_abs=qp_eps_abs,
             max_iter=qp_max_iter,
+            max_iter_in=qp_max_iter_in,
             warm_start=warm_start,
             update_preconditioner=update_preconditioner,
         )

@@ -139,3 +139,65 @@ def test_cli_run_writes_outputs(tmp_path, capsys):
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["solver"] == "rti" and not summary["disturbance"]
     assert "collided=False" in capsys.readouterr().out
+
+
+def test_out_of_range_solver_output_never_leaves_the_controller(rti_loop, monkeypatch):
+    ctl, sys = rti_loop.controller, rti_loop.system
+    real = ctl.solver.feedback
+    wild = {"U0": np.array([5.0, -3.0, 2.0, -2.0, 1.5, -0.2])}
+
+    def wild_feedback(x0):
+        sol = real(x0)
+        sol.U[0] = wild["U0"]  # reported a success, yet out of every bound
+        return sol
+
+    monkeypatch.setattr(ctl.solver, "feedback", wild_feedback)
+    ctl.reset()
+    d = ctl.step(0, rti_loop.initial_state())
+    assert not d.fallback
+    assert np.array_equal(d.u, np.clip(wild["U0"], sys.u_min, sys.u_max))
+    assert sys.u_min[1] == 0.0 and sys.u_min[0] == -1.0  # FES [0, 1], motors [-1, 1]
+    wild["U0"] = np.array([np.inf, -np.inf, np.nan, 0.0, 0.5, 0.5])  # non-finite: a failure
+    d = ctl.step(1, rti_loop.initial_state())
+    assert d.fallback and np.all(np.isfinite(d.u))
+    assert np.all(d.u >= sys.u_min) and np.all(d.u <= sys.u_max)
+    ctl.reset()
+
+
+def _poison_plant_after(monkeypatch, t_bad: float) -> None:
+    from hneuro.plant import Plant
+
+    real = Plant.derivative
+
+    def derivative(self, t, s, u):
+        out = real(self, t, s, u)
+        if t > t_bad:
+            out[4] = np.nan
+        return out
+
+    monkeypatch.setattr(Plant, "derivative", derivative)
+
+
+def test_nan_plant_stops_the_run_with_a_partial_trajectory(rti_loop, monkeypatch, tmp_path):
+    _poison_plant_after(monkeypatch, 0.1)
+    r = rti_loop.run(progress=False)
+    s = r.summary
+    assert s["status"] == "diverged"
+    assert "non-finite at t = 0.10" in s["error"] and "control step 5" in s["error"]
+    assert 4 <= s["n_steps"] <= 7  # stopped in the step that diverged, not at the end
+    traj = np.column_stack([r[n] for n in ("q_hip", "q_knee", "dq_knee", "mu_df")])
+    assert np.all(np.isfinite(traj))  # the last row is the last finite state
+    out = r.save(tmp_path / "run")
+    assert json.loads((out / "summary.json").read_text())["status"] == "diverged"
+
+
+def test_cli_run_reports_divergence_and_keeps_the_files(tmp_path, monkeypatch, capsys):
+    _poison_plant_after(monkeypatch, 0.1)
+    scen = tmp_path / "scenario.toml"
+    scen.write_text("[controller]\nhorizon = 10\n")
+    code = main(["run", str(subject_path("example")), "--scenario", str(scen), "--solver", "rti",
+                 "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 1 and "non-finite" in err and "partial trajectory" in err
+    assert "Traceback" not in err
+    assert (tmp_path / "out" / "trajectory.csv").read_text().count("\n") >= 5
