@@ -73,7 +73,8 @@ class MpcController:
     def __init__(self, system: Neuroprosthesis, scenario: Scenario, reference: Reference,
                  obstacle: tuple[np.ndarray, float], *, solver: str = "ipopt",
                  safety: str = "robust", fatigue_cbf: bool = True, rti_backend: str | None = None,
-                 rti_init_iters: int = 10, problem: MpcProblem | None = None,
+                 rti_init_iters: int = 10, rti_restart_iters: int = 1,
+                 problem: MpcProblem | None = None,
                  compiled: bool = True):
         if solver not in SOLVERS:
             raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
@@ -98,6 +99,7 @@ class MpcController:
             self.solver = RtiSolver(desc, qp_max_iter=40, qp_max_iter_in=50, compiled=compiled,
                                     **kw)
         self.rti_init_iters = rti_init_iters
+        self.rti_restart_iters = rti_restart_iters
         # Reference on the whole control grid (+ one horizon): steps only slice it.
         n_steps = int(np.ceil(scenario.time_limit / self.dt)) + 1
         self.grid = reference.sample(self.dt * np.arange(n_steps + self.N + 1))
@@ -207,11 +209,13 @@ class MpcController:
             fb = sol.stats.wall_time_s
         else:
             # The first step, and the step after a failed QP, start from the reference guess
-            # with a few full SQP iterations (counted as preparation): a plan whose QP failed
-            # is a poor linearization point, and shifting it again failed again and again.
+            # (counted as preparation): a plan whose QP failed is a poor linearization point,
+            # and shifting it again failed again and again (56 of 60 steps in one campaign
+            # trial, which then collided). The first step runs 10 full SQP iterations; a
+            # restart only 1, since 10 QPs that keep failing cost seconds.
             if not self._started or self._restart:
-                self.solver.initialize(s, P, guess=self.reference_guess(k, s),
-                                       sqp_iters=self.rti_init_iters)
+                iters = self.rti_restart_iters if self._started else self.rti_init_iters
+                self.solver.initialize(s, P, guess=self.reference_guess(k, s), sqp_iters=iters)
                 prep = time.perf_counter() - t0 + self.solver.prepare(P)
             elif self._prepared is not None and self._prepared[0] == k:
                 prep = self._prepared[1]

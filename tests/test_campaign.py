@@ -92,3 +92,15 @@ def test_injected_fault_raises_in_the_trial(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="injected fault in trial 1"):
         run_trial(spec, spec.variants[0], 1, attempt=1)
     assert run_trial(spec, spec.variants[0], 1, attempt=2)["attempts"] == 2
+
+
+def test_rescaled_subjects_run_uncompiled_and_are_named(tmp_path):
+    path = write_spec(tmp_path, trials=2, safety=("robust",))
+    path.write_text(path.read_text().replace(
+        "[obstacle]", "height_m = [1.70, 1.80]\nmass_kg = [65.0, 75.0]\n[obstacle]"))
+    spec = load_campaign(path)
+    s = sample_trial(spec, 0)
+    assert 1.70 <= s.height_m <= 1.80 and 65.0 <= s.mass_kg <= 75.0
+    row = run_trial(spec, spec.variants[0], 0)
+    assert row["status"] == "ok" and row["subject"].startswith("example_H")
+    assert row["height_m"] == s.height_m and row["n_steps"] > 10

@@ -201,3 +201,27 @@ def test_cli_run_reports_divergence_and_keeps_the_files(tmp_path, monkeypatch, c
     assert code == 1 and "non-finite" in err and "partial trajectory" in err
     assert "Traceback" not in err
     assert (tmp_path / "out" / "trajectory.csv").read_text().count("\n") >= 5
+
+
+def test_a_failed_qp_restarts_rti_instead_of_cascading(rti_loop):
+    ctl = rti_loop.controller
+    state = {"step": None, "failed": False}
+
+    def fail_once_at_step_3(out: QpOutcome) -> QpOutcome:
+        if state["step"] == 3 and not state["failed"]:
+            state["failed"] = True
+            return replace(out, status="PROXQP_MAX_ITER_REACHED")
+        return out
+
+    def on_step(k, s, d, pred):
+        state["step"] = k + 1  # the next feedback belongs to step k + 1
+
+    ctl.solver.qp_result_hook = fail_once_at_step_3
+    try:
+        state["step"] = 0
+        r = rti_loop.run(safety="robust", disturbance=False, progress=False, on_step=on_step)
+    finally:
+        ctl.solver.qp_result_hook = None
+    fallback = r["fallback"][:-1]
+    assert list(np.flatnonzero(fallback)) == [3]  # one failure, and the restart at 4 solved
+    assert r.summary["reached_target"] and not r.summary["collided"]
