@@ -141,6 +141,10 @@ def _f(x, fmt: str) -> str:
     return DASH if x is None else format(x, fmt)
 
 
+def _of(k: int, n: int) -> str:
+    return f"{k}/{n}" if n else DASH
+
+
 def report_markdown(rows: list[dict], variants: list[str], *, title: str = "Campaign",
                     spec_file: str | None = None, wall_time_s: float | None = None,
                     workers: int | None = None) -> str:
@@ -199,15 +203,11 @@ def report_markdown(rows: list[dict], variants: list[str], *, title: str = "Camp
           "findings |", "|---|---|---|---|---|---|---|---|---|"]
     for s in stats:
         o, t1, t2 = s.omega_inf, s.theorem1, s.theorem2
-        hyp1 = f"{t1['hypothesis_held']}/{s.ok}" if s.ok else DASH
-        con1 = f"{t1['conclusion_held']}/{t1['hypothesis_held']}" if t1["hypothesis_held"] \
-            else DASH
-        hyp2 = f"{t2['hypothesis_held']}/{s.ok}" if s.ok else DASH
-        con2 = f"{t2['conclusion_held']}/{t2['hypothesis_held']}" if t2["hypothesis_held"] \
-            else DASH
-        b1 = f"{t1['bound_held']}/{s.ok}" if s.ok else DASH
         L.append(f"| {s.variant} | {_f(o.get('median'), '.2e')} | {_f(o.get('max'), '.2e')} | "
-                 f"{b1} | {hyp1} | {con1} | {hyp2} | {con2} | "
+                 f"{_of(t1['bound_held'], s.ok)} | {_of(t1['hypothesis_held'], s.ok)} | "
+                 f"{_of(t1['conclusion_held'], t1['hypothesis_held'])} | "
+                 f"{_of(t2['hypothesis_held'], s.ok)} | "
+                 f"{_of(t2['conclusion_held'], t2['hypothesis_held'])} | "
                  f"{t1['findings'] + t2['findings']} |")
     bounds = [r["thm1_bound_sq"] for r in rows if r["status"] == "ok"]
     if bounds:

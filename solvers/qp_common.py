@@ -61,6 +61,30 @@ def apply_settings(qp, s: QpSettings) -> None:
     qp.settings.compute_timings = True
 
 
+class ReusableQp:
+    """One ProxQP object per QP backend, kept for the solver's life and re-initialized per
+    problem. Subclasses set ``settings`` and ``_dims`` and build the object in ``_new_qp``."""
+
+    settings: QpSettings
+
+    def _new_qp(self):
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """Forget every earlier problem: no warm start, and the next QP re-``init``s the ProxQP
+        object, so its preconditioner comes from that QP (ProxQP keeps the first one it sees).
+
+        The object itself is kept, so repeated problems on one solver agree to the bit; a new
+        object lands at another address, where Eigen's vectorized kernels sum in another order
+        (results then differ in the last bits, ~1e-12 relative).
+        """
+        if not hasattr(self, "qp"):
+            self.qp = self._new_qp()
+            apply_settings(self.qp, self.settings)
+        self._initialized = False
+        self.warm = None
+
+
 def load_qp(qp, kw: dict, initialized: bool, settings: QpSettings) -> bool:
     """``init`` a ProxQP object the first time, ``update`` it afterwards; returns True."""
     if not initialized:

@@ -18,11 +18,11 @@ import numpy as np
 from proxsuite import proxqp
 
 from .linearization import Linearization
-from .qp_common import QpOutcome, QpSettings, QpStep, apply_settings, load_qp, run_qp
+from .qp_common import QpOutcome, QpSettings, QpStep, ReusableQp, load_qp, run_qp
 from .transcription import Transcription, shift_blocks
 
 
-class CondensedQp:
+class CondensedQp(ReusableQp):
     def __init__(self, tr: Transcription, settings: QpSettings, regularization: float) -> None:
         d = tr.desc
         self.tr, self.settings, self.reg = tr, settings, regularization
@@ -45,19 +45,8 @@ class CondensedQp:
         self.warm: tuple[np.ndarray, np.ndarray] | None = None  # unscaled (z_in, z_box)
         self._S = np.zeros((N, ns))
 
-    def reset(self) -> None:
-        """Forget every earlier problem: no warm start, and the next QP re-``init``s the ProxQP
-        object, so its preconditioner comes from that QP (ProxQP keeps the first one it sees).
-
-        The object itself is kept, so repeated swings on one solver agree to the bit; a new
-        object lands at another address, where Eigen's vectorized kernels sum in another order
-        (results then differ in the last bits, ~1e-12 relative).
-        """
-        if not hasattr(self, "qp"):
-            self.qp = proxqp.dense.QP(*self._dims)
-            apply_settings(self.qp, self.settings)
-        self._initialized = False
-        self.warm = None
+    def _new_qp(self):
+        return proxqp.dense.QP(*self._dims)
 
     def prepare(self, lin: Linearization, U: np.ndarray, S: np.ndarray) -> None:
         d, reg, tr = self.tr.desc, self.reg, self.tr

@@ -13,11 +13,11 @@ import numpy as np
 from proxsuite import proxqp
 
 from .linearization import Linearization
-from .qp_common import CscPattern, QpOutcome, QpSettings, QpStep, apply_settings, load_qp, run_qp
+from .qp_common import CscPattern, QpOutcome, QpSettings, QpStep, ReusableQp, load_qp, run_qp
 from .transcription import Transcription, shift_blocks
 
 
-class SparseQp:
+class SparseQp(ReusableQp):
     def __init__(self, tr: Transcription, settings: QpSettings, regularization: float) -> None:
         d = tr.desc
         self.tr, self.settings, self.reg = tr, settings, regularization
@@ -62,19 +62,8 @@ class SparseQp:
         self._S = np.zeros((N, ns))
         self.warm: tuple[np.ndarray, np.ndarray] | None = None  # (y, z) of the last good solve
 
-    def reset(self) -> None:
-        """Forget every earlier problem: no warm start, and the next QP re-``init``s the ProxQP
-        object, so its preconditioner comes from that QP (ProxQP keeps the first one it sees).
-
-        The object itself is kept, so repeated swings on one solver agree to the bit; a new
-        object lands at another address, where Eigen's vectorized kernels sum in another order
-        (results then differ in the last bits, ~1e-12 relative).
-        """
-        if not hasattr(self, "qp"):
-            self.qp = proxqp.sparse.QP(*self._dims)
-            apply_settings(self.qp, self.settings)
-        self._initialized = False
-        self.warm = None
+    def _new_qp(self):
+        return proxqp.sparse.QP(*self._dims)
 
     def prepare(self, lin: Linearization, U: np.ndarray, S: np.ndarray) -> None:
         """Build H, g, A, C, l, u about (X̄, Ū, S̄) and hand them to ProxQP (b set later)."""
