@@ -30,7 +30,8 @@ def campaign_figures(rows: list[dict], variants: list[str], out_dir: str | Path)
         c = np.sort([r["min_clearance_m"] * MM for r in _ok(rows, v)])
         a.step(c, np.arange(1, c.size + 1) / c.size, where="post", label=f"{v} (n={c.size})")
     a.axvline(0.0, color="k", lw=0.8)
-    a.set(xlabel="min clearance [mm] (< 0: collision)", ylabel="fraction of trials",
+    a.set_xscale("symlog", linthresh=1.0)  # see the scatter below
+    a.set(xlabel="min clearance [mm] (< 0: collision; symlog)", ylabel="fraction of trials",
           title="Distribution of min clearance")
     a.legend(fontsize=8)
     paths.append(_save(fig, out / "clearance_cdf.png"))
@@ -42,7 +43,10 @@ def campaign_figures(rows: list[dict], variants: list[str], out_dir: str | Path)
         a.scatter([r["accel_amplitude_deg_s2"] for r in ok],
                   [r["min_clearance_m"] * MM for r in ok], s=10, alpha=0.7, label=v)
     a.axhline(0.0, color="k", lw=0.8)
-    a.set(xlabel="disturbance amplitude A_q [°/s²]", ylabel="min clearance [mm]",
+    # Linear within ±1 mm, where nearly every trial lies; logarithmic for the few whose toe
+    # swerved far around the obstacle.
+    a.set_yscale("symlog", linthresh=1.0)
+    a.set(xlabel="disturbance amplitude A_q [°/s²]", ylabel="min clearance [mm] (symlog)",
           title="Clearance against disturbance")
     a.legend(fontsize=8)
     paths.append(_save(fig, out / "clearance_vs_disturbance.png"))
@@ -64,7 +68,7 @@ def campaign_figures(rows: list[dict], variants: list[str], out_dir: str | Path)
     lim = a.get_xlim()
     a.plot(lim, lim, "k--", lw=0.8, label="‖ω‖∞ = bound")
     a.set(xlabel="Theorem 1 bound √(b²γ₁/ζ)", ylabel="measured ‖ω‖∞",
-          title="Measured disturbance against Theorem 1's bound (below the line: held)")
+          title="‖ω‖∞ against Theorem 1's bound (below the line: held)")
     a.legend(fontsize=8)
     paths.append(_save(fig, out / "omega_vs_bound.png"))
     return paths
