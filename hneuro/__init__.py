@@ -10,7 +10,9 @@ Quick start::
 """
 
 from .actuation import ACTUATORS
+from .campaign import load_campaign
 from .closedloop import ClosedLoop, RunResult, run
+from .cluster import run_campaign
 from .disturbance import Disturbance
 from .errors import ConfigError
 from .leg import GRAVITY, Leg
@@ -27,8 +29,10 @@ __all__ = [
     "RunResult",
     "Scenario",
     "SwingSpec",
+    "load_campaign",
     "load_scenario",
     "run",
+    "run_campaign",
     "ConfigError",
     "Disturbance",
     "GRAVITY",

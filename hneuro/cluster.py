@@ -56,7 +56,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None):
 
     if scheduler:
         try:
-            client = Client(scheduler, timeout="10s")
+            client = Client(scheduler, timeout="5s")
         except (OSError, TimeoutError) as exc:
             raise ConfigError(None, "--scheduler", f"cannot reach {scheduler}: {exc}") from None
         try:

@@ -144,3 +144,13 @@ def test_campaign_runs_on_a_separate_scheduler_process(spec_file, reference, tmp
     assert f"1 worker(s) at {external_scheduler}" in capsys.readouterr().out
     _assert_matches(read_trials(out / "trials.csv"), reference)
     assert (out / "report.md").read_text().count("robust/fcbf/rti") >= 3
+
+
+def test_unreachable_scheduler_is_a_clear_error(spec_file, tmp_path, capsys):
+    from hneuro.cli import main
+
+    code = main(["campaign", str(spec_file), "--out", str(tmp_path / "out"), "--scheduler",
+                 "tcp://127.0.0.1:9"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--scheduler: cannot reach tcp://127.0.0.1:9" in err
+    assert "Traceback" not in err
