@@ -23,6 +23,7 @@ import numpy as np
 from .closedloop import ClosedLoop
 from .disturbance import NO_DISTURBANCE
 from .examples import subject_path
+from .files import write_text_atomic
 from .plant import Plant
 from .scenario import Scenario
 from .subject import load_subject
@@ -164,7 +165,7 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
             log(f"  {solver}: per-step time grows as N^{slope:.2f}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "bench.json").write_text(json.dumps(results, indent=2) + "\n")
+    write_text_atomic(out / "bench.json", json.dumps(results, indent=2) + "\n")
     log(f"wrote {out / 'bench.json'}")
     return results
 

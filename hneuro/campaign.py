@@ -36,6 +36,7 @@ import hashlib
 import itertools
 import json
 import os
+import re
 from collections import OrderedDict
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -256,8 +257,17 @@ def rescaled_subject(subject: Subject, height_m: float | None, mass_kg: float | 
     kh, km = h / subject.height_m, m / subject.mass_kg
     segs = {s: Segment(subject.segments[s].length_m * kh, subject.segments[s].mass_kg * km)
             for s in SEGMENTS}
-    return replace(subject, name=f"{subject.name}_H{h:.3f}_M{m:.1f}", file=None, height_m=h,
-                   mass_kg=m, segments=segs)
+    return replace(subject, name=f"{subject.name}{RESCALED_SUFFIX.format(h=h, m=m)}", file=None,
+                   height_m=h, mass_kg=m, segments=segs)
+
+
+RESCALED_SUFFIX = "_H{h:.3f}_M{m:.1f}"
+
+
+def base_subject_name(name: str) -> str:
+    """The subject file's name behind a rescaled subject's (``example_H1.800_M80.0`` →
+    ``example``), for grouping trials by subject."""
+    return re.sub(r"_H\d+\.\d{3}_M\d+\.\d$", "", name)
 
 
 # Built controllers, per worker process: a subject from a file is built (and compiled) once and

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import binomtest
 
+from .campaign import base_subject_name
 from .files import write_text_atomic
 
 DASH = "—"
@@ -184,6 +185,17 @@ def report_markdown(rows: list[dict], variants: list[str], *, title: str = "Camp
     for s in stats:
         L.append(f"| {s.variant} | {_f(s.min_mu_df, '.5f')} | {s.left_C.text()} | "
                  f"{s.left_C_prime.text()} |")
+    subjects = sorted({base_subject_name(r["subject"]) for r in rows if r["status"] == "ok"})
+    if len(subjects) > 1:
+        L += ["", "## By subject", "", "| variant | subject | ok | collided | worst clearance "
+              "[mm] | left C | worst min μ_df |", "|---|---|---|---|---|---|---|"]
+        for v in variants:
+            for subj in subjects:
+                s = variant_stats(v, [r for r in by[v]
+                                      if base_subject_name(r["subject"]) == subj])
+                L.append(f"| {v} | {subj} | {s.ok} | {s.collided.text()} | "
+                         f"{_f(s.clearance_mm.get('worst'), '+.2f')} | {s.left_C.text()} | "
+                         f"{_f(s.min_mu_df, '.5f')} |")
     L += ["", "## Solve time per control step", "",
           "Of each trial's median step time: the median, p95 and max over trials; and the "
           "largest per-trial p95.", "",

@@ -11,6 +11,7 @@ from .barriers import SAFETY_FORMS
 from .controller import SOLVERS
 from .errors import ConfigError
 from .examples import DEFAULT_SUBJECT
+from .files import write_text_atomic
 
 
 def _cmd_urdf(args) -> int:
@@ -21,7 +22,7 @@ def _cmd_urdf(args) -> int:
     text = subject_urdf(subject)
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text)
+    write_text_atomic(out, text)
     print(f"wrote {out} ({subject.name})")
     return 0
 

@@ -22,6 +22,7 @@ import numpy as np
 from .barriers import SAFETY_FORMS
 from .closedloop import ClosedLoop, RunResult
 from .examples import subject_path
+from .files import write_text_atomic
 from .scenario import Scenario, load_scenario
 from .subject import Subject, load_subject
 
@@ -117,12 +118,12 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
         _save(res, name, r, f"fig2_{fatigue_subject.name}")
         log(_line(name, r.summary))
 
-    (out / "results.json").write_text(json.dumps({
+    write_text_atomic(out / "results.json", json.dumps({
         "runs": res.runs, "gamma_sweep": {"gamma": list(gammas), **res.gamma_sweep},
         "disturbance_sweep": {"scale": list(scales), **res.disturbance_sweep},
         "phase_campaign": {"scale": CAMPAIGN_SCALE, **res.campaign},
         "groups": res.groups}, indent=2) + "\n")
-    (out / "results.md").write_text(results_markdown(res))
+    write_text_atomic(out / "results.md", results_markdown(res))
     return res
 
 

@@ -40,6 +40,7 @@ class CondensedQp(ReusableQp):
         self._cu = (k * self.blk)[:, None] + np.arange(nu)[None, :]  # (N, nu)
         self._cs = (k * self.blk + nu)[:, None] + np.arange(ns)[None, :]  # (N, ns)
         self._dims = (self.nv, 0, self.n_in)
+        self._valid = False
         self.reset()
         self._Ct = np.vstack([np.zeros((self.n_path, self.nv)), np.eye(self.nv)])
         self.warm: tuple[np.ndarray, np.ndarray] | None = None  # unscaled (z_in, z_box)
@@ -49,6 +50,10 @@ class CondensedQp(ReusableQp):
         return proxqp.dense.QP(*self._dims)
 
     def prepare(self, lin: Linearization, U: np.ndarray, S: np.ndarray) -> None:
+        with np.errstate(over="ignore", invalid="ignore"):  # checked below: ``_valid``
+            self._prepare(lin, U, S)
+
+    def _prepare(self, lin: Linearization, U: np.ndarray, S: np.ndarray) -> None:
         d, reg, tr = self.tr.desc, self.reg, self.tr
         N, nx, m, nv = d.N, d.nx, tr.rows.m, self.nv
         # --- condensing: dX_k = E_k dx0 + G_k v + m_k
@@ -105,8 +110,13 @@ class CondensedQp(ReusableQp):
         self._Ct[: self.n_path] = Ct  # the identity (box) rows below never change
         kw = dict(H=Ht, g=D * g0, A=None, b=None, C=self._Ct, l=None, u=None)
         kw["l"], kw["u"] = self._scaled_bounds(np.zeros(nx))
-        self._initialized = load_qp(self.qp, kw, self._initialized, self.settings)
         self._S = S
+        # A plan that has run away (huge states after a bad step) linearizes to inf/NaN; ProxQP
+        # must never see that. The QP is then reported failed without a solve (a fallback).
+        self._valid = all(np.all(np.isfinite(a)) for a in (Ht, kw["g"], Ct, self._Gx0,
+                                                              self._L, self._l0, self._u0))
+        if self._valid:
+            self._initialized = load_qp(self.qp, kw, self._initialized, self.settings)
 
     def _scaled_bounds(self, dx0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         shift = self._L @ dx0
@@ -115,6 +125,10 @@ class CondensedQp(ReusableQp):
         return l, u
 
     def solve(self, dx0: np.ndarray) -> QpOutcome:
+        if not self._valid:
+            nan = np.full(self.nv, np.nan)
+            return QpOutcome(status="non-finite QP data", x=nan, y=np.zeros(0),
+                             z=np.full(self.n_in, np.nan), iterations=0, solve_time_s=0.0)
         l, u = self._scaled_bounds(dx0)
         g = self._D * (self._g0 + self._Gx0 @ dx0)
         self.qp.update(g=g, l=l, u=u, update_preconditioner=False)

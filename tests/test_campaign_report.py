@@ -13,7 +13,7 @@ def _row(trial, variant="robust/fcbf/rti", *, clearance=1e-3, amp=10.0, status="
          thm1_conclusion=True, thm1_bound=True, enforced=True):
     row = dict.fromkeys(NAMES)
     row.update(trial=trial, variant=variant, status=status, error="" if status == "ok" else "x",
-               attempts=1, collided=clearance < 0, min_clearance_m=clearance,
+               attempts=1, subject="example", collided=clearance < 0, min_clearance_m=clearance,
                reached_target=True, accel_amplitude_deg_s2=amp, min_mu_pf=0.7, min_mu_df=0.7,
                mu0_pf=0.698, mu0_df=0.698, solve_time_median_s=0.004, solve_time_p95_s=0.006,
                omega_inf=0.005, thm1_bound_sq=5e-5)
@@ -56,3 +56,12 @@ def test_variant_without_ok_trials_prints_no_numbers():
     line = next(t for t in text.splitlines() if t.startswith("| nominal/fcbf/rti | 0 | 1 |"))
     assert "—" in line and "%" not in line and "nan" not in text.lower()
     assert "## Errors" in text
+
+
+def test_by_subject_table_groups_rescaled_subjects_under_their_file():
+    rows = [_row(0), _row(1), _row(2, clearance=-1e-4)]
+    rows[0]["subject"], rows[1]["subject"] = "example", "example_H1.812_M77.3"
+    rows[2]["subject"] = "small_H1.600_M60.0"
+    text = report_markdown(rows, ["robust/fcbf/rti"])
+    assert "| robust/fcbf/rti | example | 2 | 0/2" in text
+    assert "| robust/fcbf/rti | small | 1 | 1/1" in text

@@ -23,6 +23,8 @@ import numpy as np
 import pinocchio as pin
 from meshcat.animation import Animation
 
+from hneuro.files import write_text_atomic
+
 from .colours import (
     ACTUAL_RGB,
     DESIRED_RGB,
@@ -268,7 +270,7 @@ def replay(run: RunData, html_path: str | Path | None = None,
         if html_path is not None:
             out = Path(html_path)
             out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(vis.static_html())
+            write_text_atomic(out, vis.static_html())
     except BaseException:
         stop_server(vis)
         raise

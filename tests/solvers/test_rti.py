@@ -114,3 +114,18 @@ def test_rti_rejects_bad_usage():
         rti.prepare(P)
     with pytest.raises(ValueError, match="backend"):
         RtiSolver(van_der_pol(), backend="dense")
+
+
+def test_runaway_plan_never_reaches_proxqp(monkeypatch):
+    from hneuro.solvers import qp_condensed
+
+    rti = RtiSolver(van_der_pol(), backend="condensed")
+    rti.initialize(X0, P)
+    assert rti.step(X0, P).success
+    rti.X[:] = 1e200  # a plan that has run away: its linearization overflows
+    calls = []
+    monkeypatch.setattr(qp_condensed, "run_qp", lambda *a: calls.append(a))  # never called
+    with np.errstate(all="raise"):  # and no floating-point warning may escape either
+        sol = rti.step(X0, P)
+    assert not sol.success and sol.stats.status == "non-finite QP data" and not calls
+    assert np.all(np.isfinite(sol.U)) and np.all(np.abs(sol.U) <= 0.75)  # the plan kept
