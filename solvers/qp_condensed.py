@@ -113,8 +113,8 @@ class CondensedQp(ReusableQp):
         self._S = S
         # A plan that has run away (huge states after a bad step) linearizes to inf/NaN; ProxQP
         # must never see that. The QP is then reported failed without a solve (a fallback).
-        self._valid = all(np.all(np.isfinite(a)) for a in (Ht, kw["g"], Ct, self._Gx0,
-                                                              self._L, self._l0, self._u0))
+        self._valid = (all(np.all(np.isfinite(a)) for a in (Ht, kw["g"], Ct, self._Gx0, self._L))
+                       and not np.any(np.isnan(self._l0)) and not np.any(np.isnan(self._u0)))
         if self._valid:
             self._initialized = load_qp(self.qp, kw, self._initialized, self.settings)
 
