@@ -133,6 +133,8 @@ class RtiSolver:
         for _ in range(sqp_iters):
             self.prepare(P, shift=False)
             sol = self.feedback(x0)
+            if not sol.success:  # the plan is unchanged: the next iteration is the same QP
+                break
         self._needs_shift = False  # the plan is for the current time: do not shift next
         return sol
 
