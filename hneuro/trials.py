@@ -7,10 +7,12 @@ trial it held simply runs again. Rows are keyed by (trial, variant) and kept onc
 campaign ends the file is rewritten (atomically) in trial order.
 
 Values are written exactly (``repr`` of floats round-trips). Two runs of a campaign agree on
-every sampled value, status and verdict; their computed floats agree to about 1e-12 relative,
-not to the bit, because Eigen's vectorized kernels inside ProxQP sum in an order that depends on
-where the solver's memory lies, which differs between processes. Timings
-(:data:`TIMING_COLUMNS`) differ, of course.
+every sampled value; their computed results agree to about 1e-12 relative, not to the bit:
+Eigen's vectorized kernels inside ProxQP sum in an order that depends on where the solver's
+memory lies, which differs between processes. Where a swing passes a switching point (a slack
+opening, a QP failing) that difference can grow: between a 1- and a 2-worker run of the
+600-swing default campaign, 531 rows agreed to 1e-9, the worst to 1.4e-3, and one row's
+``slack_steps`` differed by one. Timings (:data:`TIMING_COLUMNS`) differ, of course.
 """
 
 from __future__ import annotations

@@ -6,9 +6,12 @@ from pathlib import Path
 
 from hneuro.examples import subject_path
 
+# Seed 3: none of the first trials opens a slack or fails a QP. At such switching points the
+# last-bit differences between processes (ProxQP, see hneuro.trials) can grow and change a count,
+# which a cross-process equality test must not depend on.
 SPEC = """\
 trials = {trials}
-seed = 7
+seed = 3
 scenario = "scenario.toml"
 [subjects]
 files = ["{subject}"]

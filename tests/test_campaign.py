@@ -16,7 +16,7 @@ from .campaign_specs import assert_same_rows, write_spec
 
 def test_spec_reads_ranges_variants_and_relative_paths(tmp_path):
     spec = load_campaign(write_spec(tmp_path, trials=5))
-    assert spec.trials == 5 and spec.seed == 7
+    assert spec.trials == 5 and spec.seed == 3
     assert [v.name for v in spec.variants] == ["robust/fcbf/rti", "nominal/fcbf/rti"]
     assert spec.scenario_file == (tmp_path / "scenario.toml").resolve()
     assert (spec.radius_m.low, spec.radius_m.high) == (0.03, 0.05)
@@ -38,7 +38,7 @@ def test_trial_draws_depend_on_seed_and_index_only(tmp_path):
     (('safety = ["robust", "nominal"]', 'safety = ["robust", "safest"]'), "variants.safety",
      "unknown variant 'safest'"),
     (('solver = ["rti"]', 'solver = ["acados"]'), "variants.solver", "unknown variant"),
-    (("seed = 7", "seed = 7\nworkers = 2"), "workers", "unknown key"),
+    (("seed = 3", "seed = 3\nworkers = 2"), "workers", "unknown key"),
     (("along_swing = [0.4, 0.6]", "along_swing = [0.4, 1.6]"), "obstacle.along_swing",
      "must lie in"),
     (("phase_rad = [0.0, 6.2832]", 'phase_rad = "any"'), "disturbance.phase_rad", "range"),
