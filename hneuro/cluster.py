@@ -174,6 +174,10 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int | None
                     ran += 1
                     bar.update(1)
                     bar.set_postfix(errors=errors, retried=retried)
+                    if bar.disable and ran % max(1, len(pending) // 10) == 0:
+                        # no terminal (a log file, CI): a line every tenth instead of a bar
+                        log(f"campaign: {ran}/{len(pending)} trial(s) done, {errors} error(s), "
+                            f"{time.perf_counter() - t0:.0f} s")
                 bar.close()
     finally:
         store.close()
