@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import abc
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,14 +62,15 @@ def apply_settings(qp, s: QpSettings) -> None:
     qp.settings.compute_timings = True
 
 
-class ReusableQp:
+class ReusableQp(abc.ABC):
     """One ProxQP object per QP backend, kept for the solver's life and re-initialized per
-    problem. Subclasses set ``settings`` and ``_dims`` and build the object in ``_new_qp``."""
+    problem. Subclasses set ``settings`` and build the object in ``_new_qp``."""
 
     settings: QpSettings
 
+    @abc.abstractmethod
     def _new_qp(self):
-        raise NotImplementedError
+        """A new ProxQP object of the backend's dimensions."""
 
     def reset(self) -> None:
         """Forget every earlier problem: no warm start, and the next QP re-``init``s the ProxQP
