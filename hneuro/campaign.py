@@ -44,12 +44,14 @@ from pathlib import Path
 import numpy as np
 
 from .barriers import SAFETY_FORMS
+from .closedloop import ClosedLoop
 from .config import Table, read_toml
+from .controller import SOLVERS
 from .disturbance import Disturbance
 from .scenario import Scenario, load_scenario
 from .subject import SEGMENTS, Segment, Subject, load_subject
+from .trials import result_row
 
-SOLVER_NAMES = ("ipopt", "rti")  # as controller.SOLVERS; kept here so reading a spec is light
 FAULT_ENV = "HNEURO_CAMPAIGN_FAULT"  # test hook, see :func:`_inject_fault`
 
 
@@ -219,7 +221,7 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     t = root.sub("variants")
     safety = _choices(t, "safety", SAFETY_FORMS, ["robust"])
     fatigue = _choices(t, "fatigue_cbf", (True, False), [True])
-    solver = _choices(t, "solver", SOLVER_NAMES, ["rti"])
+    solver = _choices(t, "solver", SOLVERS, ["rti"])
     t.done()
     root.done()
     variants = tuple(Variant(*v) for v in itertools.product(safety, fatigue, solver))
@@ -272,13 +274,11 @@ def base_subject_name(name: str) -> str:
 
 # Built controllers, per worker process: a subject from a file is built (and compiled) once and
 # reused by every trial that draws it.
-_LOOPS: OrderedDict[tuple, object] = OrderedDict()
+_LOOPS: OrderedDict[tuple, ClosedLoop] = OrderedDict()
 _LOOP_CACHE_SIZE = 4
 
 
 def _closed_loop(spec: CampaignSpec, setting: TrialSetting, solver: str):
-    from .closedloop import ClosedLoop  # the heavy imports stay out of spec reading
-
     rescaled = setting.height_m is not None or setting.mass_kg is not None
     key = (str(setting.subject_file), str(spec.scenario_file), solver)
     if not rescaled and key in _LOOPS:
@@ -317,8 +317,6 @@ def run_trial(spec: CampaignSpec, variant: Variant, index: int, attempt: int = 1
     Raises whatever the swing raises (the campaign retries and then records it); a plant that
     diverged raises too, since its swing has no outcome to record.
     """
-    from .trials import result_row
-
     _inject_fault(index, attempt)
     setting = sample_trial(spec, index)
     loop = _closed_loop(spec, setting, variant.solver)

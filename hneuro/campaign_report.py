@@ -148,9 +148,11 @@ def _of(k: int, n: int) -> str:
 
 def report_markdown(rows: list[dict], variants: list[str], *, title: str = "Campaign",
                     spec_file: str | None = None, wall_time_s: float | None = None,
-                    workers: int | None = None) -> str:
+                    workers: int | None = None,
+                    stats: list[VariantStats] | None = None) -> str:
+    """The report's text; ``stats`` (in ``variants`` order) when already computed."""
     by = {v: [r for r in rows if r["variant"] == v] for v in variants}
-    stats = [variant_stats(v, by[v]) for v in variants]
+    stats = stats or [variant_stats(v, by[v]) for v in variants]
     trials = sorted({r["trial"] for r in rows})
     L = [f"# {title}", ""]
     if spec_file:
@@ -252,9 +254,10 @@ def report_markdown(rows: list[dict], variants: list[str], *, title: str = "Camp
 def write_report(out_dir: str | Path, rows: list[dict], variants: list[str], **kw) -> Path:
     """``report.md`` and ``report.json`` (the per-variant statistics and the findings)."""
     out = Path(out_dir)
-    path = write_text_atomic(out / "report.md", report_markdown(rows, variants, **kw))
-    stats = {v: asdict(variant_stats(v, [r for r in rows if r["variant"] == v]))
-             for v in variants}
+    per_variant = [variant_stats(v, [r for r in rows if r["variant"] == v]) for v in variants]
+    path = write_text_atomic(out / "report.md",
+                             report_markdown(rows, variants, stats=per_variant, **kw))
+    stats = {s.variant: asdict(s) for s in per_variant}
     for s in stats.values():
         for key in ("collided", "reached", "left_C", "left_C_prime"):
             r = Rate(**s[key])

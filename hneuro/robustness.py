@@ -44,28 +44,31 @@ class OmegaMeter:
         self.norm_max = 0.0
         self.part_max = dict.fromkeys(OMEGA_PARTS, 0.0)
 
-    def _toe(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        q, v = s[0:3], s[3:6]
-        return self.leg.fk(q), self.leg.J(q) @ v
+    def _toe(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Toe positions and velocities (k, 2) of states (k, 16)."""
+        z = np.array([self.leg.fk(x[0:3]) for x in states])
+        dz = np.array([self.leg.J(x[0:3]) @ x[3:6] for x in states])
+        return z, dz
 
     def update(self, s0: np.ndarray, u: np.ndarray, p: np.ndarray, samples: np.ndarray) -> float:
         """One control step: measured start state s0 (16,), applied u (6,), the step's parameter
         row p and the plant's samples (n+1, 16) from s0 on. Returns this step's largest ‖ω‖."""
         n = len(samples) - 1
-        X_sub = np.asarray(self.F(s0, u, p)[1])  # (16, n_sub): nominal state at j·h, j = 1..
+        nominal = np.asarray(self.F(s0, u, p)[1]).T  # (n_sub, 16): the model at j·h, j = 1..
         # Compare where both have a state: every sub-step if the plant's grid contains it.
-        js = range(1, self.n_sub + 1) if n % self.n_sub == 0 else (self.n_sub,)
-        worst = 0.0
-        for j in js:
-            nominal, true = X_sub[:, j - 1], samples[j * n // self.n_sub]
-            (zn, dzn), (zt, dzt) = self._toe(nominal), self._toe(true)
-            eps = zn - zt
-            parts = {"epsilon": eps, "delta": (dzn - dzt) + self.alpha * eps,
-                     "chi": nominal[6:12] - true[6:12], "epsilon_mu": nominal[MU] - true[MU]}
-            norm = float(np.sqrt(sum(float(x @ x) for x in parts.values())))
-            worst = max(worst, norm)
-            for k, x in parts.items():
-                self.part_max[k] = max(self.part_max[k], float(np.linalg.norm(x)))
+        if n % self.n_sub == 0:
+            true = samples[(n // self.n_sub) * np.arange(1, self.n_sub + 1)]
+        else:
+            nominal, true = nominal[-1:], samples[-1:]
+        (zn, dzn), (zt, dzt) = self._toe(nominal), self._toe(true)
+        eps = zn - zt
+        parts = {"epsilon": eps, "delta": (dzn - dzt) + self.alpha * eps,
+                 "chi": nominal[:, 6:12] - true[:, 6:12],
+                 "epsilon_mu": nominal[:, MU] - true[:, MU]}
+        sq = {k: np.sum(x * x, axis=1) for k, x in parts.items()}
+        for k, v in sq.items():
+            self.part_max[k] = max(self.part_max[k], float(np.sqrt(v.max())))
+        worst = float(np.sqrt(sum(sq.values()).max()))
         self.norm_max = max(self.norm_max, worst)
         return worst
 

@@ -246,13 +246,7 @@ class IpoptSolver:
         lam_x = lam_g = None
         self.shift_guard_used = False
         if guess is not None:
-            X, U = (np.asarray(a, dtype=float) for a in guess)
-            if X.shape != (d.N + 1, d.nx) or U.shape != (d.N, d.nu):
-                raise ValueError(
-                    f"guess must be (X {(d.N + 1, d.nx)}, U {(d.N, d.nu)}), "
-                    f"got {X.shape}, {U.shape}"
-                )
-            U = np.clip(U, d.u_lb, d.u_ub)
+            X, U = d.check_guess(guess)
             S = self.tr.min_slacks(X, U, P)
         elif self.warm_start and self.last_primal is not None:
             X, U, S, lam_x, lam_g = self._shifted_guess(x0, P)

@@ -164,6 +164,15 @@ class OcpDescription:
             raise ValueError(f"P must have shape (N, np) = ({self.N}, {self.np_}), got {P.shape}")
         return P
 
+    def check_guess(self, guess) -> tuple[np.ndarray, np.ndarray]:
+        """A user's initial guess ``(X (N+1, nx), U (N, nu))`` as float copies, U clipped to its
+        bounds; raise ValueError on wrong shapes."""
+        X, U = (np.array(a, dtype=float) for a in guess)
+        if X.shape != (self.N + 1, self.nx) or U.shape != (self.N, self.nu):
+            raise ValueError(f"guess must be (X {(self.N + 1, self.nx)}, U {(self.N, self.nu)}),"
+                             f" got {X.shape}, {U.shape}")
+        return X, np.clip(U, self.u_lb, self.u_ub)
+
     def check_x0(self, x0) -> np.ndarray:
         x0 = np.asarray(x0, dtype=float).reshape(-1)
         if x0.shape != (self.nx,):

@@ -110,13 +110,7 @@ class RtiSolver:
         d = self.desc
         x0, P = d.check_x0(x0), d.check_P(P)
         if guess is not None:
-            X, U = (np.array(a, dtype=float) for a in guess)
-            if X.shape != (d.N + 1, d.nx) or U.shape != (d.N, d.nu):
-                raise ValueError(
-                    f"guess must be (X {(d.N + 1, d.nx)}, U {(d.N, d.nu)}), "
-                    f"got {X.shape}, {U.shape}"
-                )
-            U = np.clip(U, d.u_lb, d.u_ub)
+            X, U = d.check_guess(guess)
         else:
             U = np.tile(np.clip(np.zeros(d.nu), d.u_lb, d.u_ub), (d.N, 1))
             X = np.empty((d.N + 1, d.nx))
