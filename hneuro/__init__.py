@@ -3,45 +3,55 @@
 Quick start::
 
     import hneuro
-    subject = hneuro.load_subject("urdf/subjects/example.toml")
-    leg = hneuro.Leg.from_subject(subject)          # Pinocchio model + casadi twin
-    system = hneuro.Neuroprosthesis(subject, leg)   # actuators, activation, fatigue
-    plant = hneuro.Plant(system, hneuro.Disturbance())
+    subject = hneuro.load_subject("example")         # a bundled subject, or a TOML path
+    leg = hneuro.Leg.from_subject(subject)           # Pinocchio model + casadi twin
+    result = hneuro.run(subject, safety="robust")    # one disturbed closed-loop swing
+
+The package is layered along the data flow, each stage importing only the ones before it:
+``hneuro.io`` (files → dataclasses) → ``hneuro.model`` → ``hneuro.control`` → ``hneuro.sim`` →
+``hneuro.campaign``; ``hneuro.solvers`` is generic and imports nothing of the others, and
+``hneuro.viz`` reads runs. The names below are imported on first use, so reading a subject file
+never loads Pinocchio, casadi or ProxQP.
 """
 
-from .actuation import ACTUATORS
-from .campaign import load_campaign
-from .closedloop import ClosedLoop, RunResult, run
-from .cluster import run_campaign
-from .disturbance import Disturbance
-from .errors import ConfigError
-from .leg import GRAVITY, Leg
-from .plant import Plant, PlantStep
-from .reference import Reference, SwingSpec
-from .scenario import Scenario, load_scenario
-from .subject import Subject, load_subject
-from .system import STATE_NAMES, Neuroprosthesis, pack_state
+from __future__ import annotations
 
-__all__ = [
-    "ACTUATORS",
-    "ClosedLoop",
-    "Reference",
-    "RunResult",
-    "Scenario",
-    "SwingSpec",
-    "load_campaign",
-    "load_scenario",
-    "run",
-    "run_campaign",
-    "ConfigError",
-    "Disturbance",
-    "GRAVITY",
-    "Leg",
-    "Neuroprosthesis",
-    "Plant",
-    "PlantStep",
-    "STATE_NAMES",
-    "Subject",
-    "load_subject",
-    "pack_state",
-]
+import importlib
+
+_EXPORTS = {
+    "ConfigError": "hneuro.io.errors",
+    "Subject": "hneuro.io.subject",
+    "load_subject": "hneuro.io.subject",
+    "Scenario": "hneuro.io.scenario",
+    "SwingSpec": "hneuro.io.scenario",
+    "Disturbance": "hneuro.io.scenario",
+    "load_scenario": "hneuro.io.scenario",
+    "ACTUATORS": "hneuro.model.layout",
+    "STATE_NAMES": "hneuro.model.layout",
+    "pack_state": "hneuro.model.layout",
+    "GRAVITY": "hneuro.model.leg",
+    "Leg": "hneuro.model.leg",
+    "Neuroprosthesis": "hneuro.model.system",
+    "Plant": "hneuro.model.plant",
+    "PlantStep": "hneuro.model.plant",
+    "Reference": "hneuro.control.reference",
+    "ClosedLoop": "hneuro.sim.closedloop",
+    "RunResult": "hneuro.sim.closedloop",
+    "run": "hneuro.sim.closedloop",
+    "load_campaign": "hneuro.campaign.spec",
+    "run_campaign": "hneuro.campaign.runner",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'hneuro' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

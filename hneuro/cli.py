@@ -7,16 +7,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from .barriers import SAFETY_FORMS
-from .controller import SOLVERS
-from .errors import ConfigError
-from .examples import DEFAULT_SUBJECT
-from .files import write_text_atomic
+from hneuro.io.atomic import write_text_atomic
+from hneuro.io.bundled import DEFAULT_SUBJECT
+from hneuro.io.errors import ConfigError
+from hneuro.io.names import SAFETY_FORMS, SOLVERS
 
 
 def _cmd_urdf(args) -> int:
-    from .subject import load_subject
-    from .urdfgen import subject_urdf
+    from hneuro.io.subject import load_subject
+    from hneuro.model.urdfgen import subject_urdf
 
     subject = load_subject(args.subject)
     text = subject_urdf(subject)
@@ -28,8 +27,8 @@ def _cmd_urdf(args) -> int:
 
 
 def _cmd_info(args) -> int:
-    from .leg import Leg
-    from .subject import load_subject
+    from hneuro.io.subject import load_subject
+    from hneuro.model.leg import Leg
 
     subject = load_subject(args.subject)
     leg = Leg.from_subject(subject)
@@ -39,9 +38,9 @@ def _cmd_info(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from .closedloop import ClosedLoop
-    from .scenario import load_scenario
-    from .subject import load_subject
+    from hneuro.io.scenario import load_scenario
+    from hneuro.io.subject import load_subject
+    from hneuro.sim.closedloop import ClosedLoop
 
     subject = load_subject(args.subject)
     scenario = load_scenario(args.scenario)
@@ -49,7 +48,7 @@ def _cmd_run(args) -> int:
                       fatigue_cbf=not args.no_fatigue_cbf)
     on_step = None
     if args.view:
-        from .viz.live import LiveView  # viz depends on hneuro, never the other way round
+        from hneuro.viz.live import LiveView  # viz depends on hneuro, never the other way round
 
         view = LiveView(loop)
         print(f"meshcat: {view.url}", flush=True)
@@ -70,8 +69,10 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_paper(args) -> int:
-    from .experiments import run_paper
-    from .viz.paper import paper_figures  # the CLI is the composition root of hneuro and viz
+    from hneuro.sim.paper import run_paper
+    from hneuro.viz.paper_figures import (
+        paper_figures,  # the CLI is the composition root of hneuro and viz
+    )
 
     results = run_paper(args.out, solver=args.solver, quick=args.quick)
     for path in paper_figures(results):
@@ -81,11 +82,11 @@ def _cmd_paper(args) -> int:
 
 
 def _cmd_campaign(args) -> int:
-    from .campaign import load_campaign
-    from .campaign_report import write_report
-    from .cluster import run_campaign
-    from .trials import read_trials
-    from .viz.campaign import campaign_figures
+    from hneuro.campaign.report import write_report
+    from hneuro.campaign.runner import run_campaign
+    from hneuro.campaign.spec import load_campaign
+    from hneuro.campaign.table import read_trials
+    from hneuro.viz.campaign_figures import campaign_figures
 
     spec = load_campaign(args.spec)
     if args.workers is not None and args.scheduler:
@@ -107,8 +108,8 @@ def _cmd_campaign(args) -> int:
 
 
 def _cmd_view(args) -> int:
-    from .viz.rundata import load_run
-    from .viz.scene import replay
+    from hneuro.viz.rundata import load_run
+    from hneuro.viz.scene import replay
 
     run = load_run(args.run_dir)
     shown = replay(run, html_path=args.html, open_server=args.html is None)
@@ -127,8 +128,8 @@ def _cmd_view(args) -> int:
 
 
 def _cmd_plot(args) -> int:
-    from .viz.plots import plot_run
-    from .viz.rundata import load_run
+    from hneuro.viz.plots import plot_run
+    from hneuro.viz.rundata import load_run
 
     run = load_run(args.run_dir)
     for path in plot_run(run, args.out or args.run_dir):
@@ -137,7 +138,7 @@ def _cmd_plot(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from .bench import run_bench
+    from hneuro.sim.bench import run_bench
 
     horizons = tuple(int(n) for n in args.horizons.split(","))
     run_bench(args.out, horizons=horizons, peer=not args.no_peer)

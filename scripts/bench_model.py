@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 import hneuro
-from hneuro.examples import subject_path
+from hneuro.io.bundled import subject_path
 
 
 def _median_us(f, n: int = 2000) -> float:

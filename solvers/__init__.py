@@ -3,10 +3,10 @@
 Depends only on casadi, numpy, scipy, proxsuite and the standard library.
 """
 
-from .ipopt import IpoptSolver
-from .ocp import OcpDescription, rk4_step, simulate
-from .result import OcpSolution, SolveStats
-from .rti import RtiSolver
+from hneuro.solvers.description import OcpDescription, rk4_step, simulate
+from hneuro.solvers.ipopt import IpoptSolver
+from hneuro.solvers.result import OcpSolution, SolveStats
+from hneuro.solvers.rti import RtiSolver
 
 __all__ = [
     "IpoptSolver",

@@ -13,7 +13,7 @@ Hessian options:
   the UPPER triangular part of the Hessian ("triu:hess:gamma:x:x").
 
 Measured on the Van der Pol toy (``examples.van_der_pol``, N=20, n_sub=2, tol 1e-10, cold
-start, 2 cores, ``python -m hneuro.solvers.benchmark``): exact 10 iterations / 2.6 ms,
+start, 2 cores, ``python -m hneuro.solvers.toybench``): exact 10 iterations / 2.6 ms,
 Gauss-Newton 19 iterations / 3.4 ms, identical optimum (cost 22.8923116531). On the linear
 double integrator both take 8 iterations. Default: exact (faster at equal outcome).
 """
@@ -25,10 +25,10 @@ import time
 import casadi as cs
 import numpy as np
 
-from .codegen import codegen_enabled, compile_function
-from .ocp import OcpDescription
-from .result import OcpSolution, SolveStats
-from .transcription import Transcription, shift_blocks, shift_trajectory
+from hneuro.solvers.codegen import codegen_enabled, compile_function
+from hneuro.solvers.description import OcpDescription
+from hneuro.solvers.result import OcpSolution, SolveStats
+from hneuro.solvers.transcription import Transcription, shift_blocks, shift_trajectory
 
 DEFAULT_HESSIAN = "exact"
 

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import casadi as cs
 import numpy as np
 
-from .codegen import compile_function
-from .transcription import Transcription
+from hneuro.solvers.codegen import compile_function
+from hneuro.solvers.transcription import Transcription
 
 
 @dataclass

@@ -12,9 +12,17 @@ from __future__ import annotations
 import numpy as np
 from proxsuite import proxqp
 
-from .linearization import Linearization
-from .qp_common import CscPattern, QpOutcome, QpSettings, QpStep, ReusableQp, load_qp, run_qp
-from .transcription import Transcription, shift_blocks
+from hneuro.solvers.linearization import Linearization
+from hneuro.solvers.qp_common import (
+    CscPattern,
+    QpOutcome,
+    QpSettings,
+    QpStep,
+    ReusableQp,
+    load_qp,
+    run_qp,
+)
+from hneuro.solvers.transcription import Transcription, shift_blocks
 
 
 class SparseQp(ReusableQp):

@@ -13,7 +13,7 @@ QP: min sum 0.5||r_k + Jx dx_k + Ju du_k||^2 + 0.5||rN + JN dx_N||^2 + w sum s
     of the NLP, so iterating RTI on a fixed problem reaches the Ipopt optimum.
 
 Backends (``backend=``): "sparse" (ProxQP sparse, multiple-shooting QP) or "condensed"
-(states eliminated, scaled, ProxQP dense). Measured with ``python -m hneuro.solvers.benchmark``
+(states eliminated, scaled, ProxQP dense). Measured with ``python -m hneuro.solvers.toybench``
 (Van der Pol toy, no path constraint, 30 closed-loop steps, warm start, 2 cores, medians):
   per-QP solve  N=10: sparse 0.16 ms, condensed 0.05 ms;  N=20: 0.40 vs 0.09 ms;
                 N=40: 1.33 vs 0.18 ms  (feedback incl. step: 0.23/0.13, 0.49/0.17, 1.47/0.28 ms)
@@ -30,13 +30,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .linearization import Linearizer
-from .ocp import OcpDescription
-from .qp_common import QpOutcome, QpSettings
-from .qp_condensed import CondensedQp
-from .qp_sparse import SparseQp
-from .result import OcpSolution, SolveStats
-from .transcription import Transcription, shift_trajectory
+from hneuro.solvers.description import OcpDescription
+from hneuro.solvers.linearization import Linearizer
+from hneuro.solvers.qp_common import QpOutcome, QpSettings
+from hneuro.solvers.qp_condensed import CondensedQp
+from hneuro.solvers.qp_sparse import SparseQp
+from hneuro.solvers.result import OcpSolution, SolveStats
+from hneuro.solvers.transcription import Transcription, shift_trajectory
 
 DEFAULT_BACKEND = "condensed"
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import casadi as cs
 import numpy as np
 
-from .ocp import OcpDescription, rk4_step, rk4_substep
+from hneuro.solvers.description import OcpDescription, rk4_step, rk4_substep
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 import hneuro
-from hneuro.examples import subject_path
+from hneuro.io.bundled import subject_path
 
 
 @pytest.fixture(scope="session")

@@ -10,16 +10,16 @@ import sys
 
 import numpy as np
 
-from .colours import ACTUAL_RGB, PREDICTION_RGB
-from .scene import ACTUAL, PREDICTION, LegScene, stop_server
-from .server import start_visualizer
+from hneuro.viz.colours import ACTUAL_RGB, PREDICTION_RGB
+from hneuro.viz.scene import ACTUAL, PREDICTION, LegScene, stop_server
+from hneuro.viz.server import start_visualizer
 
 MU_SLICE = slice(12, 16)  # state = [q(3), dq(3), a(6), mu(kf, ke, pf, df)]
 FES_MUSCLES = ("kf", "ke", "pf", "df")
 
 
 class LiveView:
-    """Meshcat scene of a :class:`hneuro.closedloop.ClosedLoop`; call :meth:`update` per step.
+    """Meshcat scene of a :class:`hneuro.sim.closedloop.ClosedLoop`; call :meth:`update` per step.
 
     Starts a meshcat server on localhost (``port=None``: meshcat picks one from 7000; a busy
     requested port is replaced by a free one, reported in :attr:`note` and on stderr)."""

@@ -16,9 +16,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
-from hneuro.files import atomic_path
-
-from .rundata import ACTUATORS, FES_MUSCLES, JOINTS, MOTORS, RunData
+from hneuro.io.atomic import atomic_path
+from hneuro.viz.rundata import ACTUATORS, FES_MUSCLES, JOINTS, MOTORS, RunData
 
 CM = 100.0  # m -> cm for toe-position axes
 DPI = 120

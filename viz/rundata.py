@@ -1,8 +1,8 @@
-"""Reading a run folder (written by ``hneuro.closedloop.RunResult.save``) into :class:`RunData`.
+"""Reading a run folder (written by ``RunResult.save``) into :class:`RunData`.
 
 Everything is in SI units as stored: seconds, metres, radians. Problems with the folder's files
-raise :class:`hneuro.errors.ConfigError` naming the file and the problem, so the CLI can print one
-line instead of a traceback.
+raise :class:`hneuro.io.errors.ConfigError` naming the file and the problem, so the CLI can print
+one line instead of a traceback.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hneuro.errors import ConfigError
+from hneuro.io.errors import ConfigError
 
 SUMMARY_FILE = "summary.json"
 TRAJECTORY_FILE = "trajectory.csv"

@@ -23,9 +23,8 @@ import numpy as np
 import pinocchio as pin
 from meshcat.animation import Animation
 
-from hneuro.files import write_text_atomic
-
-from .colours import (
+from hneuro.io.atomic import write_text_atomic
+from hneuro.viz.colours import (
     ACTUAL_RGB,
     DESIRED_RGB,
     OBSTACLE_RGB,
@@ -34,8 +33,8 @@ from .colours import (
     freshness,
     rgb_hex,
 )
-from .rundata import JOINTS, RunData
-from .urdfshapes import Shape, urdf_shapes
+from hneuro.viz.rundata import JOINTS, RunData
+from hneuro.viz.urdfshapes import Shape, urdf_shapes
 
 LEG = "leg"
 OBSTACLE = "obstacle"

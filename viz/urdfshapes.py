@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hneuro.errors import ConfigError
+from hneuro.io.errors import ConfigError
 
 DEFAULT_RGBA = (0.7, 0.7, 0.7, 1.0)
 

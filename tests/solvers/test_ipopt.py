@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from hneuro.solvers.examples import double_integrator, van_der_pol
 from hneuro.solvers.ipopt import IpoptSolver
+from hneuro.solvers.toys import double_integrator, van_der_pol
 from hneuro.solvers.transcription import Transcription
 
 

@@ -5,9 +5,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hneuro.solvers.examples import van_der_pol
 from hneuro.solvers.ipopt import IpoptSolver
 from hneuro.solvers.rti import RtiSolver
+from hneuro.solvers.toys import van_der_pol
 
 X0, P = np.array([1.5, 0.5]), np.array([1.0])
 

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 import hneuro
-from hneuro.examples import subject_path
-from hneuro.reference import Reference
+from hneuro.control.reference import Reference
+from hneuro.io.bundled import subject_path
 from hneuro.viz.rundata import ACTUATORS, FES_MUSCLES, JOINTS, MOTORS
 
 DT_S = 0.02

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hneuro.errors import ConfigError
+from hneuro.io.errors import ConfigError
 from hneuro.viz.rundata import REQUIRED_COLUMNS, load_run
 
 

@@ -9,8 +9,8 @@ import urllib.request
 import numpy as np
 import pytest
 
-from hneuro.reference import Reference
-from hneuro.scenario import Scenario
+from hneuro.control.reference import Reference
+from hneuro.io.scenario import Scenario
 from hneuro.viz.colours import FATIGUED_RGB, FRESH_RGB, fatigue_rgb, freshness
 from hneuro.viz.live import LiveView
 from hneuro.viz.scene import LegKinematics

@@ -1,0 +1,267 @@
+"""The campaign's report: per-variant rates with confidence intervals, and the theorem check.
+
+Only ``ok`` rows enter the statistics; errors are counted beside them. A statistic with no trial
+behind it is printed as "—", never as a number. Rates carry exact (Clopper–Pearson) 95 %
+intervals: with 0 collisions in n trials the upper end is ≈ 3.7/n, which is what "never
+collided" can honestly claim.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import binomtest
+
+from hneuro.campaign.spec import base_subject_name
+from hneuro.io.atomic import write_text_atomic
+
+DASH = "—"
+
+
+@dataclass(frozen=True)
+class Rate:
+    k: int
+    n: int
+
+    @property
+    def value(self) -> float | None:
+        return self.k / self.n if self.n else None
+
+    def interval(self) -> tuple[float, float] | None:
+        if not self.n:
+            return None
+        ci = binomtest(self.k, self.n).proportion_ci(0.95, method="exact")
+        return float(ci.low), float(ci.high)
+
+    def text(self) -> str:
+        if not self.n:
+            return DASH
+        lo, hi = self.interval()
+        return f"{self.k}/{self.n} = {100 * self.value:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
+@dataclass
+class VariantStats:
+    variant: str
+    ok: int
+    errors: int
+    collided: Rate
+    reached: Rate
+    left_C: Rate  # μ fell below μ₀ (pf or df)
+    left_C_prime: Rate  # h + φ(‖ω‖∞) < 0 for pf or df
+    clearance_mm: dict[str, float]  # worst, p5, median, best
+    min_mu_df: float | None
+    solve_ms: dict[str, float]  # of per-trial medians: p50, p95, max; and worst per-trial p95
+    largest_survived_deg_s2: float | None  # largest A_q among collision-free trials
+    envelope_deg_s2: float | None  # every trial with A_q ≤ this was collision-free
+    smallest_collided_deg_s2: float | None
+    omega_inf: dict[str, float]  # median, max
+    theorem1: dict[str, int]  # hypothesis, conclusion_given_hypothesis, findings, bound_held
+    theorem2: dict[str, int]
+
+
+def _pct(x, q) -> float:
+    return float(np.percentile(x, q))
+
+
+def _theorem_counts(rows: list[dict], prefixes: tuple[str, ...]) -> dict[str, int]:
+    """Trials (not rows × muscles) where, for all prefixes, bound held / hypothesis held / …"""
+    bound = hyp = concl = find = 0
+    for r in rows:
+        b = all(r[f"{p}_bound_held"] for p in prefixes)
+        h = b and all(r[f"{p}_enforced"] for p in prefixes)
+        c = all(r[f"{p}_conclusion_held"] for p in prefixes)
+        bound += b
+        hyp += h
+        concl += h and c
+        find += h and not c
+    return {"bound_held": bound, "hypothesis_held": hyp, "conclusion_held": concl,
+            "findings": find}
+
+
+def variant_stats(name: str, rows: list[dict]) -> VariantStats:
+    ok = [r for r in rows if r["status"] == "ok"]
+    n = len(ok)
+    clear = np.array([r["min_clearance_m"] for r in ok]) * 1e3
+    amp = np.array([r["accel_amplitude_deg_s2"] for r in ok])
+    hit = np.array([r["collided"] for r in ok], bool)
+    med = np.array([r["solve_time_median_s"] for r in ok]) * 1e3
+    p95 = np.array([r["solve_time_p95_s"] for r in ok]) * 1e3
+    omega = np.array([r["omega_inf"] for r in ok])
+    left_c = sum(min(r["min_mu_pf"] - r["mu0_pf"], r["min_mu_df"] - r["mu0_df"]) < 0
+                 for r in ok)
+    left_cp = sum(not (r["thm2_pf_conclusion_held"] and r["thm2_df_conclusion_held"])
+                  for r in ok)
+    smallest_hit = float(amp[hit].min()) if hit.any() else None
+    safe_amp = amp[~hit]
+    if n and smallest_hit is None:
+        envelope = float(amp.max())
+    elif n:
+        below = amp[amp < smallest_hit]
+        envelope = float(below.max()) if below.size else None
+    else:
+        envelope = None
+    return VariantStats(
+        variant=name, ok=n, errors=len(rows) - n,
+        collided=Rate(int(hit.sum()), n),
+        reached=Rate(sum(bool(r["reached_target"]) for r in ok), n),
+        left_C=Rate(int(left_c), n), left_C_prime=Rate(int(left_cp), n),
+        clearance_mm=({"worst": float(clear.min()), "p5": _pct(clear, 5),
+                       "median": _pct(clear, 50), "best": float(clear.max())} if n else {}),
+        min_mu_df=float(min(r["min_mu_df"] for r in ok)) if n else None,
+        solve_ms=({"p50": _pct(med, 50), "p95": _pct(med, 95), "max": float(med.max()),
+                   "worst_p95": float(p95.max())} if n else {}),
+        largest_survived_deg_s2=float(safe_amp.max()) if safe_amp.size else None,
+        envelope_deg_s2=envelope, smallest_collided_deg_s2=smallest_hit,
+        omega_inf=({"median": _pct(omega, 50), "max": float(omega.max())} if n else {}),
+        theorem1=_theorem_counts(ok, ("thm1",)),
+        theorem2=_theorem_counts(ok, ("thm2_pf", "thm2_df")),
+    )
+
+
+def findings(rows: list[dict]) -> list[dict]:
+    """Rows where a theorem's whole hypothesis held and its conclusion did not."""
+    out = []
+    for r in rows:
+        if r["status"] != "ok":
+            continue
+        for p, name in (("thm1", "Theorem 1"), ("thm2_pf", "Theorem 2 (pf)"),
+                        ("thm2_df", "Theorem 2 (df)")):
+            if r[f"{p}_bound_held"] and r[f"{p}_enforced"] and not r[f"{p}_conclusion_held"]:
+                out.append({"trial": r["trial"], "variant": r["variant"], "theorem": name,
+                            "omega_inf": r["omega_inf"], "bound_sq": r[f"{p}_bound_sq"],
+                            "min_h": r[f"{p}_min_h"], "phi": r[f"{p}_phi"],
+                            "min_clearance_m": r["min_clearance_m"]})
+    return out
+
+
+def _f(x, fmt: str) -> str:
+    return DASH if x is None else format(x, fmt)
+
+
+def _of(k: int, n: int) -> str:
+    return f"{k}/{n}" if n else DASH
+
+
+def report_markdown(rows: list[dict], variants: list[str], *, title: str = "Campaign",
+                    spec_file: str | None = None, wall_time_s: float | None = None,
+                    workers: int | None = None,
+                    stats: list[VariantStats] | None = None) -> str:
+    """The report's text; ``stats`` (in ``variants`` order) when already computed."""
+    by = {v: [r for r in rows if r["variant"] == v] for v in variants}
+    stats = stats or [variant_stats(v, by[v]) for v in variants]
+    trials = sorted({r["trial"] for r in rows})
+    L = [f"# {title}", ""]
+    if spec_file:
+        L.append(f"Spec: `{spec_file}`. ")
+    L.append(f"{len(trials)} trial(s) × {len(variants)} variant(s) = {len(rows)} swing(s) in "
+             "the table. Every variant of a trial faces the same subject, obstacle and "
+             "disturbance. Rates are k/n with exact 95 % intervals; \"—\" means no trial "
+             "behind the number.")
+    if wall_time_s is not None:
+        L.append(f"This call ran in {wall_time_s:.1f} s on {workers} Dask worker(s).")
+    L += ["", "## Safety outcomes", "",
+          "| variant | ok | errors | collided | reached target | worst clearance [mm] | "
+          "p5 [mm] | median [mm] |", "|---|---|---|---|---|---|---|---|"]
+    for s in stats:
+        c = s.clearance_mm
+        L.append(f"| {s.variant} | {s.ok} | {s.errors} | {s.collided.text()} | "
+                 f"{s.reached.text()} | {_f(c.get('worst'), '+.2f')} | {_f(c.get('p5'), '+.2f')}"
+                 f" | {_f(c.get('median'), '+.2f')} |")
+    L += ["", "Clearance is the minimum over 1 ms plant samples of ‖z_toe − z_c‖ − R.", "",
+          "## Largest disturbance survived", "",
+          "A_q is the sampled joint-acceleration amplitude. *Envelope*: every trial at or below "
+          "it was collision-free.", "",
+          "| variant | largest A_q without collision [°/s²] | envelope [°/s²] | "
+          "smallest A_q that collided [°/s²] |", "|---|---|---|---|"]
+    for s in stats:
+        L.append(f"| {s.variant} | {_f(s.largest_survived_deg_s2, '.1f')} | "
+                 f"{_f(s.envelope_deg_s2, '.1f')} | {_f(s.smallest_collided_deg_s2, '.1f')} |")
+    L += ["", "## Fatigue", "",
+          "C: μ ≥ μ₀ for pf and df at every plant sample. C′: h + φ(‖ω‖∞) ≥ 0 with "
+          "φ = ζ‖ω‖²/γ (Theorem 2).", "",
+          "| variant | worst min μ_df | left C | left C′ |", "|---|---|---|---|"]
+    for s in stats:
+        L.append(f"| {s.variant} | {_f(s.min_mu_df, '.5f')} | {s.left_C.text()} | "
+                 f"{s.left_C_prime.text()} |")
+    subjects = sorted({base_subject_name(r["subject"]) for r in rows if r["status"] == "ok"})
+    if len(subjects) > 1:
+        L += ["", "## By subject", "", "| variant | subject | ok | collided | worst clearance "
+              "[mm] | left C | worst min μ_df |", "|---|---|---|---|---|---|---|"]
+        for v in variants:
+            for subj in subjects:
+                s = variant_stats(v, [r for r in by[v]
+                                      if base_subject_name(r["subject"]) == subj])
+                L.append(f"| {v} | {subj} | {s.ok} | {s.collided.text()} | "
+                         f"{_f(s.clearance_mm.get('worst'), '+.2f')} | {s.left_C.text()} | "
+                         f"{_f(s.min_mu_df, '.5f')} |")
+    L += ["", "## Solve time per control step", "",
+          "Of each trial's median step time: the median, p95 and max over trials; and the "
+          "largest per-trial p95.", "",
+          "| variant | p50 [ms] | p95 [ms] | max [ms] | worst trial p95 [ms] |",
+          "|---|---|---|---|---|"]
+    for s in stats:
+        t = s.solve_ms
+        L.append(f"| {s.variant} | {_f(t.get('p50'), '.2f')} | {_f(t.get('p95'), '.2f')} | "
+                 f"{_f(t.get('max'), '.2f')} | {_f(t.get('worst_p95'), '.2f')} |")
+    L += ["", "## Theorem check", "",
+          "‖ω‖∞ is measured per trial (nominal model from each measured state against the "
+          "plant, at every 5 ms sub-step). Hypothesis = the paper's bound on ‖ω̄‖² held "
+          "*and* the theorem's ZCBF condition was imposed exactly (robust form, no active "
+          "slack, no solver fallback). Theorem 2 counts a trial when it holds for pf and df.",
+          "", "| variant | ‖ω‖∞ median | ‖ω‖∞ max | Thm 1 bound held | Thm 1 hypothesis | "
+          "Thm 1 conclusion (given hyp.) | Thm 2 hypothesis | Thm 2 conclusion (given hyp.) | "
+          "findings |", "|---|---|---|---|---|---|---|---|---|"]
+    for s in stats:
+        o, t1, t2 = s.omega_inf, s.theorem1, s.theorem2
+        L.append(f"| {s.variant} | {_f(o.get('median'), '.2e')} | {_f(o.get('max'), '.2e')} | "
+                 f"{_of(t1['bound_held'], s.ok)} | {_of(t1['hypothesis_held'], s.ok)} | "
+                 f"{_of(t1['conclusion_held'], t1['hypothesis_held'])} | "
+                 f"{_of(t2['hypothesis_held'], s.ok)} | "
+                 f"{_of(t2['conclusion_held'], t2['hypothesis_held'])} | "
+                 f"{t1['findings'] + t2['findings']} |")
+    bounds = [r["thm1_bound_sq"] for r in rows if r["status"] == "ok"]
+    if bounds:
+        L += ["", f"Theorem 1 requires ‖ω̄‖ < √(b²γ₁/ζ) = {np.sqrt(min(bounds)):.2e} … "
+              f"{np.sqrt(max(bounds)):.2e} over the sampled radii (b = R²)."]
+    found = findings(rows)
+    L += ["", "### Findings: hypothesis held, conclusion failed", ""]
+    if found:
+        L += ["| trial | variant | theorem | ‖ω‖∞ | bound ‖ω̄‖² | min h | φ | min clearance [mm] |",
+              "|---|---|---|---|---|---|---|---|"]
+        for f in found:
+            L.append(f"| {f['trial']} | {f['variant']} | {f['theorem']} | "
+                     f"{f['omega_inf']:.3e} | {f['bound_sq']:.3e} | {f['min_h']:.3e} | "
+                     f"{f['phi']:.3e} | {1e3 * f['min_clearance_m']:+.3f} |")
+    elif any(s.theorem1["hypothesis_held"] + s.theorem2["hypothesis_held"] for s in stats):
+        L.append("None: wherever a hypothesis held, its conclusion held too.")
+    else:
+        L.append("No trial met a theorem's hypothesis, so the table says nothing either way.")
+    errors = [r for r in rows if r["status"] == "error"]
+    if errors:
+        L += ["", "## Errors", "", "| trial | variant | attempts | message |", "|---|---|---|---|"]
+        for r in errors[:50]:
+            msg = r["error"].replace("|", "\\|")
+            L.append(f"| {r['trial']} | {r['variant']} | {r['attempts']} | {msg} |")
+        if len(errors) > 50:
+            L.append(f"| … | {len(errors) - 50} more in trials.csv | | |")
+    return "\n".join(L) + "\n"
+
+
+def write_report(out_dir: str | Path, rows: list[dict], variants: list[str], **kw) -> Path:
+    """``report.md`` and ``report.json`` (the per-variant statistics and the findings)."""
+    out = Path(out_dir)
+    per_variant = [variant_stats(v, [r for r in rows if r["variant"] == v]) for v in variants]
+    path = write_text_atomic(out / "report.md",
+                             report_markdown(rows, variants, stats=per_variant, **kw))
+    stats = {s.variant: asdict(s) for s in per_variant}
+    for s in stats.values():
+        for key in ("collided", "reached", "left_C", "left_C_prime"):
+            r = Rate(**s[key])
+            s[key] = {"k": r.k, "n": r.n, "rate": r.value, "ci95": r.interval()}
+    write_text_atomic(out / "report.json", json.dumps(
+        {"variants": stats, "findings": findings(rows)}, indent=2) + "\n")
+    return path

@@ -1,0 +1,276 @@
+"""A campaign: many disturbed swings over sampled subjects, obstacles and disturbances.
+
+The specification is one TOML file (validated like every other input; relative paths are relative
+to it). Ranges are ``[low, high]`` (uniform) or a single number (fixed)::
+
+    trials = 200                  # per variant
+    seed = 1
+    scenario = "my_scenario.toml" # optional: controller, swing and fatigue settings
+    [subjects]
+    files = ["../urdf/subjects/example.toml"]     # one drawn per trial (uniformly)
+    height_m = [1.55, 1.95]       # optional: rescale the drawn subject (Winter's fractions are
+    mass_kg = [50.0, 100.0]       # linear, so segment lengths and masses scale with H and M)
+    [obstacle]                    # relative to each trial's own desired toe path
+    along_swing = [0.3, 0.7]      # fraction of the swing time at which the centre is on the path
+    below_path_m = [0.0, 0.02]    # how far below that path point the centre sits [m]
+    radius_m = [0.03, 0.05]
+    [disturbance]                 # Section V's sinusoids, one phase for every channel
+    accel_amplitude_deg_s2 = [0.0, 48.3]
+    activation_amplitude = [0.0, 0.025]
+    frequency_hz = [1.0, 3.0]
+    phase_rad = [0.0, 6.2832]
+    [variants]                    # every combination is a variant
+    safety = ["robust", "nominal", "euclidean"]
+    fatigue_cbf = [true]
+    solver = ["rti"]
+
+A trial is a pure function of (spec, variant, trial index): its random draws come from the
+generator seeded with ``(seed, index)`` and do not depend on the variant, so all variants of one
+trial face the same subject, obstacle and disturbance (paired comparisons), and a worker that
+reuses a built controller resets everything a swing could leave behind. Running a trial is
+:mod:`hneuro.campaign.trial`; this module only reads the spec and draws the trials.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import re
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from hneuro.io.names import SAFETY_FORMS, SEGMENTS, SOLVERS
+from hneuro.io.scenario import Disturbance, load_scenario
+from hneuro.io.subject import Segment, Subject, load_subject
+from hneuro.io.tables import Table, read_toml
+
+
+@dataclass(frozen=True)
+class Range:
+    """Uniform on [low, high]; low == high is a fixed value."""
+
+    low: float
+    high: float
+
+    def draw(self, rng: np.random.Generator) -> float:
+        return self.low if self.low == self.high else float(rng.uniform(self.low, self.high))
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One controller configuration that every trial is run with."""
+
+    safety: str
+    fatigue_cbf: bool
+    solver: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.safety}/{'fcbf' if self.fatigue_cbf else 'no-fcbf'}/{self.solver}"
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    trials: int
+    seed: int
+    subject_files: tuple[Path, ...]
+    height_m: Range | None
+    mass_kg: Range | None
+    along_swing: Range
+    below_path_m: Range
+    radius_m: Range
+    accel_amplitude_deg_s2: Range
+    activation_amplitude: Range
+    frequency_hz: Range
+    phase_rad: Range
+    variants: tuple[Variant, ...]
+    scenario_file: Path | None = None
+    file: Path | None = None
+
+    def fingerprint(self) -> str:
+        """SHA-256 of the spec and the contents of every file it names: a resumed campaign
+        must be the same campaign."""
+        h = hashlib.sha256(json.dumps(asdict(self), default=str, sort_keys=True).encode())
+        for f in (*self.subject_files, self.scenario_file):
+            if f is not None:
+                h.update(Path(f).read_bytes())
+        return h.hexdigest()
+
+
+@dataclass(frozen=True)
+class TrialSetting:
+    """What trial ``index`` draws (SI units but the disturbance's °/s², as in the spec)."""
+
+    index: int
+    subject_file: Path
+    height_m: float | None  # None: the file's subject as it is
+    mass_kg: float | None
+    along_swing: float
+    below_path_m: float
+    radius_m: float
+    accel_amplitude_deg_s2: float
+    activation_amplitude: float
+    frequency_hz: float
+    phase_rad: float
+
+    def disturbance(self) -> Disturbance:
+        return Disturbance(enabled=True,
+                           accel_amplitude_rad_s2=float(np.deg2rad(self.accel_amplitude_deg_s2)),
+                           activation_amplitude=self.activation_amplitude,
+                           frequency_hz=self.frequency_hz, phase_rad=self.phase_rad)
+
+
+# ----------------------------------------------------------------------------- reading a spec
+def _range(tab: Table, name: str, default: Range | None, *, lo: float | None = None,
+           hi: float | None = None, positive: bool = False) -> Range | None:
+    if not tab.has(name):
+        return default
+    raw = tab.raw(name)
+    values = [raw] if isinstance(raw, int | float) and not isinstance(raw, bool) else raw
+    if (not isinstance(values, list) or len(values) not in (1, 2)
+            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)):
+        raise tab.error(name, f"must be a number or a range [low, high], got {raw!r}")
+    low, high = float(values[0]), float(values[-1])
+    if not (np.isfinite(low) and np.isfinite(high)):
+        raise tab.error(name, f"must be finite, got {raw!r}")
+    if low > high:
+        raise tab.error(name, f"range is reversed: low {low:g} > high {high:g}")
+    if lo is not None and low < lo or hi is not None and high > hi:
+        raise tab.error(name, f"must lie in [{lo:g}, {hi:g}], got [{low:g}, {high:g}]")
+    if positive and low <= 0:
+        raise tab.error(name, f"must be positive, got [{low:g}, {high:g}]")
+    return Range(low, high)
+
+
+def _choices(tab: Table, name: str, allowed: tuple, default: list) -> list:
+    if not tab.has(name):
+        return default
+    raw = tab.raw(name)
+    if not isinstance(raw, list) or not raw:
+        raise tab.error(name, f"must be a non-empty list, got {raw!r}")
+    for v in raw:
+        if v not in allowed or type(v) is not type(allowed[0]):
+            raise tab.error(name, f"unknown variant {v!r}; choose from "
+                            f"{', '.join(map(str, allowed))}")
+    if len(set(raw)) != len(raw):
+        raise tab.error(name, f"lists a value twice: {raw!r}")
+    return raw
+
+
+def _resolve(base: Path, name: str) -> Path:
+    p = Path(name).expanduser()
+    return p if p.is_absolute() else (base.parent / p).resolve()
+
+
+def load_campaign(path: str | Path) -> CampaignSpec:
+    """Read and validate a campaign file; every subject and scenario it names is loaded once
+    here, so a broken one is reported before any trial runs."""
+    path = Path(path)
+    root = Table(read_toml(path), path)
+    trials = root.integer("trials", 0, lo=1, hi=10_000_000) if root.has("trials") else None
+    if trials is None:
+        raise root.error("trials", "required key is missing (trials per variant, >= 1)")
+    seed = root.integer("seed", 0, lo=0)
+    scenario_file = None
+    if root.has("scenario"):
+        scenario_file = _resolve(path, root.string("scenario"))
+        load_scenario(scenario_file)
+
+    t = root.sub("subjects")
+    files = t.raw("files") if t.has("files") else None
+    if files is None:
+        raise t.error("files", "required key is missing (a list of subject TOML files)")
+    if not isinstance(files, list) or not files or not all(isinstance(f, str) for f in files):
+        raise t.error("files", f"must be a non-empty list of paths, got {files!r}")
+    subject_files = tuple(_resolve(path, f) for f in files)
+    height = _range(t, "height_m", None, lo=0.5, hi=2.5)
+    mass = _range(t, "mass_kg", None, positive=True)
+    t.done()
+    for f in subject_files:
+        subject = load_subject(f)
+        if (height or mass) and not subject.segments:
+            raise root.error("subjects", f"{f} describes its own URDF ([model]); it cannot be "
+                             "rescaled by height_m / mass_kg")
+
+    t = root.sub("obstacle")
+    along = _range(t, "along_swing", Range(0.5, 0.5), lo=0.0, hi=1.0)
+    below = _range(t, "below_path_m", Range(0.02, 0.02), lo=-0.5, hi=0.5)
+    radius = _range(t, "radius_m", Range(0.04, 0.04), positive=True)
+    t.done()
+
+    t = root.sub("disturbance")
+    d = Disturbance()
+    accel = _range(t, "accel_amplitude_deg_s2", Range(*[float(np.rad2deg(
+        d.accel_amplitude_rad_s2))] * 2), lo=0.0)
+    act = _range(t, "activation_amplitude", Range(d.activation_amplitude,
+                                                  d.activation_amplitude), lo=0.0)
+    freq = _range(t, "frequency_hz", Range(d.frequency_hz, d.frequency_hz), positive=True)
+    phase = _range(t, "phase_rad", Range(0.0, 2 * np.pi))
+    t.done()
+
+    t = root.sub("variants")
+    safety = _choices(t, "safety", SAFETY_FORMS, ["robust"])
+    fatigue = _choices(t, "fatigue_cbf", (True, False), [True])
+    solver = _choices(t, "solver", SOLVERS, ["rti"])
+    t.done()
+    root.done()
+    variants = tuple(Variant(*v) for v in itertools.product(safety, fatigue, solver))
+    return CampaignSpec(trials=trials, seed=seed, subject_files=subject_files, height_m=height,
+                        mass_kg=mass, along_swing=along, below_path_m=below, radius_m=radius,
+                        accel_amplitude_deg_s2=accel, activation_amplitude=act,
+                        frequency_hz=freq, phase_rad=phase, variants=variants,
+                        scenario_file=scenario_file, file=path)
+
+
+# ----------------------------------------------------------------------------- one trial
+def sample_trial(spec: CampaignSpec, index: int) -> TrialSetting:
+    """The draws of trial ``index``: a function of (seed, index) only, in a fixed order."""
+    rng = np.random.default_rng([spec.seed, index])
+    f = spec.subject_files[int(rng.integers(len(spec.subject_files)))]
+    height = spec.height_m.draw(rng) if spec.height_m else None
+    mass = spec.mass_kg.draw(rng) if spec.mass_kg else None
+    return TrialSetting(
+        index=index, subject_file=f, height_m=height, mass_kg=mass,
+        along_swing=spec.along_swing.draw(rng), below_path_m=spec.below_path_m.draw(rng),
+        radius_m=spec.radius_m.draw(rng),
+        accel_amplitude_deg_s2=spec.accel_amplitude_deg_s2.draw(rng),
+        activation_amplitude=spec.activation_amplitude.draw(rng),
+        frequency_hz=spec.frequency_hz.draw(rng), phase_rad=spec.phase_rad.draw(rng))
+
+
+def rescaled_subject(subject: Subject, height_m: float | None, mass_kg: float | None) -> Subject:
+    """The subject with its segments scaled to a new height [m] and body mass [kg].
+
+    Winter's segment fractions are linear in H and M, so this equals the anthropometric subject
+    for files that use the defaults and keeps explicit segment overrides in proportion.
+    """
+    h = height_m if height_m is not None else subject.height_m
+    m = mass_kg if mass_kg is not None else subject.mass_kg
+    kh, km = h / subject.height_m, m / subject.mass_kg
+    segs = {s: Segment(subject.segments[s].length_m * kh, subject.segments[s].mass_kg * km)
+            for s in SEGMENTS}
+    return replace(subject, name=f"{subject.name}{RESCALED_SUFFIX.format(h=h, m=m)}", file=None,
+                   height_m=h, mass_kg=m, segments=segs)
+
+
+RESCALED_SUFFIX = "_H{h:.3f}_M{m:.1f}"
+
+
+def base_subject_name(name: str) -> str:
+    """The subject file's name behind a rescaled subject's (``example_H1.800_M80.0`` →
+    ``example``), for grouping trials by subject."""
+    return re.sub(r"_H\d+\.\d{3}_M\d+\.\d$", "", name)
+
+
+def trial_keys(spec: CampaignSpec) -> list[tuple[int, str]]:
+    """Every (trial, variant name) of the campaign, trial-major (so a partial campaign has
+    every variant of its first trials)."""
+    return [(i, v.name) for i in range(spec.trials) for v in spec.variants]
+
+
+def variant_by_name(spec: CampaignSpec) -> dict[str, Variant]:
+    return {v.name: v for v in spec.variants}
+

@@ -1,0 +1,209 @@
+"""The campaign's table: one row per (trial, variant), appended as trials finish.
+
+``trials.csv`` is the campaign's only state. Every finished trial is one line, written, flushed
+and fsynced at once, so a campaign killed at any moment keeps everything it finished; a line torn
+by the kill (or any row that does not parse) is dropped when the file is read back, and the
+trial it held simply runs again. Rows are keyed by (trial, variant) and kept once. When a
+campaign ends the file is rewritten (atomically) in trial order.
+
+Values are written exactly (``repr`` of floats round-trips). Two runs of a campaign agree on
+every sampled value; their computed results agree to about 1e-12 relative, not to the bit:
+Eigen's vectorized kernels inside ProxQP sum in an order that depends on where the solver's
+memory lies, which differs between processes. Where a swing passes a switching point (a slack
+opening, a QP failing) that difference can grow: between a 1- and a 2-worker run of the
+600-swing default campaign, 531 rows agreed to 1e-9, the worst to 1.4e-3, and one row's
+``slack_steps`` differed by one. Timings (:data:`TIMING_COLUMNS`) differ, of course.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from pathlib import Path
+
+from hneuro.io.atomic import atomic_path
+from hneuro.io.errors import ConfigError
+
+_THEOREMS = (("thm1", "theorem1"), ("thm2_pf", "theorem2_pf"), ("thm2_df", "theorem2_df"))
+COLUMNS: tuple[tuple[str, type], ...] = (
+    ("trial", int), ("variant", str), ("safety", str), ("fatigue_cbf", bool), ("solver", str),
+    ("status", str), ("error", str), ("attempts", int),
+    ("subject", str), ("height_m", float), ("mass_kg", float),
+    ("obstacle_along_swing", float), ("obstacle_below_path_m", float),
+    ("obstacle_radius_m", float), ("obstacle_x_m", float), ("obstacle_z_m", float),
+    ("accel_amplitude_deg_s2", float), ("activation_amplitude", float), ("frequency_hz", float),
+    ("phase_rad", float),
+    ("collided", bool), ("min_clearance_m", float), ("reached_target", bool),
+    ("final_error_m", float), ("min_mu_pf", float), ("min_mu_df", float), ("mu0_pf", float),
+    ("mu0_df", float), ("n_steps", int), ("slack_steps", int), ("solver_failures", int),
+    ("omega_inf", float),
+    *((f"{short}_{field}", kind) for short, _ in _THEOREMS for field, kind in (
+        ("bound_sq", float), ("bound_held", bool), ("enforced", bool), ("phi", float),
+        ("min_h", float), ("conclusion_held", bool))),
+    ("solve_time_median_s", float), ("solve_time_p95_s", float), ("solve_time_max_s", float),
+    ("wall_time_s", float),
+)
+NAMES = tuple(n for n, _ in COLUMNS)
+TYPES = dict(COLUMNS)
+TIMING_COLUMNS = ("solve_time_median_s", "solve_time_p95_s", "solve_time_max_s", "wall_time_s")
+MAX_ERROR_CHARS = 400
+
+Key = tuple[int, str]
+
+
+def setting_columns(variant, setting, attempts: int) -> dict:
+    """The columns known before the swing runs (a recorded error keeps them too)."""
+    return {
+        "trial": setting.index, "variant": variant.name, "safety": variant.safety,
+        "fatigue_cbf": variant.fatigue_cbf, "solver": variant.solver, "attempts": attempts,
+        "subject": Path(setting.subject_file).stem, "height_m": setting.height_m,
+        "mass_kg": setting.mass_kg, "obstacle_along_swing": setting.along_swing,
+        "obstacle_below_path_m": setting.below_path_m, "obstacle_radius_m": setting.radius_m,
+        "accel_amplitude_deg_s2": setting.accel_amplitude_deg_s2,
+        "activation_amplitude": setting.activation_amplitude,
+        "frequency_hz": setting.frequency_hz, "phase_rad": setting.phase_rad,
+    }
+
+
+def result_row(variant, setting, s: dict, attempts: int) -> dict:
+    """A finished swing's row from its ``RunResult.summary``."""
+    row = setting_columns(variant, setting, attempts)
+    row.update({
+        "status": "ok", "error": "", "subject": s["subject"],
+        "obstacle_x_m": s["obstacle"]["center_m"][0], "obstacle_z_m": s["obstacle"]["center_m"][1],
+        "collided": s["collided"], "min_clearance_m": s["min_clearance_m"],
+        "reached_target": s["reached_target"], "final_error_m": s["final_error_m"],
+        "min_mu_pf": s["min_mu"]["pf"], "min_mu_df": s["min_mu"]["df"],
+        "mu0_pf": s["mu0"]["pf"], "mu0_df": s["mu0"]["df"], "n_steps": s["n_steps"],
+        "slack_steps": s["slack_steps"], "solver_failures": s["solver_failures"],
+        "omega_inf": s["omega_inf"],
+        "solve_time_median_s": s["solve_time_s"]["median"],
+        "solve_time_p95_s": s["solve_time_s"]["p95"], "solve_time_max_s": s["solve_time_s"]["max"],
+        "wall_time_s": s["wall_time_s"],
+    })
+    for short, name in _THEOREMS:
+        t = s["theorems"][name]
+        row.update({f"{short}_bound_sq": t["omega_bound_sq"], f"{short}_bound_held":
+                    t["bound_held"], f"{short}_enforced": t["enforced"], f"{short}_phi": t["phi"],
+                    f"{short}_min_h": t["min_h"], f"{short}_conclusion_held":
+                    t["conclusion_held"]})
+    return row
+
+
+def error_row(variant, setting, message: str, attempts: int) -> dict:
+    row = setting_columns(variant, setting, attempts)
+    one_line = " | ".join(str(message).splitlines()).strip() or "unknown error"
+    row.update({"status": "error", "error": one_line[:MAX_ERROR_CHARS]})
+    return row
+
+
+def _format(value, kind: type) -> str:
+    if value is None:
+        return ""
+    if kind is bool:
+        return "true" if value else "false"
+    if kind is float:
+        return repr(float(value))
+    if kind is str:  # one physical line per row: the reader splits on newlines
+        return " | ".join(str(value).splitlines())
+    return str(value)
+
+
+def _parse(text: str, kind: type):
+    if text == "":
+        return "" if kind is str else None
+    if kind is bool:
+        if text not in ("true", "false"):
+            raise ValueError(f"not a boolean: {text!r}")
+        return text == "true"
+    return kind(text)
+
+
+def format_line(row: dict) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(
+        [_format(row.get(n), TYPES[n]) for n in NAMES])
+    return buf.getvalue()
+
+
+class TrialStore:
+    """``trials.csv`` of one campaign folder: read back (tolerantly), appended to, finalized."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.rows: dict[Key, dict] = {}
+        self.dropped = 0  # lines that did not parse (torn by a kill) or repeated a key
+        self._fh = None
+
+    def load(self) -> dict[Key, dict]:
+        """Read the rows already on disk; a missing file is an empty campaign."""
+        self.rows, self.dropped = {}, 0
+        if not self.path.exists():
+            return self.rows
+        text = self.path.read_text(encoding="utf-8")
+        lines = text.split("\n")
+        if not lines or not lines[0]:
+            return self.rows
+        header = next(csv.reader([lines[0]]))
+        if tuple(header) != NAMES:
+            raise ConfigError(self.path, None, "its columns are not this version's campaign "
+                              "table; resume it with the hneuro that wrote it, or start anew")
+        body, tail = lines[1:-1], lines[-1]
+        self.dropped += bool(tail)  # no newline at the end: the last write was cut short
+        for line in body:
+            try:
+                fields = next(csv.reader([line]))
+                if len(fields) != len(NAMES):
+                    raise ValueError("wrong number of fields")
+                row = {n: _parse(v, TYPES[n]) for n, v in zip(NAMES, fields, strict=True)}
+                if row["status"] not in ("ok", "error"):
+                    raise ValueError("bad status")
+            except (ValueError, StopIteration, csv.Error):
+                self.dropped += 1
+                continue
+            key = (row["trial"], row["variant"])
+            if key in self.rows:
+                self.dropped += 1
+                continue
+            self.rows[key] = row
+        return self.rows
+
+    def _rewrite(self, keys) -> None:
+        with atomic_path(self.path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(",".join(NAMES) + "\n")
+            for k in keys:
+                fh.write(format_line(self.rows[k]))
+
+    def open(self) -> None:
+        """Start appending: the file is first rewritten to hold exactly the good rows."""
+        self._rewrite(list(self.rows))
+        self._fh = open(self.path, "a", encoding="utf-8")
+
+    def append(self, row: dict) -> None:
+        key = (row["trial"], row["variant"])
+        if key in self.rows:
+            return
+        self._fh.write(format_line(row))
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self.rows[key] = row
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    def finalize(self, order: list[Key]) -> None:
+        """Rewrite in campaign order (rows outside ``order`` are kept at the end)."""
+        self.close()
+        rank = {k: i for i, k in enumerate(order)}
+        self._rewrite(sorted(self.rows, key=lambda k: (rank.get(k, len(rank)), k)))
+
+
+def read_trials(path: str | Path) -> list[dict]:
+    """The rows of a ``trials.csv`` (for reports and tests), in file order."""
+    store = TrialStore(path)
+    if not store.path.is_file():
+        raise ConfigError(path, None, "file not found")
+    return list(store.load().values())

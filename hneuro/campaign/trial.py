@@ -1,0 +1,78 @@
+"""One campaign trial: the swing of one (variant, trial index), run on a reused controller.
+
+A trial is a pure function of (spec, variant, index): :func:`hneuro.campaign.spec.sample_trial`
+draws its conditions, and a worker that reuses a built :class:`ClosedLoop` resets everything a
+swing could leave behind.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import OrderedDict
+
+import numpy as np
+
+from hneuro.campaign.spec import CampaignSpec, TrialSetting, Variant, rescaled_subject, sample_trial
+from hneuro.campaign.table import result_row
+from hneuro.io.scenario import Scenario, load_scenario
+from hneuro.io.subject import load_subject
+from hneuro.sim.closedloop import ClosedLoop
+
+FAULT_ENV = "HNEURO_CAMPAIGN_FAULT"  # test hook, see :func:`_inject_fault`
+
+# Built controllers, per worker process: a subject from a file is built (and compiled) once and
+# reused by every trial that draws it.
+_LOOPS: OrderedDict[tuple, ClosedLoop] = OrderedDict()
+_LOOP_CACHE_SIZE = 4
+
+
+def _closed_loop(spec: CampaignSpec, setting: TrialSetting, solver: str):
+    rescaled = setting.height_m is not None or setting.mass_kg is not None
+    key = (str(setting.subject_file), str(spec.scenario_file), solver)
+    if not rescaled and key in _LOOPS:
+        _LOOPS.move_to_end(key)
+        return _LOOPS[key]
+    subject = load_subject(setting.subject_file)
+    if rescaled:
+        subject = rescaled_subject(subject, setting.height_m, setting.mass_kg)
+    scenario: Scenario = load_scenario(spec.scenario_file)
+    # A rescaled subject is used by one trial only: compiling its derivatives (~35 s) would
+    # cost far more than the interpreted swing (~1 s) saves.
+    loop = ClosedLoop(subject, scenario, solver=solver, compiled=not rescaled)
+    if not rescaled:
+        _LOOPS[key] = loop
+        while len(_LOOPS) > _LOOP_CACHE_SIZE:
+            _LOOPS.popitem(last=False)
+    return loop
+
+
+def _inject_fault(index: int, attempt: int) -> None:
+    """Test hook: ``HNEURO_CAMPAIGN_FAULT="raise:3;raise-once:0,4;exit:5"`` makes trial 3 raise
+    on every attempt, trials 0 and 4 on their first only, and trial 5 kill its worker process."""
+    for directive in filter(None, os.environ.get(FAULT_ENV, "").split(";")):
+        kind, _, which = directive.partition(":")
+        if str(index) not in which.split(","):
+            continue
+        if kind == "raise" or (kind == "raise-once" and attempt == 1):
+            raise RuntimeError(f"injected fault in trial {index} (attempt {attempt})")
+        if kind == "exit":
+            os._exit(17)
+
+
+def run_trial(spec: CampaignSpec, variant: Variant, index: int, attempt: int = 1) -> dict:
+    """Run one (variant, trial) swing and return its row (see :mod:`hneuro.campaign.table`).
+
+    Raises whatever the swing raises (the campaign retries and then records it); a plant that
+    diverged raises too, since its swing has no outcome to record.
+    """
+    _inject_fault(index, attempt)
+    setting = sample_trial(spec, index)
+    loop = _closed_loop(spec, setting, variant.solver)
+    ref = loop.reference
+    z = ref.sample([setting.along_swing * ref.duration]).z[0]
+    loop.set_obstacle(z - np.array([0.0, setting.below_path_m]), setting.radius_m)
+    result = loop.run(safety=variant.safety, fatigue_cbf=variant.fatigue_cbf,
+                      disturbance=setting.disturbance(), progress=False)
+    if result.summary["status"] != "ok":
+        raise RuntimeError(result.summary["error"])
+    return result_row(variant, setting, result.summary, attempt)

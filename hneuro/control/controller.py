@@ -1,0 +1,247 @@
+"""The MPC-ZCBF controller (do-mpc's "controller"): one description, Ipopt or RTI behind it.
+
+Everything expensive is built once in the constructor — the casadi functions, the solver, the
+reference on the whole control grid and the per-interval parameter table — so :meth:`step` only
+slices arrays, calls the solver and checks its answer. A variant (safety form, fatigue ZCBFs on
+or off, γ) changes parameter columns, never the solver.
+
+Safety of the command: whatever the solver returns, the input that leaves :meth:`step` is finite
+and inside [u_min, 1]. If the solver fails or returns non-finite values, the next input of the
+previous plan (clipped) is used and the failure counted.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from hneuro.control.barriers import form_flags
+from hneuro.control.problem import LAYOUT, MpcProblem, build_problem
+from hneuro.control.reference import Reference, ReferenceSamples
+from hneuro.io.names import SOLVERS
+from hneuro.io.scenario import Scenario
+from hneuro.model.layout import MU, NS, A, Q, V
+from hneuro.model.system import Neuroprosthesis
+from hneuro.solvers.ipopt import IpoptSolver
+from hneuro.solvers.result import OcpSolution
+from hneuro.solvers.rti import RtiSolver
+
+# Measured on the default swing at N = 20 (warm-started steps): the monotone barrier update took
+# ~31 iterations per step, the adaptive update with the probing oracle 6-15. The Gauss-Newton
+# Hessian leaves a dual-infeasibility floor (~1e-2, scaled) at points whose cost and constraints
+# have converged; accepting after 5 such iterations with constraints met to 1e-6 removed the
+# robust run's one 100-iteration failure and cut the cold start from 71 to 20 iterations, with
+# identical clearances.
+IPOPT_OPTIONS = {"ipopt.mu_strategy": "adaptive", "ipopt.mu_oracle": "probing",
+                 "ipopt.acceptable_tol": 1e-1, "ipopt.acceptable_iter": 5,
+                 "ipopt.acceptable_constr_viol_tol": 1e-6}
+
+
+@dataclass
+class Decision:
+    """What the controller decided at one control step."""
+
+    u: np.ndarray  # (6,) applied input, within bounds
+    solution: OcpSolution | None
+    fallback: bool  # the solver failed; u comes from the previous plan
+    solve_time_s: float
+    preparation_time_s: float
+    feedback_time_s: float
+    iterations: int
+    status: str
+    slack_active: bool
+
+
+def place_obstacle(scenario: Scenario, reference: Reference) -> tuple[np.ndarray, float]:
+    """Obstacle centre [m] and radius [m]: as configured, or on the desired path (lowered)."""
+    obs = scenario.obstacle
+    if obs.center_m is not None:
+        return np.array(obs.center_m, float), obs.radius_m
+    t = obs.path_fraction * reference.duration
+    z = reference.sample([t]).z[0]
+    return z - np.array([0.0, obs.depth_fraction * obs.radius_m]), obs.radius_m
+
+
+class MpcController:
+    """Robust MPC with zeroing CBFs for one subject and scenario.
+
+    ``compiled=False`` skips the C compilation of the derivative functions (≈35 s once per new
+    subject, then cached): right for a subject used for one swing only.
+    """
+
+    def __init__(self, system: Neuroprosthesis, scenario: Scenario, reference: Reference,
+                 obstacle: tuple[np.ndarray, float], *, solver: str = "ipopt",
+                 safety: str = "robust", fatigue_cbf: bool = True, rti_backend: str | None = None,
+                 rti_init_iters: int = 10, rti_restart_iters: int = 1,
+                 problem: MpcProblem | None = None,
+                 compiled: bool = True):
+        if solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+        self.system, self.scenario, self.reference = system, scenario, reference
+        c = scenario.controller
+        self.settings = c
+        self.dt, self.N = c.dt_s, c.horizon
+        self.mu_d = scenario.fatigue.mu_d6()
+        self.problem = problem or build_problem(system, c, self.mu_d)
+        desc = self.problem.description
+        self.solver_name = solver
+        if solver == "ipopt":
+            self.solver = IpoptSolver(desc, hessian=c.hessian, max_iter=c.max_iter,
+                                      max_cpu_time_s=c.max_cpu_time_s, tol=1e-6,
+                                      ipopt_options=IPOPT_OPTIONS, compiled=compiled)
+        else:
+            kw = {"backend": rti_backend} if rti_backend else {}
+            # A real-time step must end. Converging QPs of the default swing and of campaign
+            # trials took at most 16 outer and ~200 inner iterations in all; a QP that does
+            # not converge ran 200 outer x 1500 inner (~17 s) with ProxQP's inner cap. 40 x 50
+            # bounds a failing QP to ~0.1 s; it is then a fallback, not a stall.
+            self.solver = RtiSolver(desc, qp_max_iter=40, qp_max_iter_in=50, compiled=compiled,
+                                    **kw)
+        self.rti_init_iters = rti_init_iters
+        self.rti_restart_iters = rti_restart_iters
+        # Reference on the whole control grid (+ one horizon): steps only slice it.
+        n_steps = int(np.ceil(scenario.time_limit / self.dt)) + 1
+        self.grid = reference.sample(self.dt * np.arange(n_steps + self.N + 1))
+        self.P_all = np.zeros((n_steps + self.N, LAYOUT.size))
+        self._fill_reference_columns(self.grid)
+        self.set_obstacle(*obstacle)
+        self.set_variant(safety, fatigue_cbf)
+        self.reset()
+
+    # ------------------------------------------------------------ parameters
+    def _fill_reference_columns(self, g: ReferenceSamples) -> None:
+        sl, P = LAYOUT.slices, self.P_all
+        n = len(P)
+        lo, hi = self.system.u_min, self.system.u_max
+        ad = np.clip(g.a, lo, hi)
+        P[:, sl["zd0"]], P[:, sl["dzd0"]], P[:, sl["ad0"]] = g.z[:n], g.dz[:n], ad[:n]
+        P[:, sl["zd1"]], P[:, sl["dzd1"]], P[:, sl["ad1"]] = g.z[1:n + 1], g.dz[1:n + 1], \
+            ad[1:n + 1]
+
+    def sampling_margin(self, radius: float) -> float:
+        """Inflation δ [m] of the disc in the OCP covering the gap between checked sub-steps.
+
+        The barrier rows hold at the sub-step states, every h = Δt/n_sub; between two samples
+        on the boundary an arc of the toe path can cut into the disc by up to the sagitta
+        (v h)² / (8 R) (v: toe speed, 1.2 × the reference's peak). Without it every form grazed
+        the disc by 0.2 mm even with no disturbance, which says nothing about robustness.
+        """
+        c = self.settings
+        if c.sampling_margin_m is not None:
+            return c.sampling_margin_m
+        v = 1.2 * float(np.max(np.linalg.norm(self.grid.dz, axis=1)))
+        h = c.dt_s / c.substeps
+        return (v * h) ** 2 / (8.0 * radius)
+
+    def set_obstacle(self, center: np.ndarray, radius: float) -> None:
+        """The true disc (center [m], radius [m]); the OCP sees it inflated by the margin."""
+        sl = LAYOUT.slices
+        self.obstacle = (np.asarray(center, float), float(radius))
+        self.margin = self.sampling_margin(radius)
+        self.P_all[:, sl["zc"]] = self.obstacle[0]
+        self.P_all[:, sl["radius"]] = radius + self.margin
+
+    def set_variant(self, safety: str, fatigue_cbf: bool, gamma_obstacle: float | None = None,
+                    gamma_fatigue: float | None = None) -> None:
+        """Switch safety form / fatigue ZCBFs / γ without rebuilding anything."""
+        sl, c = LAYOUT.slices, self.settings
+        beta, rho = form_flags(safety)
+        self.safety, self.fatigue_cbf = safety, bool(fatigue_cbf)
+        self.gamma_obstacle = gamma_obstacle or c.gamma_obstacle
+        self.gamma_fatigue = gamma_fatigue or c.gamma_fatigue
+        P = self.P_all
+        P[:, sl["gamma1"]] = self.gamma_obstacle
+        P[:, sl["gamma23"]] = self.gamma_fatigue
+        P[:, sl["beta"]], P[:, sl["rho"]] = beta, rho
+        P[:, sl["fatigue_on"]] = 1.0 if fatigue_cbf else 0.0
+        P[:, sl["mu0_pf"]] = self.scenario.fatigue.mu0["pf"]
+        P[:, sl["mu0_df"]] = self.scenario.fatigue.mu0["df"]
+
+    def parameters(self, k: int) -> np.ndarray:
+        """P (N, np) for the horizon starting at control step k."""
+        k = min(k, len(self.P_all) - self.N)
+        return self.P_all[k:k + self.N]
+
+    def reset(self) -> None:
+        """Forget warm starts and the previous plan (before a new swing)."""
+        if isinstance(self.solver, IpoptSolver):
+            self.solver.reset()
+        self._plan: np.ndarray | None = None
+        self._plan_age = 0
+        self._started = False
+        self._restart = False  # RTI: the last QP failed; start over from the reference guess
+        self._prepared: tuple[int, float] | None = None  # (step, preparation time [s])
+
+    # ------------------------------------------------------------ guesses
+    def reference_guess(self, k: int, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Initial guess from the reference: (q_d, q̇_d, clipped a_d, current μ) and U = a_d."""
+        g, N = self.grid, self.N
+        idx = np.minimum(np.arange(k, k + N + 1), len(g.t) - 1)
+        lo, hi = self.system.u_min, self.system.u_max
+        X = np.empty((N + 1, NS))
+        X[:, Q], X[:, V] = g.q[idx], g.dq[idx]
+        X[:, A] = np.clip(g.a[idx], lo, hi)
+        X[:, MU] = s[MU]
+        X[0] = s
+        return X, np.clip(g.a[idx[1:]], lo, hi)
+
+    # ------------------------------------------------------------ the step
+    def prepare(self, k: int) -> float:
+        """RTI preparation phase for step k, before its state is measured (linearize, condense).
+
+        Call it while the plant runs step k-1; :meth:`step` then only solves the feedback QP.
+        Returns its wall time [s] (0 for Ipopt, or before the first step).
+        """
+        if self.solver_name != "rti" or not self._started or self._restart:
+            return 0.0
+        self._prepared = (k, self.solver.prepare(self.parameters(k)))
+        return self._prepared[1]
+
+    def step(self, k: int, s: np.ndarray) -> Decision:
+        """Decide the input for control step k from the measured state s (16,)."""
+        P = self.parameters(k)
+        prep = 0.0
+        t0 = time.perf_counter()
+        if self.solver_name == "ipopt":
+            guess = None if self._started else self.reference_guess(k, s)
+            sol = self.solver.solve(s, P, guess=guess)
+            fb = sol.stats.wall_time_s
+        else:
+            # The first step, and the step after a failed QP, start from the reference guess
+            # (counted as preparation): a plan whose QP failed is a poor linearization point,
+            # and shifting it again failed again and again (56 of 60 steps in one campaign
+            # trial, which then collided). The first step runs 10 full SQP iterations; a
+            # restart only 1, since 10 QPs that keep failing cost seconds.
+            if not self._started or self._restart:
+                iters = self.rti_restart_iters if self._started else self.rti_init_iters
+                self.solver.initialize(s, P, guess=self.reference_guess(k, s), sqp_iters=iters)
+                prep = time.perf_counter() - t0 + self.solver.prepare(P)
+            elif self._prepared is not None and self._prepared[0] == k:
+                prep = self._prepared[1]
+            else:
+                prep = self.solver.prepare(P)
+            self._prepared = None
+            sol = self.solver.feedback(s)
+            fb = sol.stats.feedback_time_s
+        wall = time.perf_counter() - t0
+        self._started = True
+        ok = sol.success and np.all(np.isfinite(sol.U))
+        self._restart = self.solver_name == "rti" and not ok
+        lo, hi = self.system.u_min, self.system.u_max
+        if ok:
+            self._plan, self._plan_age = sol.U.copy(), 0
+            u = sol.U[0]
+        else:
+            self._plan_age += 1
+            if self._plan is not None:
+                u = self._plan[min(self._plan_age, len(self._plan) - 1)]
+            else:  # no plan yet: the reference activation is the best safe guess
+                u = self.reference_guess(k, s)[1][0]
+        u = np.clip(np.nan_to_num(u, nan=0.0), lo, hi)
+        solve_time = prep + fb if self.solver_name == "rti" else wall
+        return Decision(u=u, solution=sol, fallback=not ok, solve_time_s=solve_time,
+                        preparation_time_s=prep, feedback_time_s=fb,
+                        iterations=int(sol.stats.iterations), status=sol.stats.status,
+                        slack_active=bool(sol.active_slacks))

@@ -1,0 +1,160 @@
+"""The MPC problem of Section IV as a solver-agnostic description (acados-style).
+
+The paper's nominal error state x̄ = [e, r, e_x, μ̃] cannot be propagated alone (M̄_z, b̄_z and J
+depend on the joint configuration, which the 2-D endpoint does not fix for a 3-joint leg), so the
+OCP predicts the nominal joint-space state s = [q, q̇, a, μ] (16) and evaluates x̄ from (s, t).
+
+Decision: the held input u_k ∈ [u_min, 1] — exactly the stimulation and motor limits. The paper's
+continuous law (12), u = ā + T_act(ȧ_v + ν), needs ȧ_v, whose symbolic form dominated the graph
+and made the exact Hessian cost seconds per solve (design.md §5). A sampled controller holds u
+over the step, so we decide u_k and recover ν_k = (e_x,k+1 − e_x,k)/Δt, the exact discrete form of
+(13): same cost, a bijection between u and ν, no ȧ_v in the graph. Activations are integrated
+with the rest of the state by the same RK4 sub-steps the plant uses (relative error of the
+activation step ≈ (h/T_act)⁵/120: 8e-6 for the 20 ms motors at h = 5 ms, 1e-9 for FES).
+
+Stage cost l Δt = Δt (x̄ᵀQx̄ + νᵀRν); terminal V = ½eᵀe + ½rᵀM̄_z r + ½e_xᵀe_x + ½μ̃ᵀμ̃, both as
+least-squares residuals. Path constraints at every sub-step: the three barrier rows (scaled: h₁ by
+1/R², h₂, h₃ by 100), soft with exact L1 slacks. Joint ranges are not OCP rows: the reference is
+physiological and Riener's passive moments stiffen steeply at the ends of the range; a row per
+joint per sub-step tripled the QP's inequality count for constraints that never became active.
+
+Per-interval parameters (:class:`ParamLayout`) carry the reference at both ends of the interval,
+the obstacle, γ, and the safety-form flags, so one built solver serves every variant and sweep.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as cs
+import numpy as np
+
+from hneuro.control.barriers import (
+    barrier_row,
+    fatigue_barrier,
+    fatigue_robust_term,
+    obstacle_barrier,
+    obstacle_robust_term,
+)
+from hneuro.control.coordinates import error_coordinates, task_space_inertia_sqrt
+from hneuro.io.names import ANKLE_MUSCLES
+from hneuro.io.scenario import ControllerSettings
+from hneuro.model.layout import MUSCLE, NA, NS, Q, V, activation_of, fatigue_of
+from hneuro.model.system import Neuroprosthesis
+from hneuro.solvers.description import OcpDescription
+
+FATIGUE_ROW_SCALE = 100.0  # h₂, h₃ live on a 0.002 scale; bring their rows near unit size
+
+
+class ParamLayout:
+    """Names and slices of the per-interval parameter vector p (np = 30)."""
+
+    FIELDS = (("zd0", 2), ("dzd0", 2), ("ad0", 6), ("zd1", 2), ("dzd1", 2), ("ad1", 6),
+              ("zc", 2), ("radius", 1), ("gamma1", 1), ("gamma23", 1), ("beta", 1),
+              ("rho", 1), ("fatigue_on", 1), ("mu0_pf", 1), ("mu0_df", 1))
+
+    def __init__(self):
+        self.slices: dict[str, slice] = {}
+        i = 0
+        for name, n in self.FIELDS:
+            self.slices[name] = slice(i, i + n)
+            i += n
+        self.size = i
+
+    def split(self, p) -> dict:
+        return {k: p[s] for k, s in self.slices.items()}
+
+
+LAYOUT = ParamLayout()
+
+
+def _hermite(p0, v0, p1, v1, s, dt):
+    """Cubic Hermite value and time derivative at s ∈ [0, 1] over an interval of dt [s]."""
+    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, \
+        s**3 - s**2
+    d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
+    value = h00 * p0 + h10 * dt * v0 + h01 * p1 + h11 * dt * v1
+    rate = (d00 * p0 + d10 * dt * v0 + d01 * p1 + d11 * dt * v1) / dt
+    return value, rate
+
+
+@dataclass
+class MpcProblem:
+    """The built description plus the domain functions the controller and reports need."""
+
+    description: OcpDescription
+    layout: ParamLayout
+    a_v: cs.Function  # (s, zd, dzd, ad) -> a_v (6,)
+    settings: ControllerSettings
+
+
+def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
+                  mu_d: np.ndarray) -> MpcProblem:
+    """Build every casadi Function of the MPC once."""
+    c = settings
+    L = LAYOUT
+    s = cs.SX.sym("s", NS)
+    u = cs.SX.sym("u", NA)
+    p = cs.SX.sym("p", L.size)
+    s_end = cs.SX.sym("s_end", NS)
+    frac = cs.SX.sym("frac")  # normalized time inside the interval, [0, 1]
+    P = L.split(p)
+    mu_d = cs.DM(mu_d)
+
+    def coords(state, zd, dzd, ad):
+        return error_coordinates(system, state, zd, dzd, ad, mu_d, c.alpha, c.k1)
+
+    ode = system.function("ode")
+    ode_fn = cs.Function("ode", [s, u, p, frac], [ode(s, u)], ["x", "u", "p", "s"], ["xdot"])
+
+    # Stage cost: x̄ at the interval start, ν from e_x at both ends.
+    e0 = coords(s, P["zd0"], P["dzd0"], P["ad0"])
+    e1 = coords(s_end, P["zd1"], P["dzd1"], P["ad1"])
+    nu = (e1.e_x - e0.e_x) / c.dt_s
+    w = np.sqrt(2.0 * c.dt_s)
+    residual = cs.vertcat(w * np.sqrt(c.q_e) * e0.e, w * np.sqrt(c.q_r) * e0.r,
+                          w * np.sqrt(c.q_ex) * e0.e_x, w * np.sqrt(c.q_mu) * e0.mu_tilde,
+                          w * np.sqrt(c.r_nu) * nu)
+    stage = cs.Function("stage_residual", [s, u, p, s_end], [residual],
+                        ["x", "u", "p", "x_end"], ["r"])
+
+    # Terminal V with the reference at the end of the last interval.
+    eN = coords(s, P["zd1"], P["dzd1"], P["ad1"])
+    U = task_space_inertia_sqrt(system, s[Q], eN.J)
+    rN = np.sqrt(0.5) * cs.vertcat(eN.e, U @ eN.r, eN.e_x, eN.mu_tilde)
+    terminal = cs.Function("terminal_residual", [s, p], [rN], ["x", "p"], ["rN"])
+
+    # Path constraints at the sub-step times frac ∈ (0, 1] of the interval.
+    zd, dzd = _hermite(P["zd0"], P["dzd0"], P["zd1"], P["dzd1"], frac, c.dt_s)
+    fk, J = system.leg.casadi()["fk"], system.leg.casadi()["J"]
+    z, dz = fk(s[Q]), J(s[Q]) @ s[V]
+    radius = P["radius"]
+    h1, h1_dot = obstacle_barrier(z, dz, P["zc"], radius)
+    xi1 = obstacle_robust_term(z, dzd - dz, P["zc"])
+    g1 = barrier_row(h1, h1_dot, xi1, P["gamma1"], P["beta"], P["rho"]) / radius**2
+    _, a_dot, mu_dot = system.side_rates(s, u)
+    fat = system.fatigue
+    rows = [g1]
+    for m in ANKLE_MUSCLES:
+        i = MUSCLE[m]
+        mu_m, a_m = fatigue_of(s, m), activation_of(s, m)
+        h, h_dot = fatigue_barrier(mu_m, mu_dot[i], P[f"mu0_{m}"])
+        xi = fatigue_robust_term(mu_m, a_m, fat.T_f[i], fat.T_r[i], fat.mu_min[i])
+        g = FATIGUE_ROW_SCALE * barrier_row(h, h_dot, xi, P["gamma23"], P["beta"], P["rho"])
+        rows.append(P["fatigue_on"] * g + (1.0 - P["fatigue_on"]))
+    path = cs.Function("path_constraint", [s, u, p, frac], [cs.vertcat(*rows)],
+                       ["x", "u", "p", "s"], ["c"])
+    lc, uc = np.zeros(3), np.full(3, np.inf)
+
+    description = OcpDescription(
+        ode=ode_fn, dt=c.dt_s, N=c.horizon, n_sub=c.substeps, stage_residual=stage,
+        terminal_residual=terminal, u_lb=system.u_min, u_ub=system.u_max, path_constraint=path,
+        lc=lc, uc=uc, soft=np.ones(3, bool), slack_weight=c.slack_weight,
+    )
+    zs, dzs, ads = cs.SX.sym("zd", 2), cs.SX.sym("dzd", 2), cs.SX.sym("ad", 6)
+    ec = coords(s, zs, dzs, ads)
+    return MpcProblem(
+        description=description, layout=L,
+        a_v=cs.Function("a_v", [s, zs, dzs, ads], [ec.a_v], ["s", "zd", "dzd", "ad"], ["a_v"]),
+        settings=c,
+    )

@@ -1,0 +1,19 @@
+"""The project's vocabulary: the names of joints, segments, muscles, actuators and options.
+
+Everything that is indexed by a name is indexed by one of these tuples, in this order (the
+paper's). They live here, below every other stage, so that configuration files are validated
+against the same names the model and the controller use; the numeric layout of the state and
+input vectors built on them is :mod:`hneuro.model.layout`.
+"""
+
+from __future__ import annotations
+
+JOINTS = ("hip", "knee", "ankle")
+SEGMENTS = ("thigh", "shank", "foot")
+FES_MUSCLES = ("kf", "ke", "pf", "df")  # knee flexors, knee extensors, plantar-, dorsiflexors
+ANKLE_MUSCLES = ("pf", "df")  # the muscles whose fatigue the ZCBFs (31)-(34) guard
+MOTORS = ("hm", "km")  # hip and knee motor
+ACTUATORS = ("hm", "kf", "ke", "km", "pf", "df")  # the paper's input order
+AXES = ("x", "y", "z", "-x", "-y", "-z")
+SAFETY_FORMS = ("robust", "nominal", "euclidean")
+SOLVERS = ("ipopt", "rti")

@@ -1,0 +1,316 @@
+"""The closed loop (measure → solve → apply for one step → disturb), its record and its files.
+
+``hneuro.run(subject, scenario, safety="robust", solver="ipopt")`` returns a :class:`RunResult`
+with ``summary`` (dict, the numbers of ``summary.json``) and per-step arrays (the columns of
+``trajectory.csv``); ``result.save(DIR)`` writes both. Clearance is checked on every plant sample
+(the plant integrates at 1 ms or finer), not only at control steps.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from hneuro.control.controller import Decision, MpcController, place_obstacle
+from hneuro.control.reference import Reference
+from hneuro.io.atomic import atomic_path, write_text_atomic
+from hneuro.io.names import ACTUATORS, ANKLE_MUSCLES, FES_MUSCLES
+from hneuro.io.scenario import NO_DISTURBANCE, Disturbance, Scenario
+from hneuro.io.subject import Subject
+from hneuro.model.layout import MU, MUSCLE, NQ, STATE_NAMES, A, Q, fatigue_of, pack_state
+from hneuro.model.plant import Plant, PlantDiverged
+from hneuro.model.system import Neuroprosthesis
+from hneuro.sim.theorems import OmegaMeter, TheoremInputs, theorem_check
+from hneuro.solvers.description import rk4_step
+
+STOP_TOLERANCE_M2 = 1e-4  # the paper's stopping rule ‖z − z_d‖² ≤ 1e-4, at the landing point
+TRAJECTORY_COLUMNS = (
+    ["t"] + STATE_NAMES[: 2 * NQ] + ["x_toe", "z_toe", "x_d", "z_d"]
+    + [f"mu_{m}" for m in FES_MUSCLES]
+    + [f"a_{n}" for n in ACTUATORS] + [f"u_{n}" for n in ACTUATORS]
+    + ["h1", "h2", "h3", "clearance_m", "solve_time_s", "preparation_time_s", "feedback_time_s",
+       "iterations", "fallback", "slack_active"]
+)
+
+
+def _stats(x) -> dict[str, float]:
+    x = np.asarray(x, float)
+    if x.size == 0:
+        return {"median": float("nan"), "p95": float("nan"), "max": float("nan")}
+    return {"median": float(np.median(x)), "p95": float(np.percentile(x, 95)),
+            "max": float(np.max(x))}
+
+
+@dataclass
+class RunResult:
+    """A finished closed-loop swing: ``summary`` dict and per-step ``columns`` arrays."""
+
+    summary: dict
+    columns: dict[str, np.ndarray]
+    samples_t: np.ndarray = field(repr=False)  # plant samples [s]
+    samples_toe: np.ndarray = field(repr=False)  # (n, 2) true toe at every plant sample [m]
+    predicted_toe: list[np.ndarray] = field(default_factory=list, repr=False)
+    urdf: str = field(default="", repr=False)  # the leg the run used (for replay)
+    subject_file: Path | None = None
+    scenario_file: Path | None = None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.columns[name]
+
+    def save(self, out_dir: str | Path) -> Path:
+        """Write ``summary.json``, ``trajectory.csv`` (and the rest) into ``out_dir``.
+
+        Each file is replaced atomically, so a killed run leaves old or new files, never half
+        of one."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(out / "summary.json", json.dumps(self.summary, indent=2) + "\n")
+        names = list(self.columns)
+        rows = np.column_stack([np.asarray(self.columns[n], float) for n in names])
+        with atomic_path(out / "trajectory.csv") as tmp, open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(names)
+            for row in rows:
+                w.writerow([f"{v:.10g}" for v in row])
+        with atomic_path(out / "toe_samples.csv") as tmp:
+            np.savetxt(tmp, np.column_stack([self.samples_t, self.samples_toe]), delimiter=",",
+                       header="t,x_toe,z_toe", comments="", fmt="%.10g")
+        pred = [np.column_stack([np.full(len(z), k), np.arange(len(z)), z])
+                for k, z in enumerate(self.predicted_toe) if z is not None]
+        if pred:
+            with atomic_path(out / "prediction.csv") as tmp:
+                np.savetxt(tmp, np.vstack(pred), delimiter=",",
+                           header="step,node,x_toe,z_toe", comments="", fmt="%.10g")
+        if self.urdf:
+            write_text_atomic(out / "leg.urdf", self.urdf)
+        for src, name in ((self.subject_file, "subject.toml"),
+                          (self.scenario_file, "scenario.toml")):
+            if src is not None and Path(src).is_file():
+                write_text_atomic(out / name, Path(src).read_text())
+        return out
+
+
+class ClosedLoop:
+    """Plant + controller for one subject and scenario; :meth:`run` performs one swing.
+
+    Build once and call :meth:`run` for several variants: the controller (and its solver) is
+    reused, only parameters change.
+    """
+
+    def __init__(self, subject: Subject, scenario: Scenario | None = None, *,
+                 solver: str = "ipopt", safety: str = "robust", fatigue_cbf: bool = True,
+                 system: Neuroprosthesis | None = None, rti_backend: str | None = None,
+                 compiled: bool = True):
+        self.subject = subject
+        self.scenario = scenario or Scenario()
+        self.system = system or Neuroprosthesis(subject)
+        sc = self.scenario
+        self.reference = Reference(self.system, sc.swing, mu_d=sc.fatigue.mu_d6())
+        self.reference.check_feasible(file=sc.file)
+        self.obstacle = place_obstacle(sc, self.reference)
+        self.controller = MpcController(self.system, sc, self.reference, self.obstacle,
+                                        solver=solver, safety=safety, fatigue_cbf=fatigue_cbf,
+                                        rti_backend=rti_backend, compiled=compiled)
+        desc = self.controller.problem.description
+        self.omega = OmegaMeter(self.system.leg, rk4_step(desc), desc.n_sub,
+                                self.scenario.controller.alpha)
+
+    def set_obstacle(self, center, radius: float) -> None:
+        """Move the obstacle disc (center (2,) [m], radius [m]); nothing is rebuilt."""
+        self.controller.set_obstacle(center, radius)
+        self.obstacle = self.controller.obstacle
+
+    def initial_state(self) -> np.ndarray:
+        """Toe-off: on the reference at rest, activations at the reference, μ(t₀)."""
+        g = self.controller.grid
+        lo, hi = self.system.u_min, self.system.u_max
+        m = self.scenario.fatigue.mu_initial
+        return pack_state(g.q[0], g.dq[0], np.clip(g.a[0], lo, hi),
+                          [m[g] for g in FES_MUSCLES])
+
+    def run(self, *, safety: str | None = None, fatigue_cbf: bool | None = None,
+            disturbance: bool | Disturbance = True, seed: int | None = None,
+            gamma_obstacle: float | None = None, gamma_fatigue: float | None = None,
+            accel_scale: float = 1.0, progress: bool | None = None, on_step=None) -> RunResult:
+        """One swing. ``on_step(k, state, decision, toe_prediction)`` is called after each
+        solve (for live views). ``disturbance``: on/off for the scenario's, or a
+        :class:`Disturbance` to use instead; ``accel_scale`` multiplies both its amplitudes.
+
+        If the plant's state becomes non-finite the swing stops there: the result holds the
+        trajectory so far, ``summary["status"] == "diverged"`` and ``summary["error"]`` says
+        when and which states.
+        """
+        ctl, sc, sys = self.controller, self.scenario, self.system
+        ctl.set_variant(safety or ctl.safety,
+                        ctl.fatigue_cbf if fatigue_cbf is None else fatigue_cbf,
+                        gamma_obstacle, gamma_fatigue)
+        ctl.reset()
+        self.omega.reset()
+        dist = disturbance if isinstance(disturbance, Disturbance) else sc.disturbance
+        disturbed = bool(disturbance is not False and dist.enabled)
+        if seed is not None:
+            dist = replace(dist, seed=seed, random_phase=True)
+        dist = replace(dist, accel_amplitude_rad_s2=dist.accel_amplitude_rad_s2 * accel_scale,
+                       activation_amplitude=dist.activation_amplitude * accel_scale)
+        plant = Plant(sys, dist if disturbed else NO_DISTURBANCE, dt_int=sc.plant_dt_s)
+        plant.reset(self.initial_state())
+        leg, zc, R = sys.leg, *self.obstacle
+        landing = self.reference.landing_point
+        n_max = int(np.ceil(sc.time_limit / ctl.dt))
+        rec: dict[str, list] = {name: [] for name in TRAJECTORY_COLUMNS}
+        decisions: list[Decision] = []
+        sample_t, sample_toe = [0.0], [leg.fk(plant.state[Q])]
+        mu_min = plant.state[MU].copy()  # over every plant sample
+        predicted = []
+        reached = False
+        error: str | None = None
+        wall0 = time.perf_counter()
+        bar = tqdm(total=n_max, desc=f"{self.subject.name} {ctl.safety}/{ctl.solver_name}",
+                   unit="step", disable=(None if progress is None else not progress),
+                   leave=False)
+        u_ok = True
+        fk_fun_map = leg.casadi()["fk"].map(ctl.N + 1)
+        k = 0
+        for k in range(n_max):
+            s = plant.state.copy()
+            t = k * ctl.dt
+            d = ctl.step(k, s)
+            u_ok &= bool(np.all(np.isfinite(d.u)) and np.all(d.u >= sys.u_min)
+                         and np.all(d.u <= sys.u_max))
+            z = leg.fk(s[Q])
+            X = d.solution.X if d.solution is not None else None
+            toe_pred = np.asarray(fk_fun_map(X[:, Q].T)).T if X is not None else None
+            predicted.append(toe_pred)
+            g = ctl.grid
+            self._record(rec, t, s, z, g.z[k], d, self._barriers(z, s), np.linalg.norm(z - zc) - R)
+            decisions.append(d)
+            if on_step is not None:
+                on_step(k, s, d, toe_pred)
+            try:
+                step = plant.step(d.u, ctl.dt)
+            except PlantDiverged as exc:
+                error = f"{exc} at control step {k}; the run stopped there"
+                break
+            ctl.prepare(k + 1)  # RTI: the next linearization while the plant moves
+            self.omega.update(s, d.u, ctl.parameters(k)[0], step.samples)
+            for ts, ss in zip(step.times[1:], step.samples[1:], strict=True):
+                sample_t.append(ts)
+                sample_toe.append(leg.fk(ss[Q]))
+            np.minimum(mu_min, step.samples[1:, MU].min(axis=0), out=mu_min)
+            bar.update(1)
+            z_new = leg.fk(plant.state[Q])
+            if np.sum((z_new - landing) ** 2) <= STOP_TOLERANCE_M2 and (k + 1) * ctl.dt >= \
+                    0.5 * self.reference.duration:
+                reached = True
+                break
+        bar.close()
+        wall = time.perf_counter() - wall0
+        # final row: the state after the last step
+        s = plant.state.copy()
+        k_end = len(rec["t"])
+        z = leg.fk(s[Q])
+        self._record(rec, k_end * ctl.dt, s, z, ctl.grid.z[min(k_end, len(ctl.grid.z) - 1)],
+                     None, self._barriers(z, s), np.linalg.norm(z - zc) - R)
+        toe = np.array(sample_toe)
+        clearance = np.linalg.norm(toe - zc, axis=1) - R
+        cols = {n: np.asarray(v, float) for n, v in rec.items()}
+        n_slack = int(sum(d.slack_active for d in decisions))
+        n_fail = int(sum(d.fallback for d in decisions))
+        mu0 = sc.fatigue.mu0
+        fat = sys.fatigue
+        theorems = theorem_check(TheoremInputs(
+            omega_inf=self.omega.norm_max, alpha=sc.controller.alpha,
+            gamma_obstacle=ctl.gamma_obstacle, gamma_fatigue=ctl.gamma_fatigue,
+            radius_m=float(R), mu0=dict(mu0),
+            T_f={m: float(fat.T_f[MUSCLE[m]]) for m in ANKLE_MUSCLES},
+            T_r={m: float(fat.T_r[MUSCLE[m]]) for m in ANKLE_MUSCLES},
+            min_h1_m2=float(np.min(np.sum((toe - zc) ** 2, axis=1)) - R**2),
+            min_h={m: float(mu_min[MUSCLE[m]] - mu0[m]) for m in ANKLE_MUSCLES},
+            robust_obstacle=ctl.safety == "robust",
+            robust_fatigue=ctl.safety == "robust" and ctl.fatigue_cbf,
+            exact=n_slack == 0 and n_fail == 0))
+        summary = {
+            "status": "ok" if error is None else "diverged",
+            "error": error,
+            "subject": self.subject.name,
+            "safety": ctl.safety,
+            "fatigue_cbf": ctl.fatigue_cbf,
+            "solver": ctl.solver_name,
+            "collided": bool(np.any(clearance < 0.0)),
+            "min_clearance_m": float(clearance.min()),
+            "reached_target": bool(reached),
+            "final_error_m": float(np.linalg.norm(z - landing)),
+            "min_mu": {m: float(mu_min[MUSCLE[m]]) for m in ANKLE_MUSCLES},
+            "mu0": dict(mu0),
+            "u_within_bounds": bool(u_ok),
+            "solve_time_s": _stats([d.solve_time_s for d in decisions]),
+            "iterations": _stats([d.iterations for d in decisions]),
+            "n_steps": len(decisions),
+            "slack_steps": n_slack,
+            "solver_failures": n_fail,
+            "gamma": {"obstacle": ctl.gamma_obstacle, "fatigue": ctl.gamma_fatigue},
+            "obstacle": {"center_m": [float(x) for x in zc], "radius_m": float(R)},
+            "sampling_margin_m": float(ctl.margin),
+            "landing_point_m": [float(x) for x in landing],
+            "disturbance": disturbed,
+            "disturbance_scale": float(accel_scale),
+            "seed": seed,
+            "dt_s": ctl.dt,
+            "horizon": ctl.N,
+            "simulated_time_s": float(len(decisions) * ctl.dt),
+            "wall_time_s": float(wall),
+            "omega_inf": self.omega.norm_max,
+            "omega_parts_inf": dict(self.omega.part_max),
+            "theorems": theorems,
+        }
+        if ctl.solver_name == "rti":
+            summary["preparation_time_s"] = _stats([d.preparation_time_s for d in decisions])
+            summary["feedback_time_s"] = _stats([d.feedback_time_s for d in decisions])
+        return RunResult(summary, cols, np.array(sample_t), toe, predicted, urdf=leg.urdf,
+                         subject_file=self.subject.file, scenario_file=sc.file)
+
+    def _barriers(self, z: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """True h₁ = ‖z − z_c‖² − R² [m²], h₂ = μ_pf − μ₀, h₃ = μ_df − μ₀ (no OCP margin)."""
+        zc, R = self.obstacle
+        mu0 = self.scenario.fatigue.mu0
+        return np.array([np.sum((z - zc) ** 2) - R**2,
+                         *(fatigue_of(s, m) - mu0[m] for m in ANKLE_MUSCLES)])
+
+    @staticmethod
+    def _record(rec, t, s, z, zd, d: Decision | None, h, clearance) -> None:
+        rec["t"].append(t)
+        for i, name in enumerate(STATE_NAMES[: 2 * NQ]):
+            rec[name].append(s[i])
+        rec["x_toe"].append(z[0])
+        rec["z_toe"].append(z[1])
+        rec["x_d"].append(zd[0])
+        rec["z_d"].append(zd[1])
+        for m in FES_MUSCLES:
+            rec[f"mu_{m}"].append(fatigue_of(s, m))
+        for i, n in enumerate(ACTUATORS):
+            rec[f"a_{n}"].append(s[A][i])
+            rec[f"u_{n}"].append(d.u[i] if d is not None else np.nan)
+        rec["h1"].append(h[0])
+        rec["h2"].append(h[1])
+        rec["h3"].append(h[2])
+        rec["clearance_m"].append(clearance)
+        rec["solve_time_s"].append(d.solve_time_s if d is not None else np.nan)
+        rec["preparation_time_s"].append(d.preparation_time_s if d is not None else np.nan)
+        rec["feedback_time_s"].append(d.feedback_time_s if d is not None else np.nan)
+        rec["iterations"].append(d.iterations if d is not None else np.nan)
+        rec["fallback"].append(float(d.fallback) if d is not None else np.nan)
+        rec["slack_active"].append(float(d.slack_active) if d is not None else np.nan)
+
+
+def run(subject: Subject, scenario: Scenario | None = None, *, safety: str = "robust",
+        solver: str = "ipopt", fatigue_cbf: bool = True, disturbance: bool = True,
+        seed: int | None = None, progress: bool | None = None, on_step=None) -> RunResult:
+    """One closed-loop swing (builds plant and controller; see :class:`ClosedLoop`)."""
+    loop = ClosedLoop(subject, scenario, solver=solver, safety=safety, fatigue_cbf=fatigue_cbf)
+    return loop.run(disturbance=disturbance, seed=seed, progress=progress, on_step=on_step)

@@ -1,0 +1,173 @@
+"""The paper's Section V experiment, and the sweeps that go beyond its single run.
+
+- Fig. 1: toe paths of ``robust``, ``nominal`` and ``euclidean`` against the obstacle (disturbed).
+- Fig. 2: μ_pf, μ_df with and without the fatigue ZCBFs (robust clearance ZCBF on in both), for
+  the default subject and for a documented fatigue-prone subject (``fatigue_prone.toml``): at the
+  default subject's literature fatigue rates one swing moves μ by about 0.002, so whether μ
+  crosses μ₀ = 0.698 depends on the subject, and we show both.
+- Sweeps: min clearance against γ and against the disturbance amplitude, per safety form.
+
+Every run is a folder (summary.json, trajectory.csv, …); ``results.md`` tabulates them. One
+:class:`~hneuro.sim.closedloop.ClosedLoop` per subject is built once and reused for all its
+variants.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hneuro.io.atomic import write_text_atomic
+from hneuro.io.bundled import subject_path
+from hneuro.io.names import SAFETY_FORMS
+from hneuro.io.scenario import Scenario, load_scenario
+from hneuro.io.subject import Subject, load_subject
+from hneuro.sim.closedloop import ClosedLoop, RunResult
+
+GAMMAS = (30.0, 100.0, 300.0, 1000.0, 1500.0, 3000.0)
+CAMPAIGN_SEEDS = tuple(range(5))
+CAMPAIGN_SCALE = 4.0  # the largest scale at which every form still cleared at the paper's phase
+DISTURBANCE_SCALES = (0.0, 1.0, 4.0, 16.0, 32.0)
+
+
+@dataclass
+class PaperResults:
+    """Run summaries by name, plus the sweep tables (x values and min clearance per form)."""
+
+    out_dir: Path
+    runs: dict[str, dict] = field(default_factory=dict)
+    gamma_sweep: dict[str, list[float]] = field(default_factory=dict)
+    disturbance_sweep: dict[str, list[float]] = field(default_factory=dict)
+    gammas: tuple[float, ...] = GAMMAS
+    scales: tuple[float, ...] = DISTURBANCE_SCALES
+    groups: dict[str, list[str]] = field(default_factory=dict)
+    campaign: dict[str, list[float]] = field(default_factory=dict)  # form -> min clearances
+    campaign_scale: float = CAMPAIGN_SCALE
+
+
+def _save(results: PaperResults, name: str, result: RunResult, group: str) -> None:
+    result.save(results.out_dir / "runs" / name)
+    results.runs[name] = result.summary
+    results.groups.setdefault(group, []).append(name)
+
+
+def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
+              fatigue_subject: Subject | None = None, scenario: Scenario | None = None,
+              solver: str = "ipopt", quick: bool = False, progress: bool | None = None,
+              log=print) -> PaperResults:
+    """Run every variant; write run folders, ``results.json`` and ``results.md``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    subject = subject or load_subject(subject_path("example"))
+    fatigue_subject = fatigue_subject or load_subject(subject_path("fatigue_prone"))
+    scenario = scenario or load_scenario(None)
+    gammas = (300.0, 1500.0) if quick else GAMMAS
+    scales = (1.0, 16.0) if quick else DISTURBANCE_SCALES
+    res = PaperResults(out, gammas=gammas, scales=scales)
+
+    log(f"building the controller for {subject.name} ({solver}) …")
+    loop = ClosedLoop(subject, scenario, solver=solver)
+    for form in SAFETY_FORMS:
+        r = loop.run(safety=form, fatigue_cbf=True, progress=progress)
+        _save(res, f"fig1_{form}", r, "fig1")
+        log(_line(f"fig1_{form}", r.summary))
+    r = loop.run(safety="robust", fatigue_cbf=False, progress=progress)
+    _save(res, f"fig2_{subject.name}_no_fatigue_cbf", r, f"fig2_{subject.name}")
+    res.groups[f"fig2_{subject.name}"].insert(0, "fig1_robust")
+    log(_line(f"fig2_{subject.name}_no_fatigue_cbf", r.summary))
+
+    for form in SAFETY_FORMS:
+        res.gamma_sweep[form] = []
+        for g in gammas:
+            if form == "euclidean" and res.gamma_sweep[form]:  # h ≥ 0 has no γ
+                res.gamma_sweep[form].append(res.gamma_sweep[form][0])
+                continue
+            r = loop.run(safety=form, fatigue_cbf=True, gamma_obstacle=g, progress=progress)
+            name = f"gamma_{form}_{g:g}"
+            _save(res, name, r, "gamma_sweep")
+            res.gamma_sweep[form].append(r.summary["min_clearance_m"])
+            log(_line(name, r.summary))
+        res.disturbance_sweep[form] = []
+        for scale in scales:
+            r = loop.run(safety=form, fatigue_cbf=True, accel_scale=scale,
+                         disturbance=scale > 0, progress=progress)
+            name = f"disturbance_{form}_x{scale:g}"
+            _save(res, name, r, "disturbance_sweep")
+            res.disturbance_sweep[form].append(r.summary["min_clearance_m"])
+            log(_line(name, r.summary))
+
+    # The sweep above uses the paper's one phase; the outcome depends on where the sinusoid
+    # stands when the toe passes the obstacle. Random phases (seeded) per channel:
+    for form in SAFETY_FORMS:
+        res.campaign[form] = []
+        for seed in (CAMPAIGN_SEEDS[:2] if quick else CAMPAIGN_SEEDS):
+            r = loop.run(safety=form, fatigue_cbf=True, seed=seed, accel_scale=CAMPAIGN_SCALE,
+                         progress=progress)
+            res.campaign[form].append(r.summary["min_clearance_m"])
+        c = res.campaign[form]
+        log(f"  campaign {form:<10} x{CAMPAIGN_SCALE:g}, {len(c)} phases: "
+            f"{sum(x < 0 for x in c)} collided, worst {1e3 * min(c):+.2f} mm")
+
+    log(f"building the controller for {fatigue_subject.name} …")
+    floop = ClosedLoop(fatigue_subject, scenario, solver=solver)
+    for on in (True, False):
+        r = floop.run(safety="robust", fatigue_cbf=on, progress=progress)
+        name = f"fig2_{fatigue_subject.name}_{'fatigue_cbf' if on else 'no_fatigue_cbf'}"
+        _save(res, name, r, f"fig2_{fatigue_subject.name}")
+        log(_line(name, r.summary))
+
+    write_text_atomic(out / "results.json", json.dumps({
+        "runs": res.runs, "gamma_sweep": {"gamma": list(gammas), **res.gamma_sweep},
+        "disturbance_sweep": {"scale": list(scales), **res.disturbance_sweep},
+        "phase_campaign": {"scale": CAMPAIGN_SCALE, **res.campaign},
+        "groups": res.groups}, indent=2) + "\n")
+    write_text_atomic(out / "results.md", results_markdown(res))
+    return res
+
+
+def _line(name: str, s: dict) -> str:
+    return (f"  {name:<38} collided={str(s['collided']):<5} clearance="
+            f"{1e3 * s['min_clearance_m']:+7.2f} mm reached={str(s['reached_target']):<5} "
+            f"min μ_df={s['min_mu']['df']:.5f} solve={1e3 * s['solve_time_s']['median']:6.1f} ms "
+            f"failures={s['solver_failures']}")
+
+
+def results_markdown(res: PaperResults) -> str:
+    """The results table, one row per run, grouped by figure."""
+    lines = ["# Paper experiment (Section V) and sweeps", "",
+             "One row per closed-loop swing. Clearance is the minimum over 1 ms plant samples of",
+             "‖z_toe − z_c‖ − R; negative means the toe entered the obstacle disc.", ""]
+    first = next(iter(res.runs.values()), None)
+    if first is not None and "horizon" in first:
+        lines += [f"Solver {first['solver']}, N = {first['horizon']}, Δt = {first['dt_s']} s, "
+                  f"γ = {first['gamma']['obstacle']:g} unless swept, μ₀ = {first['mu0']['df']}, "
+                  f"the paper's disturbance unless swept (γ sweep: {list(res.gammas)}; "
+                  f"disturbance scales: {list(res.scales)}).", ""]
+    head = ("| run | safety | fatigue ZCBF | collided | min clearance [mm] | reached | "
+            "min μ_pf | min μ_df | solve median [ms] | solve p95 [ms] | iters median | "
+            "failures |")
+    for group, names in res.groups.items():
+        lines += [f"## {group}", "", head, "|" + "---|" * 12]
+        for n in names:
+            s = res.runs[n]
+            lines.append(
+                f"| {n} | {s['safety']} | {'on' if s['fatigue_cbf'] else 'off'} | "
+                f"{'**yes**' if s['collided'] else 'no'} | {1e3 * s['min_clearance_m']:+.2f} | "
+                f"{'yes' if s['reached_target'] else 'no'} | {s['min_mu']['pf']:.5f} | "
+                f"{s['min_mu']['df']:.5f} | {1e3 * s['solve_time_s']['median']:.1f} | "
+                f"{1e3 * s['solve_time_s']['p95']:.1f} | {s['iterations']['median']:.0f} | "
+                f"{s['solver_failures']} |")
+        lines.append("")
+    if res.campaign:
+        lines += [f"## phase campaign (disturbance × {res.campaign_scale:g}, random phases, "
+                  "seeds 0…)", "", "| safety | runs | collided | median clearance [mm] | "
+                  "worst clearance [mm] |", "|---|---|---|---|---|"]
+        for form, c in res.campaign.items():
+            arr = np.asarray(c)
+            lines.append(f"| {form} | {arr.size} | {int(np.sum(arr < 0))} | "
+                         f"{1e3 * np.median(arr):+.2f} | {1e3 * arr.min():+.2f} |")
+        lines.append("")
+    return "\n".join(lines)

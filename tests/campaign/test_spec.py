@@ -1,0 +1,106 @@
+"""Campaign specs (validation, sampling) and single trials (purity)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hneuro.campaign import trial as campaign
+from hneuro.campaign.spec import load_campaign, rescaled_subject, sample_trial
+from hneuro.campaign.table import NAMES
+from hneuro.campaign.trial import run_trial
+from hneuro.cli import main
+from hneuro.io.errors import ConfigError
+from tests.campaign.specs import assert_same_rows, write_spec
+
+
+def test_spec_reads_ranges_variants_and_relative_paths(tmp_path):
+    spec = load_campaign(write_spec(tmp_path, trials=5))
+    assert spec.trials == 5 and spec.seed == 3
+    assert [v.name for v in spec.variants] == ["robust/fcbf/rti", "nominal/fcbf/rti"]
+    assert spec.scenario_file == (tmp_path / "scenario.toml").resolve()
+    assert (spec.radius_m.low, spec.radius_m.high) == (0.03, 0.05)
+
+
+def test_trial_draws_depend_on_seed_and_index_only(tmp_path):
+    spec = load_campaign(write_spec(tmp_path, trials=50))
+    a, b = sample_trial(spec, 3), sample_trial(spec, 3)
+    assert a == b
+    draws = [sample_trial(spec, i) for i in range(50)]
+    radii = np.array([d.radius_m for d in draws])
+    assert np.all((radii >= 0.03) & (radii <= 0.05)) and np.ptp(radii) > 0.01
+    assert len({d.phase_rad for d in draws}) == 50
+
+
+@pytest.mark.parametrize("edit, key, problem", [
+    (("trials = 3", "trials = 0"), "trials", "must be"),
+    (("radius_m = [0.03, 0.05]", "radius_m = [0.05, 0.03]"), "obstacle.radius_m", "reversed"),
+    (('safety = ["robust", "nominal"]', 'safety = ["robust", "safest"]'), "variants.safety",
+     "unknown variant 'safest'"),
+    (('solver = ["rti"]', 'solver = ["acados"]'), "variants.solver", "unknown variant"),
+    (("seed = 3", "seed = 3\nworkers = 2"), "workers", "unknown key"),
+    (("along_swing = [0.4, 0.6]", "along_swing = [0.4, 1.6]"), "obstacle.along_swing",
+     "must lie in"),
+    (("phase_rad = [0.0, 6.2832]", 'phase_rad = "any"'), "disturbance.phase_rad", "range"),
+])
+def test_bad_spec_names_file_and_key_and_exits_2(tmp_path, capsys, edit, key, problem):
+    path = write_spec(tmp_path)
+    path.write_text(path.read_text().replace(*edit))
+    with pytest.raises(ConfigError) as err:
+        load_campaign(path)
+    assert err.value.key == key and problem in err.value.problem
+    assert main(["campaign", str(path), "--out", str(tmp_path / "out")]) == 2
+    msg = capsys.readouterr().err
+    assert str(path) in msg and key in msg and "Traceback" not in msg
+    assert not (tmp_path / "out").exists()  # nothing was started
+
+
+def test_missing_subject_file_is_reported_before_any_trial(tmp_path):
+    path = write_spec(tmp_path)
+    path.write_text(path.read_text().replace("example.toml", "nobody.toml"))
+    with pytest.raises(ConfigError, match="nobody.toml: file not found"):
+        load_campaign(path)
+
+
+def test_rescaled_subject_equals_anthropometric_defaults(example_subject):
+    s = rescaled_subject(example_subject, 1.90, 90.0)
+    assert s.segments["thigh"].length_m == pytest.approx(0.245 * 1.90)
+    assert s.segments["shank"].mass_kg == pytest.approx(0.0465 * 90.0)
+    assert s.exoskeleton == example_subject.exoskeleton and s.file is None
+
+
+def test_trial_is_pure_even_on_a_reused_controller(tmp_path):
+    spec = load_campaign(write_spec(tmp_path, trials=3))
+    robust, nominal = spec.variants
+    campaign._LOOPS.clear()
+    first = run_trial(spec, robust, 1)
+    run_trial(spec, nominal, 0)  # a different obstacle, disturbance and variant in between
+    again = run_trial(spec, robust, 1)
+    campaign._LOOPS.clear()
+    fresh = run_trial(spec, robust, 1)
+    assert set(first) == set(NAMES) and first["status"] == "ok"
+    assert_same_rows(first, again, rtol=0.0)  # the same solver objects: to the bit
+    assert_same_rows(first, fresh)
+    # the obstacle really moved with the trial: its centre sits below the desired path
+    other = run_trial(spec, robust, 2)
+    assert other["obstacle_x_m"] != first["obstacle_x_m"]
+
+
+def test_injected_fault_raises_in_the_trial(tmp_path, monkeypatch):
+    spec = load_campaign(write_spec(tmp_path, trials=2))
+    monkeypatch.setenv(campaign.FAULT_ENV, "raise-once:1")
+    with pytest.raises(RuntimeError, match="injected fault in trial 1"):
+        run_trial(spec, spec.variants[0], 1, attempt=1)
+    assert run_trial(spec, spec.variants[0], 1, attempt=2)["attempts"] == 2
+
+
+def test_rescaled_subjects_run_uncompiled_and_are_named(tmp_path):
+    path = write_spec(tmp_path, trials=2, safety=("robust",))
+    path.write_text(path.read_text().replace(
+        "[obstacle]", "height_m = [1.70, 1.80]\nmass_kg = [65.0, 75.0]\n[obstacle]"))
+    spec = load_campaign(path)
+    s = sample_trial(spec, 0)
+    assert 1.70 <= s.height_m <= 1.80 and 65.0 <= s.mass_kg <= 75.0
+    row = run_trial(spec, spec.variants[0], 0)
+    assert row["status"] == "ok" and row["subject"].startswith("example_H")
+    assert row["height_m"] == s.height_m and row["n_steps"] > 10

@@ -1,0 +1,133 @@
+"""The MPC description: prediction = plant, the sampled input law = the paper's (12), barriers."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import casadi as cs
+import numpy as np
+import pytest
+
+import hneuro
+from hneuro.control.barriers import form_flags
+from hneuro.control.problem import LAYOUT, build_problem
+from hneuro.io.scenario import ControllerSettings, FatigueSpec
+from hneuro.model.layout import pack_state
+from hneuro.solvers.description import simulate
+
+SETTINGS = ControllerSettings(horizon=6, substeps=4)
+MU_D = FatigueSpec().mu_d6()
+
+
+@pytest.fixture(scope="module")
+def problem(example_system):
+    return build_problem(example_system, SETTINGS, MU_D)
+
+
+def _params(N, zc=(0.1, -0.9), radius=0.04, safety="robust", fatigue=1.0):
+    P = np.zeros((N, LAYOUT.size))
+    sl = LAYOUT.slices
+    P[:, sl["zc"]], P[:, sl["radius"]] = zc, radius
+    P[:, sl["gamma1"]], P[:, sl["gamma23"]] = 1500.0, 1500.0
+    P[:, sl["beta"]], P[:, sl["rho"]] = form_flags(safety)
+    P[:, sl["fatigue_on"]] = fatigue
+    P[:, sl["mu0_pf"]], P[:, sl["mu0_df"]] = 0.698, 0.698
+    return P
+
+
+def _inputs(N):
+    t = np.arange(N)[:, None]
+    return np.clip(np.hstack([0.3 * np.sin(t), 0.2 + 0.1 * np.cos(t), 0.1 + 0 * t,
+                              -0.2 + 0 * t, 0.3 + 0.05 * t, 0.4 - 0.05 * t]), -1, 1)
+
+
+def test_prediction_equals_plant_at_the_same_substep(example_system, problem):
+    desc = problem.description
+    x0 = pack_state([-0.17, 0.7, 0.35], [0.5, -1.0, 0.2], [0.2, 0.1, 0.05, 0.1, 0.1, 0.2],
+                    [1.0, 1.0, 0.7, 0.7])
+    U, P = _inputs(desc.N), _params(desc.N)
+    X = simulate(desc, x0, U, P)
+    plant = hneuro.Plant(example_system, dt_int=desc.dt / desc.n_sub)
+    plant.reset(x0)
+    states = [x0] + [plant.step(u, desc.dt).state for u in U]
+    np.testing.assert_allclose(np.array(states), X, atol=1e-9, rtol=0)
+    # the default 1 ms plant differs only by RK4's truncation error at 5 ms
+    fine = hneuro.Plant(example_system)
+    fine.reset(x0)
+    err = max(np.abs(fine.step(u, desc.dt).state - x).max() for u, x in zip(U, X[1:],
+                                                                             strict=True))
+    assert err < 2e-3  # measured 3.6e-4 (rad/s) over a 6-step horizon
+
+
+def test_sampled_law_matches_continuous_law(example_system):
+    """u_k recovered from (e_x,k+1 − e_x,k)/Δt equals (12) with ȧ_v from AD, to O(Δt)."""
+    s_sym = cs.SX.sym("s", 16)
+    zd, dzd = np.array([0.05, -0.88]), np.zeros(2)
+    ad = np.array([0.2, 0.1, 0.05, 0.1, 0.15, 0.2])
+    prob = build_problem(example_system, SETTINGS, MU_D)
+    a_v = prob.a_v(s_sym, zd, dzd, ad)  # constant reference: ȧ_v = ∂a_v/∂s · ṡ
+    ode = example_system.function("ode")
+    u_sym = cs.SX.sym("u", 6)
+    a_v_dot = cs.Function("avd", [s_sym, u_sym], [cs.jacobian(a_v, s_sym) @ ode(s_sym, u_sym)])
+    s0 = pack_state([0.2, 0.8, 0.1], [0.8, -1.5, 0.3], [0.1, 0.3, 0.1, -0.2, 0.2, 0.4],
+                    [1.0, 1.0, 0.7, 0.7])
+    u = np.array([0.4, 0.5, 0.0, -0.1, 0.3, 0.6])
+    T = example_system.T_act
+    errors = []
+    for dt in (1e-3, 1e-4):
+        desc = replace(build_problem(example_system, replace(SETTINGS, dt_s=dt, horizon=1),
+                                     MU_D).description)
+        s1 = simulate(desc, s0, u[None], _params(1))[1]
+        ex0 = s0[6:12] - prob.a_v(s0, zd, dzd, ad).full().ravel()
+        ex1 = s1[6:12] - prob.a_v(s1, zd, dzd, ad).full().ravel()
+        nu = (ex1 - ex0) / dt
+        u_law = s0[6:12] + T * (a_v_dot(s0, u).full().ravel() + nu)
+        errors.append(np.abs(u_law - u).max())
+    assert errors[1] < 0.2 * errors[0]  # first order: 10x smaller step, ~10x smaller gap
+    assert errors[1] < 1e-2
+
+
+@pytest.mark.parametrize("safety", ["robust", "nominal", "euclidean"])
+def test_barrier_row_signs(problem, safety):
+    path = problem.description.path_constraint
+    zc, R = np.array([0.1, -0.9]), 0.04
+    P = _params(1, zc=zc, radius=R, safety=safety)[0]
+    # put the toe at a chosen distance from zc with zero joint velocity (ḣ = 0)
+    rows = {}
+    for label, dist in (("inside", 0.5 * R), ("on", R), ("outside", 2.0 * R)):
+        s = _state_with_toe_at(problem, zc + np.array([0.0, dist]))
+        rows[label] = float(path(s, np.zeros(6), P, 1.0)[0])
+    assert rows["inside"] < 0
+    assert rows["outside"] > 0
+    if safety == "robust":
+        assert rows["on"] < -1e-3  # robust wants ḣ ≥ ξ > 0 on the boundary
+    else:
+        assert abs(rows["on"]) < 1e-6
+
+
+def test_fatigue_rows_switch_off(problem):
+    path = problem.description.path_constraint
+    s = _state_with_toe_at(problem, np.array([0.3, -0.7]))
+    s[12:16] = [1.0, 1.0, 0.69, 0.69]  # below μ₀ = 0.698
+    s[6:12] = 0.5
+    on = path(s, np.zeros(6), _params(1, fatigue=1.0)[0], 1.0).full().ravel()
+    off = path(s, np.zeros(6), _params(1, fatigue=0.0)[0], 1.0).full().ravel()
+    assert on[1] < 0 and on[2] < 0
+    assert off[1] > 0 and off[2] > 0
+
+
+_LEG_CACHE = {}
+
+
+def _state_with_toe_at(problem, target):
+    """A state at rest whose toe sits at ``target`` (hip-knee IK, ankle at 0)."""
+    from hneuro.io.bundled import subject_path
+
+    if "leg" not in _LEG_CACHE:
+        _LEG_CACHE["leg"] = hneuro.Leg.from_subject(hneuro.load_subject(subject_path("example")))
+    leg = _LEG_CACHE["leg"]
+    q = np.array([0.2, 0.6, 0.0])
+    for _ in range(60):
+        q[:2] += np.linalg.lstsq(leg.J(q)[:, :2], target - leg.fk(q), rcond=None)[0]
+    assert np.linalg.norm(leg.fk(q) - target) < 1e-10
+    return pack_state(q, np.zeros(3), np.full(6, 0.1), [1.0, 1.0, 0.7, 0.7])

@@ -1,0 +1,81 @@
+"""Scenario files: defaults, overrides and every bad input with file, key and problem."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hneuro.cli import main
+from hneuro.io.bundled import subject_path
+from hneuro.io.errors import ConfigError
+from hneuro.io.scenario import load_scenario
+
+
+def test_obstacle_only_file_keeps_paper_defaults(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text("[obstacle]\ncenter_m = [0.1, -0.9]\nradius_m = 0.03\n")
+    sc = load_scenario(path)
+    assert sc.obstacle.center_m == (0.1, -0.9) and sc.obstacle.radius_m == 0.03
+    assert sc.controller.gamma_obstacle == 1500.0 and sc.controller.gamma_fatigue == 1500.0
+    assert sc.fatigue.mu0 == {"pf": 0.698, "df": 0.698}
+    assert sc.fatigue.mu_initial["pf"] == 0.7 and sc.fatigue.mu_initial["df"] == 0.7
+    assert sc.disturbance.enabled and sc.disturbance.frequency_hz == 2.0
+    assert abs(np.rad2deg(sc.disturbance.accel_amplitude_rad_s2) - 48.3) < 1e-12
+    assert sc.disturbance.activation_amplitude == 0.025
+
+
+def test_overrides(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text("[controller]\nhorizon = 12\ngamma_obstacle = 300\n"
+                    "[disturbance]\nenabled = false\n[swing]\nduration_s = 0.8\n")
+    sc = load_scenario(path)
+    assert sc.controller.horizon == 12 and sc.controller.gamma_obstacle == 300.0
+    assert not sc.disturbance.enabled and sc.swing.duration_s == 0.8
+    assert abs(sc.time_limit - 1.3) < 1e-12
+
+
+BAD = [
+    ("[obstacle]\ncenter_m = [0.1]\n", "obstacle.center_m", "list of 2"),
+    ("[obstacle]\nradius_m = -0.02\n", "obstacle.radius_m", "positive"),
+    ("[obstacle]\nradius_m = nan\n", "obstacle.radius_m", "finite"),
+    ("[controller]\nhorizon = 1.5\n", "controller.horizon", "integer"),
+    ("[controller]\nhessian = 'bfgs'\n", "controller.hessian", "one of"),
+    ("[controller]\ngama_obstacle = 3\n", "controller.gama_obstacle", "unknown key"),
+    ("[fatigue.mu0]\npf = 0.75\n", "fatigue.mu0.pf", "above the initial"),
+    ("[fatigue.mu_initial]\ndf = 1.2\n", "fatigue.mu_initial.df", "[0, 1]"),
+    ("[swing]\nkeyframes_deg = [[0, 1, 2]]\n", "swing.keyframes_deg", "rows"),
+    ("[disturbance]\nenabled = 'yes'\n", "disturbance.enabled", "true or false"),
+    ("[plant]\ndt_int_s = 0.01\n", "plant.dt_int_s", "[1e-05, 0.001]"),
+    ("[obstacle\n", None, "TOML syntax error"),
+]
+
+
+@pytest.mark.parametrize("text,key,problem", BAD)
+def test_bad_scenario_files(tmp_path, text, key, problem):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_scenario(path)
+    msg = str(info.value)
+    assert str(path) in msg and problem in msg
+    if key:
+        assert key in msg
+
+
+def test_cli_run_with_bad_scenario_exits_2(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text("[controller]\nhorizon = 0\n")
+    code = main(["run", str(subject_path("example")), "--scenario", str(path), "--out",
+                 str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and "controller.horizon" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_infeasible_swing_is_reported(tmp_path, capsys):
+    path = tmp_path / "fast.toml"
+    path.write_text("[swing]\nduration_s = 0.45\n")
+    code = main(["run", str(subject_path("example")), "--scenario", str(path), "--out",
+                 str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and "swing.duration_s" in err and "N·m at the hip" in err

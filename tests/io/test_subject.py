@@ -1,0 +1,107 @@
+"""Subject files: every bad input names its file and key and exits with status 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+import hneuro
+from hneuro.cli import main
+from hneuro.io.bundled import HUMAN_LEFT_LEG, example_robot_data_urdf, subject_path
+
+GOOD = """
+[subject]
+name = "t"
+height_m = 1.7
+mass_kg = 70.0
+"""
+
+
+def _write(tmp_path, text, name="s.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+BAD = [
+    ("[subject]\nname = 't'\nheight_m = 1.7\n", "subject.mass_kg", "missing"),
+    ("[subject\nname = 't'\n", None, "TOML syntax error"),
+    (GOOD + "colour = 'red'\n", "subject.colour", "unknown key"),
+    (GOOD + "[exoskeleton]\nhip_motr_Nm = 40\n", "exoskeleton.hip_motr_Nm", "unknown key"),
+    (GOOD.replace("70.0", '"heavy"'), "subject.mass_kg", "must be a number"),
+    (GOOD.replace("70.0", "nan"), "subject.mass_kg", "finite"),
+    (GOOD.replace("1.7", "inf"), "subject.height_m", "finite"),
+    (GOOD.replace("70.0", "-3"), "subject.mass_kg", "positive"),
+    (GOOD + "[segments.shank]\nlength_m = 0\n", "segments.shank.length_m", "positive"),
+    (GOOD + "[muscles.df]\nmu_min = 1.5\n", "muscles.df.mu_min", "(0, 1)"),
+    (GOOD + "[muscles.pf]\nc5_rad_s = 1.0\n", "muscles.pf.c5_rad_s", "pole"),
+    (GOOD + "[passive]\nenabled = 1\n", "passive.enabled", "true or false"),
+]
+
+
+@pytest.mark.parametrize("text,key,problem", BAD)
+def test_bad_subject_files(tmp_path, capsys, text, key, problem):
+    path = _write(tmp_path, text)
+    assert main(["info", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and problem in err
+    if key:
+        assert key in err
+    assert "Traceback" not in err and err.count("\n") == 1
+
+
+def _model_toml(tmp_path, **override):
+    cfg = {**HUMAN_LEFT_LEG, **override}
+    joints = ", ".join(f'"{j}"' for j in cfg["joints"])
+    text = f"""
+[model]
+urdf = "{example_robot_data_urdf()}"
+joints = [{joints}]
+endpoint_frame = "{cfg['endpoint_frame']}"
+endpoint_offset_m = {list(cfg['endpoint_offset_m'])}
+forward_axis = "{cfg['forward_axis']}"
+up_axis = "{cfg['up_axis']}"
+joint_signs = {list(cfg['joint_signs'])}
+"""
+    return _write(tmp_path, text, "model.toml")
+
+
+def test_model_subject_loads_and_adds_exoskeleton(tmp_path):
+    path = _model_toml(tmp_path)
+    path.write_text(path.read_text() + "[exoskeleton]\nshank_mass_kg = 2.0\n")
+    subject = hneuro.load_subject(path)
+    leg = hneuro.Leg.from_subject(subject)
+    bare = hneuro.Leg.from_urdf(example_robot_data_urdf(), **HUMAN_LEFT_LEG)
+    assert abs(leg.model.inertias[2].mass - bare.model.inertias[2].mass - 2.0) < 1e-12
+
+
+@pytest.mark.parametrize("override,key,problem", [
+    ({"joints": ("left_hip_Z", "left_knee_Q", "left_ankle_Z")}, "model.joints[1]",
+     "'left_knee_Q' not in"),
+    ({"endpoint_frame": "left_toe"}, "model.endpoint_frame", "'left_toe' not in"),
+    ({"joint_signs": (1.0, 0.5, 1.0)}, "model.joint_signs", "1 or -1"),
+])
+def test_wrong_names_in_model(tmp_path, capsys, override, key, problem):
+    path = _model_toml(tmp_path, **override)
+    assert main(["info", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert key in err and problem in err and str(path) in err
+
+
+def test_missing_file_exit_status_from_real_process(tmp_path):
+    missing = tmp_path / "nope.toml"
+    proc = subprocess.run([sys.executable, "-m", "hneuro.cli", "info", str(missing)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "file not found" in proc.stderr and str(missing) in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_unwritable_output_is_a_clean_error(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    code = main(["urdf", str(subject_path("example")), "-o", str(blocker / "leg.urdf")])
+    err = capsys.readouterr().err
+    assert code == 2 and str(blocker) in err and "Traceback" not in err

@@ -1,0 +1,227 @@
+"""Closed-loop swings, kept short (N = 10): reach, safety, bounds, files, RTI against Ipopt."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hneuro.cli import main
+from hneuro.io.bundled import subject_path
+from hneuro.io.scenario import Scenario
+from hneuro.sim.closedloop import TRAJECTORY_COLUMNS, ClosedLoop
+from hneuro.solvers.qp_common import QpOutcome
+
+SCENARIO = replace(Scenario(), controller=replace(Scenario().controller, horizon=10))
+
+
+@pytest.fixture(scope="module")
+def ipopt_loop(example_subject):
+    return ClosedLoop(example_subject, SCENARIO, solver="ipopt")
+
+
+@pytest.fixture(scope="module")
+def rti_loop(example_subject):
+    return ClosedLoop(example_subject, SCENARIO, solver="rti")
+
+
+@pytest.fixture(scope="module")
+def robust_ipopt(ipopt_loop):
+    return ipopt_loop.run(safety="robust", progress=False)
+
+
+def _assert_inputs_in_bounds(result, system):
+    U = np.column_stack([result[f"u_{n}"] for n in ("hm", "kf", "ke", "km", "pf", "df")])[:-1]
+    assert np.all(np.isfinite(U))
+    assert np.all(U >= system.u_min - 1e-12) and np.all(U <= system.u_max + 1e-12)
+    assert result.summary["u_within_bounds"]
+
+
+def test_undisturbed_swing_reaches_landing_point(ipopt_loop):
+    r = ipopt_loop.run(safety="robust", disturbance=False, progress=False)
+    s = r.summary
+    assert s["reached_target"] and s["final_error_m"] <= 0.01
+    assert not s["collided"] and s["solver_failures"] <= 1
+    _assert_inputs_in_bounds(r, ipopt_loop.system)
+
+
+def test_robust_clears_obstacle_under_disturbance(ipopt_loop, robust_ipopt):
+    s = robust_ipopt.summary
+    assert s["disturbance"]
+    assert not s["collided"] and s["min_clearance_m"] > 0.0
+    assert s["reached_target"]
+    # the desired path really crosses the disc: following it would collide
+    zc, R = ipopt_loop.obstacle
+    path = ipopt_loop.controller.grid.z
+    assert np.min(np.linalg.norm(path - zc, axis=1)) < R
+    _assert_inputs_in_bounds(robust_ipopt, ipopt_loop.system)
+
+
+def test_rti_keeps_ipopt_outcome_and_path(rti_loop, robust_ipopt):
+    r = rti_loop.run(safety="robust", progress=False)
+    s = r.summary
+    assert not s["collided"] and s["reached_target"] and s["solver_failures"] == 0
+    n = min(len(r["x_toe"]), len(robust_ipopt["x_toe"]))
+    gap = np.hypot(r["x_toe"][:n] - robust_ipopt["x_toe"][:n],
+                   r["z_toe"][:n] - robust_ipopt["z_toe"][:n])
+    assert gap.max() < 5e-3  # the issue's bound: within 5 mm of the Ipopt swing
+    mu0 = s["mu0"]
+    assert s["min_mu"]["pf"] >= mu0["pf"] and s["min_mu"]["df"] >= mu0["df"]
+    assert {"feedback_time_s", "preparation_time_s"} <= set(s)
+    _assert_inputs_in_bounds(r, rti_loop.system)
+
+
+def test_injected_qp_failure_falls_back_to_previous_plan(rti_loop):
+    ctl = rti_loop.controller
+    calls = {"n": 0}
+
+    def fail_every_third(out: QpOutcome) -> QpOutcome:
+        calls["n"] += 1
+        if calls["n"] % 3 == 0:
+            return replace(out, status="PROXQP_MAX_ITER_REACHED")
+        return out
+
+    ctl.solver.qp_result_hook = fail_every_third
+    try:
+        r = rti_loop.run(safety="robust", disturbance=False, progress=False)
+    finally:
+        ctl.solver.qp_result_hook = None
+    s = r.summary
+    fallback = r["fallback"][:-1]
+    assert s["solver_failures"] == int(fallback.sum()) >= 3
+    _assert_inputs_in_bounds(r, rti_loop.system)
+    # a fallback step applies the previous plan's next input, not a fresh decision
+    k = int(np.flatnonzero(fallback)[0])
+    assert k > 0
+
+
+def test_ipopt_nan_falls_back_and_never_sends_nan(ipopt_loop, monkeypatch):
+    ctl = ipopt_loop.controller
+    real = ctl.solver.solve
+
+    def poisoned(x0, P, guess=None):
+        sol = real(x0, P, guess=guess)
+        if poisoned.calls % 4 == 3:
+            sol.U[:] = np.nan
+        poisoned.calls += 1
+        return sol
+
+    poisoned.calls = 0
+    monkeypatch.setattr(ctl.solver, "solve", poisoned)
+    r = ipopt_loop.run(safety="robust", disturbance=False, progress=False)
+    assert r.summary["solver_failures"] >= 3
+    _assert_inputs_in_bounds(r, ipopt_loop.system)
+
+
+def test_run_folder_files(tmp_path, robust_ipopt):
+    out = robust_ipopt.save(tmp_path / "run")
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("collided", "min_clearance_m", "reached_target", "final_error_m", "min_mu",
+                "mu0", "u_within_bounds", "solve_time_s", "n_steps", "slack_steps",
+                "solver_failures", "safety", "solver", "subject"):
+        assert key in summary
+    assert set(summary["solve_time_s"]) == {"median", "p95", "max"}
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header == list(TRAJECTORY_COLUMNS)
+    rows = (out / "trajectory.csv").read_text().splitlines()[1:]
+    assert len(rows) == summary["n_steps"] + 1
+    assert (out / "leg.urdf").read_text().startswith("<?xml")
+
+
+def test_cli_run_writes_outputs(tmp_path, capsys):
+    scen = tmp_path / "scenario.toml"
+    scen.write_text("[controller]\nhorizon = 10\n[disturbance]\nenabled = false\n")
+    code = main(["run", str(subject_path("example")), "--scenario", str(scen), "--solver", "rti",
+                 "--out", str(tmp_path / "out")])
+    assert code == 0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["solver"] == "rti" and not summary["disturbance"]
+    assert "collided=False" in capsys.readouterr().out
+
+
+def test_out_of_range_solver_output_never_leaves_the_controller(rti_loop, monkeypatch):
+    ctl, sys = rti_loop.controller, rti_loop.system
+    real = ctl.solver.feedback
+    wild = {"U0": np.array([5.0, -3.0, 2.0, -2.0, 1.5, -0.2])}
+
+    def wild_feedback(x0):
+        sol = real(x0)
+        sol.U[0] = wild["U0"]  # reported a success, yet out of every bound
+        return sol
+
+    monkeypatch.setattr(ctl.solver, "feedback", wild_feedback)
+    ctl.reset()
+    d = ctl.step(0, rti_loop.initial_state())
+    assert not d.fallback
+    assert np.array_equal(d.u, np.clip(wild["U0"], sys.u_min, sys.u_max))
+    assert sys.u_min[1] == 0.0 and sys.u_min[0] == -1.0  # FES [0, 1], motors [-1, 1]
+    wild["U0"] = np.array([np.inf, -np.inf, np.nan, 0.0, 0.5, 0.5])  # non-finite: a failure
+    d = ctl.step(1, rti_loop.initial_state())
+    assert d.fallback and np.all(np.isfinite(d.u))
+    assert np.all(d.u >= sys.u_min) and np.all(d.u <= sys.u_max)
+    ctl.reset()
+
+
+def _poison_plant_after(monkeypatch, t_bad: float) -> None:
+    from hneuro.model.plant import Plant
+
+    real = Plant.derivative
+
+    def derivative(self, t, s, u):
+        out = real(self, t, s, u)
+        if t > t_bad:
+            out[4] = np.nan
+        return out
+
+    monkeypatch.setattr(Plant, "derivative", derivative)
+
+
+def test_nan_plant_stops_the_run_with_a_partial_trajectory(rti_loop, monkeypatch, tmp_path):
+    _poison_plant_after(monkeypatch, 0.1)
+    r = rti_loop.run(progress=False)
+    s = r.summary
+    assert s["status"] == "diverged"
+    assert "non-finite at t = 0.10" in s["error"] and "control step 5" in s["error"]
+    assert 4 <= s["n_steps"] <= 7  # stopped in the step that diverged, not at the end
+    traj = np.column_stack([r[n] for n in ("q_hip", "q_knee", "dq_knee", "mu_df")])
+    assert np.all(np.isfinite(traj))  # the last row is the last finite state
+    out = r.save(tmp_path / "run")
+    assert json.loads((out / "summary.json").read_text())["status"] == "diverged"
+
+
+def test_cli_run_reports_divergence_and_keeps_the_files(tmp_path, monkeypatch, capsys):
+    _poison_plant_after(monkeypatch, 0.1)
+    scen = tmp_path / "scenario.toml"
+    scen.write_text("[controller]\nhorizon = 10\n")
+    code = main(["run", str(subject_path("example")), "--scenario", str(scen), "--solver", "rti",
+                 "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 1 and "non-finite" in err and "partial trajectory" in err
+    assert "Traceback" not in err
+    assert (tmp_path / "out" / "trajectory.csv").read_text().count("\n") >= 5
+
+
+def test_a_failed_qp_restarts_rti_instead_of_cascading(rti_loop):
+    ctl = rti_loop.controller
+    state = {"step": None, "failed": False}
+
+    def fail_once_at_step_3(out: QpOutcome) -> QpOutcome:
+        if state["step"] == 3 and not state["failed"]:
+            state["failed"] = True
+            return replace(out, status="PROXQP_MAX_ITER_REACHED")
+        return out
+
+    def on_step(k, s, d, pred):
+        state["step"] = k + 1  # the next feedback belongs to step k + 1
+
+    ctl.solver.qp_result_hook = fail_once_at_step_3
+    try:
+        state["step"] = 0
+        r = rti_loop.run(safety="robust", disturbance=False, progress=False, on_step=on_step)
+    finally:
+        ctl.solver.qp_result_hook = None
+    fallback = r["fallback"][:-1]
+    assert list(np.flatnonzero(fallback)) == [3]  # one failure, and the restart at 4 solved
+    assert r.summary["reached_target"] and not r.summary["collided"]

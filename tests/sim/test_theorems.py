@@ -1,0 +1,67 @@
+"""ω measured in closed loop, and the theorem check's arithmetic and verdicts."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from hneuro.io.scenario import Scenario
+from hneuro.sim.closedloop import ClosedLoop
+from hneuro.sim.theorems import TheoremInputs, theorem_check
+
+SCENARIO = replace(Scenario(), controller=replace(Scenario().controller, horizon=10))
+
+BASE = TheoremInputs(omega_inf=0.005, alpha=10.0, gamma_obstacle=1500.0, gamma_fatigue=1500.0,
+                     radius_m=0.04, mu0={"pf": 0.698, "df": 0.698},
+                     T_f={"pf": 67.0, "df": 56.0}, T_r={"pf": 125.0, "df": 111.0},
+                     min_h1_m2=1e-5, min_h={"pf": 0.002, "df": 0.002}, robust_obstacle=True,
+                     robust_fatigue=True, exact=True)
+
+
+def test_theorem_bounds_are_the_papers():
+    t = theorem_check(BASE)
+    zeta1 = (100 + 50 + 3) / 2
+    assert t["theorem1"]["zeta"] == zeta1
+    assert t["theorem1"]["omega_bound_sq"] == pytest.approx(0.04**4 * 1500 / zeta1)
+    inv_f, inv_r = 1 / 56.0, 1 / 111.0
+    assert t["theorem2_df"]["omega_bound_sq"] == pytest.approx(
+        4 * 1500 * 0.698 / (inv_f + inv_r + 2 * abs(inv_r - inv_f)))
+    assert t["theorem1"]["phi"] == pytest.approx(zeta1 * 0.005**2 / 1500)
+    assert all(v["hypothesis_held"] and v["conclusion_held"] and not v["finding"]
+               for v in t.values())
+
+
+def test_a_collision_under_the_hypothesis_is_a_finding():
+    t = theorem_check(replace(BASE, min_h1_m2=-1e-5))  # toe inside the disc, beyond φ
+    assert t["theorem1"]["hypothesis_held"] and not t["theorem1"]["conclusion_held"]
+    assert t["theorem1"]["finding"]
+    # the same collision with an active slack is not a finding: the hypothesis failed
+    t = theorem_check(replace(BASE, min_h1_m2=-1e-5, exact=False))
+    assert not t["theorem1"]["hypothesis_held"] and not t["theorem1"]["finding"]
+    # nor with ω above the bound
+    t = theorem_check(replace(BASE, min_h1_m2=-1e-5, omega_inf=0.01))
+    assert not t["theorem1"]["bound_held"] and not t["theorem1"]["finding"]
+    # φ forgives a dip smaller than itself
+    phi = theorem_check(BASE)["theorem1"]["phi"]
+    assert theorem_check(replace(BASE, min_h1_m2=-0.5 * phi))["theorem1"]["conclusion_held"]
+
+
+@pytest.fixture(scope="module")
+def loop(example_subject):
+    return ClosedLoop(example_subject, SCENARIO, solver="rti")
+
+
+def test_measured_omega_grows_with_the_disturbance(loop):
+    quiet = loop.run(disturbance=False, progress=False).summary
+    one = loop.run(progress=False).summary
+    two = loop.run(accel_scale=2.0, progress=False).summary
+    # without disturbance only the model's coarser integration remains
+    assert quiet["omega_inf"] < 0.05 * one["omega_inf"]
+    # ω is linear in a small disturbance
+    assert two["omega_inf"] / one["omega_inf"] == pytest.approx(2.0, rel=0.1)
+    assert one["omega_parts_inf"]["delta"] > one["omega_parts_inf"]["epsilon"]
+    assert one["theorems"]["theorem1"]["omega_inf_sq"] == pytest.approx(one["omega_inf"] ** 2)
+    assert one["theorems"]["theorem1"]["enforced"]  # robust, exact
+    nominal = loop.run(safety="nominal", progress=False).summary
+    assert not nominal["theorems"]["theorem1"]["enforced"]
