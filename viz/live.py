@@ -10,6 +10,7 @@ import sys
 
 import numpy as np
 
+from hneuro.model.layout import Q
 from hneuro.viz.colours import ACTUAL_RGB, PREDICTION_RGB
 from hneuro.viz.scene import ACTUAL, PREDICTION, LegScene, stop_server
 from hneuro.viz.server import start_visualizer
@@ -33,7 +34,7 @@ class LiveView:
             mu_fresh = {m: float(fat.mu_initial[m]) for m in ("pf", "df")}
             self.scene = LegScene(self.vis, loop.system.leg.urdf, loop.obstacle,
                                   np.asarray(loop.controller.grid.z), mu_fresh, dict(fat.mu0))
-            self.scene.show(loop.initial_state()[:3], mu_fresh)
+            self.scene.show(loop.initial_state()[Q], mu_fresh)
         except BaseException:
             stop_server(self.vis)
             raise
@@ -51,10 +52,10 @@ class LiveView:
         ``toe_prediction`` is the MPC's predicted toe path (N+1, 2) [m] or None (no solution)."""
         s = np.asarray(state, float)
         mu = dict(zip(FES_MUSCLES, s[MU_SLICE], strict=True))
-        self.scene.show(s[:3], mu)
+        self.scene.show(s[Q], mu)
         if k == 0:
             self._toe.clear()
-        self._toe.append(np.asarray(self._leg.fk(s[:3]), float))
+        self._toe.append(np.asarray(self._leg.fk(s[Q]), float))
         self.scene.set_line(ACTUAL, np.array(self._toe), ACTUAL_RGB)
         pred = None if toe_prediction is None else np.asarray(toe_prediction, float)
         self.scene.set_line(PREDICTION, pred, PREDICTION_RGB)

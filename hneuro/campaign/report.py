@@ -68,18 +68,22 @@ def _pct(x, q) -> float:
 
 
 def _theorem_counts(rows: list[dict], prefixes: tuple[str, ...]) -> dict[str, int]:
-    """Trials (not rows × muscles) where, for all prefixes, bound held / hypothesis held / …"""
-    bound = hyp = concl = find = 0
-    for r in rows:
-        b = all(r[f"{p}_bound_held"] for p in prefixes)
-        h = b and all(r[f"{p}_enforced"] for p in prefixes)
-        c = all(r[f"{p}_conclusion_held"] for p in prefixes)
-        bound += b
-        hyp += h
-        concl += h and c
-        find += h and not c
-    return {"bound_held": bound, "hypothesis_held": hyp, "conclusion_held": concl,
-            "findings": find}
+    """Trials (not rows × muscles) where, for all prefixes, bound held / hypothesis held / …,
+    with the paper's bound and (``*_proof``) with the bound its proof implies."""
+    out: dict[str, int] = {}
+    for suffix in ("", "_proof"):
+        bound = hyp = concl = find = 0
+        for r in rows:
+            b = all(r[f"{p}_bound_held{suffix}"] for p in prefixes)
+            h = b and all(r[f"{p}_enforced"] for p in prefixes)
+            c = all(r[f"{p}_conclusion_held"] for p in prefixes)
+            bound += b
+            hyp += h
+            concl += h and c
+            find += h and not c
+        out |= {f"bound_held{suffix}": bound, f"hypothesis_held{suffix}": hyp,
+                f"conclusion_held{suffix}": concl, f"findings{suffix}": find}
+    return out
 
 
 def variant_stats(name: str, rows: list[dict]) -> VariantStats:
@@ -211,18 +215,25 @@ def report_markdown(rows: list[dict], variants: list[str], *, title: str = "Camp
           "‖ω‖∞ is measured per trial (nominal model from each measured state against the "
           "plant, at every 5 ms sub-step). Hypothesis = the paper's bound on ‖ω̄‖² held "
           "*and* the theorem's ZCBF condition was imposed exactly (robust form, no active "
-          "slack, no solver fallback). Theorem 2 counts a trial when it holds for pf and df.",
+          "slack, no solver fallback). Theorem 2 counts a trial when it holds for pf and df. "
+          "The proof's columns use the bound the comparison lemma needs, ‖ω̄‖² < bγ/ζ with "
+          "b = −inf h from (17) (R² and μ₀ − μ_min), where the paper prints b²γ₁/ζ₁ and "
+          "γμ₀/ζ; the findings below use the paper's.",
           "", "| variant | ‖ω‖∞ median | ‖ω‖∞ max | Thm 1 bound held | Thm 1 hypothesis | "
-          "Thm 1 conclusion (given hyp.) | Thm 2 hypothesis | Thm 2 conclusion (given hyp.) | "
-          "findings |", "|---|---|---|---|---|---|---|---|---|"]
+          "Thm 1 conclusion (given hyp.) | Thm 1 hyp. (proof's bound) | Thm 2 hypothesis | "
+          "Thm 2 conclusion (given hyp.) | Thm 2 hyp. (proof's bound) | findings | "
+          "findings (proof's bound) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in stats:
         o, t1, t2 = s.omega_inf, s.theorem1, s.theorem2
         L.append(f"| {s.variant} | {_f(o.get('median'), '.2e')} | {_f(o.get('max'), '.2e')} | "
                  f"{_of(t1['bound_held'], s.ok)} | {_of(t1['hypothesis_held'], s.ok)} | "
                  f"{_of(t1['conclusion_held'], t1['hypothesis_held'])} | "
+                 f"{_of(t1['hypothesis_held_proof'], s.ok)} | "
                  f"{_of(t2['hypothesis_held'], s.ok)} | "
                  f"{_of(t2['conclusion_held'], t2['hypothesis_held'])} | "
-                 f"{t1['findings'] + t2['findings']} |")
+                 f"{_of(t2['hypothesis_held_proof'], s.ok)} | "
+                 f"{t1['findings'] + t2['findings']} | "
+                 f"{t1['findings_proof'] + t2['findings_proof']} |")
     bounds = [r["thm1_bound_sq"] for r in rows if r["status"] == "ok"]
     if bounds:
         L += ["", f"Theorem 1 requires ‖ω̄‖ < √(b²γ₁/ζ) = {np.sqrt(min(bounds)):.2e} … "

@@ -39,7 +39,8 @@ COLUMNS: tuple[tuple[str, type], ...] = (
     ("mu0_df", float), ("n_steps", int), ("slack_steps", int), ("solver_failures", int),
     ("omega_inf", float),
     *((f"{short}_{field}", kind) for short, _ in _THEOREMS for field, kind in (
-        ("bound_sq", float), ("bound_held", bool), ("enforced", bool), ("phi", float),
+        ("bound_sq", float), ("bound_held", bool), ("bound_sq_proof", float),
+        ("bound_held_proof", bool), ("enforced", bool), ("phi", float),
         ("min_h", float), ("conclusion_held", bool))),
     ("solve_time_median_s", float), ("solve_time_p95_s", float), ("solve_time_max_s", float),
     ("wall_time_s", float),
@@ -85,7 +86,9 @@ def result_row(variant, setting, s: dict, attempts: int) -> dict:
     for short, name in _THEOREMS:
         t = s["theorems"][name]
         row.update({f"{short}_bound_sq": t["omega_bound_sq"], f"{short}_bound_held":
-                    t["bound_held"], f"{short}_enforced": t["enforced"], f"{short}_phi": t["phi"],
+                    t["bound_held"], f"{short}_bound_sq_proof": t["omega_bound_sq_proof"],
+                    f"{short}_bound_held_proof": t["bound_held_proof"],
+                    f"{short}_enforced": t["enforced"], f"{short}_phi": t["phi"],
                     f"{short}_min_h": t["min_h"], f"{short}_conclusion_held":
                     t["conclusion_held"]})
     return row

@@ -12,12 +12,14 @@ The reference is checked for feasibility: where the allocation leaves more than
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import proxsuite
 from scipy.interpolate import CubicSpline
 
 from hneuro.io.errors import ConfigError
+from hneuro.io.names import JOINTS
 from hneuro.io.scenario import SwingSpec
 from hneuro.model.system import Neuroprosthesis
 
@@ -42,8 +44,9 @@ class Reference:
 
     def __init__(self, system: Neuroprosthesis, spec: SwingSpec | None = None,
                  mu_d: np.ndarray | None = None, activation_penalty: float = 1e-3,
-                 torque_scale_Nm: float = 10.0):
-        self.system = system
+                 torque_scale_Nm: float = 10.0, file: str | Path | None = None):
+        # ``file``: where the swing's settings come from, named by every error about them.
+        self.system, self.file = system, file
         self.spec = spec = spec or SwingSpec()
         self.mu_d = np.ones(6) if mu_d is None else np.asarray(mu_d, float)  # (6,), motors 1
         frames = np.array(spec.keyframes_deg, dtype=float)
@@ -72,7 +75,7 @@ class Reference:
             Jhk = leg.J(q)[:, :2]
             q[:2] += np.linalg.solve(Jhk, err)
         if np.linalg.norm(target - leg.fk(q)) > 1e-6 or not 0.0 <= q[1] <= np.deg2rad(130):
-            raise ConfigError(None, "swing.landing_point_m",
+            raise ConfigError(self.file, "swing.landing_point_m",
                               f"toe cannot reach {target.tolist()} m with the knee in its range")
         return q
 
@@ -117,17 +120,17 @@ class Reference:
             res[i] = tau[i] - (B * self.mu_d) @ a[i]
         return ReferenceSamples(t, q, dq, z, dz, ddz, tau, a, res)
 
-    def check_feasible(self, dt: float = 0.01, torque_tolerance_Nm: float = 2.0,
-                       file=None) -> ReferenceSamples:
+    def check_feasible(self, dt: float = 0.01, torque_tolerance_Nm: float = 2.0
+                       ) -> ReferenceSamples:
         """Raise ConfigError if the actuators cannot produce the desired swing's torque."""
         samples = self.sample(np.arange(0.0, self.duration + 1e-9, dt))
         worst = np.abs(samples.residual).max(axis=0)
         j = int(np.argmax(worst))
         if worst[j] > torque_tolerance_Nm:
             need = np.abs(samples.tau[:, j]).max()
-            joint = ("hip", "knee", "ankle")[j]
-            raise ConfigError(file, "swing.duration_s",
-                              f"a {self.duration:g} s swing needs up to {need:.1f} N·m at the "
-                              f"{joint}; the actuators leave {worst[j]:.1f} N·m unmet — lengthen "
-                              f"the swing or strengthen the actuators")
+            raise ConfigError(self.file, "swing.duration_s",
+                              f"{self.system.subject.name}'s {self.duration:g} s swing needs up "
+                              f"to {need:.1f} N·m at the {JOINTS[j]}; the actuators leave "
+                              f"{worst[j]:.1f} N·m unmet — lengthen the swing or strengthen "
+                              f"the actuators")
         return samples

@@ -17,5 +17,5 @@ class ConfigError(ValueError):
         self.file = str(file) if file is not None else None
         self.key = key
         self.problem = problem
-        where = self.file or "<input>"
+        where = self.file or "command line"  # no file: an argument
         super().__init__(f"{where}: {key}: {problem}" if key else f"{where}: {problem}")

@@ -18,8 +18,9 @@ import numpy as np
 from tqdm import tqdm
 
 from hneuro.control.controller import Decision, MpcController, place_obstacle
-from hneuro.control.reference import Reference
+from hneuro.control.reference import Reference, ReferenceSamples
 from hneuro.io.atomic import atomic_path, write_text_atomic
+from hneuro.io.errors import ConfigError
 from hneuro.io.names import ACTUATORS, ANKLE_MUSCLES, FES_MUSCLES
 from hneuro.io.scenario import NO_DISTURBANCE, Disturbance, Scenario
 from hneuro.io.subject import Subject
@@ -111,9 +112,12 @@ class ClosedLoop:
         self.scenario = scenario or Scenario()
         self.system = system or Neuroprosthesis(subject)
         sc = self.scenario
-        self.reference = Reference(self.system, sc.swing, mu_d=sc.fatigue.mu_d6())
-        self.reference.check_feasible(file=sc.file)
+        # Errors about the swing name the scenario file, or the subject's with the defaults.
+        self.file = sc.file or subject.file
+        self.reference = Reference(self.system, sc.swing, mu_d=sc.fatigue.mu_d6(), file=self.file)
+        self.reference.check_feasible()
         self.obstacle = place_obstacle(sc, self.reference)
+        self.check_safe_start()  # before anything expensive is built
         self.controller = MpcController(self.system, sc, self.reference, self.obstacle,
                                         solver=solver, safety=safety, fatigue_cbf=fatigue_cbf,
                                         rti_backend=rti_backend, compiled=compiled)
@@ -125,10 +129,34 @@ class ClosedLoop:
         """Move the obstacle disc (center (2,) [m], radius [m]); nothing is rebuilt."""
         self.controller.set_obstacle(center, radius)
         self.obstacle = self.controller.obstacle
+        self.check_safe_start()
 
-    def initial_state(self) -> np.ndarray:
-        """Toe-off: on the reference at rest, activations at the reference, μ(t₀)."""
-        g = self.controller.grid
+    def check_safe_start(self) -> None:
+        """Refuse a swing that starts outside the safe sets: Theorems 1 and 2 keep x in C′ only
+        if it starts there, so a toe inside the disc at t₀, or μ_pf, μ_df below μ₀ at t₀, is bad
+        input (:class:`ConfigError`), not a run to report."""
+        s0 = self.initial_state(self.reference.sample([0.0]))
+        zc, R = self.obstacle
+        z0 = self.system.leg.fk(s0[Q])
+        h1 = float(np.sum((z0 - zc) ** 2) - R**2)
+        if h1 < 0.0:
+            key = "obstacle.center_m" if self.scenario.obstacle.center_m is not None else "obstacle"
+            raise ConfigError(self.file, key,
+                              f"the toe starts inside the obstacle (h1(t0) = {h1:.3g} m² < 0, "
+                              f"{1e3 * (np.linalg.norm(z0 - zc) - R):+.1f} mm clearance); the "
+                              f"barrier guarantee needs a safe start")
+        mu0 = self.scenario.fatigue.mu0
+        for m in ANKLE_MUSCLES:
+            mu = float(fatigue_of(s0, m))
+            if mu < mu0[m]:
+                raise ConfigError(self.file, f"fatigue.mu_initial.{m}",
+                                  f"mu_{m}(t0) = {mu:g} lies below its floor mu0 = {mu0[m]:g}; "
+                                  f"the fatigue guarantee needs a safe start")
+
+    def initial_state(self, g: ReferenceSamples | None = None) -> np.ndarray:
+        """Toe-off: on the reference at rest, activations at the reference, μ(t₀) (``g``: the
+        reference samples whose first row is t₀; default the controller's grid)."""
+        g = self.controller.grid if g is None else g
         lo, hi = self.system.u_min, self.system.u_max
         m = self.scenario.fatigue.mu_initial
         return pack_state(g.q[0], g.dq[0], np.clip(g.a[0], lo, hi),
@@ -232,6 +260,7 @@ class ClosedLoop:
             T_r={m: float(fat.T_r[MUSCLE[m]]) for m in ANKLE_MUSCLES},
             min_h1_m2=float(np.min(np.sum((toe - zc) ** 2, axis=1)) - R**2),
             min_h={m: float(mu_min[MUSCLE[m]] - mu0[m]) for m in ANKLE_MUSCLES},
+            mu_min={m: float(fat.mu_min[MUSCLE[m]]) for m in ANKLE_MUSCLES},
             robust_obstacle=ctl.safety == "robust",
             robust_fatigue=ctl.safety == "robust" and ctl.fatigue_cbf,
             exact=n_slack == 0 and n_fail == 0))

@@ -11,9 +11,17 @@ What the theorems claim, with φ from the comparison lemma on their closing ineq
 (38), ḣ ≥ −γh − ζ‖ω̄‖², which keep h ≥ −ζ‖ω̄‖²/γ: φ(v) = ζv²/γ.
 
 - Theorem 1 (obstacle): ζ₁ = (α² + 5α + 3)/2, b₁ = −inf h₁ = R² (the toe at the disc's centre);
-  hypothesis ‖ω̄‖² < b₁²γ₁/ζ₁ as the paper states it; conclusion h₁(x) + φ₁(‖ω‖∞) ≥ 0 throughout.
-- Theorem 2 (fatigue, i = pf, df): ζᵢ = ¼(1/T_f + 1/T_r + 2|1/T_r − 1/T_f|); hypothesis
-  ‖ω̄‖² < γᵢμ₀ᵢ/ζᵢ = 4γᵢμ₀ᵢ/(1/T_f + 1/T_r + 2|1/T_r − 1/T_f|); conclusion hᵢ(x) + φᵢ ≥ 0.
+  conclusion h₁(x) + φ₁(‖ω‖∞) ≥ 0 throughout.
+- Theorem 2 (fatigue, i = pf, df): ζᵢ = ¼(1/T_f + 1/T_r + 2|1/T_r − 1/T_f|), bᵢ = −inf hᵢ =
+  μ₀ᵢ − μ_min,i (μ ≥ μ_min by (2)); conclusion hᵢ(x) + φᵢ ≥ 0.
+
+Two readings of the bound on ‖ω̄‖², both reported. The paper prints ‖ω̄‖² < b₁²γ₁/ζ₁ after (30)
+and ‖ω̄‖² < γᵢμ₀ᵢ/ζᵢ for Theorem 2 (``omega_bound_sq``, ``bound_held``, ``hypothesis_held``,
+``finding``). The comparison lemma its proofs invoke keeps h ≥ −ζ‖ω̄‖²/γ inside the domain (18),
+h + b > 0, only while ζ‖ω̄‖²/γ < b, i.e. ‖ω̄‖² < bγ/ζ with b from (17): b₁γ₁/ζ₁ = R²γ₁/ζ₁ and
+(μ₀ᵢ − μ_min,i)γᵢ/ζᵢ (the ``*_proof`` keys). For R < 1 m the proof's Theorem 1 bound is the
+looser one (R² > R⁴); for Theorem 2 it is the tighter one (μ₀ − μ_min < μ₀). The paper's bound
+is the stated hypothesis; counts and findings use it unless a key says ``proof``.
 
 The theorems also assume their ZCBF conditions (24), (34) hold, which only the ``robust`` form
 imposes (the fatigue ones only with the fatigue ZCBFs on), and exactly (no active slack, no
@@ -88,39 +96,49 @@ class TheoremInputs:
     T_r: dict[str, float]
     min_h1_m2: float
     min_h: dict[str, float]  # pf, df: min μ − μ₀
+    mu_min: dict[str, float]  # pf, df: the floor of (2), for Theorem 2's b = μ₀ − μ_min
     robust_obstacle: bool  # (24) imposed
     robust_fatigue: bool  # (34) imposed
     exact: bool  # no active slack and no solver fallback
 
 
 def theorem_check(x: TheoremInputs) -> dict:
-    """Per theorem: the required bound on ‖ω̄‖², whether it held, φ(‖ω‖∞), whether the ZCBF
-    condition was imposed exactly, and whether the conclusion h + φ ≥ 0 held throughout.
+    """Per theorem: the required bound on ‖ω̄‖² (the paper's and the proof's), whether it
+    held, φ(‖ω‖∞), whether the ZCBF condition was imposed exactly, and whether the conclusion
+    h + φ ≥ 0 held throughout.
 
-    ``finding`` is True when the whole hypothesis held (bound and enforcement) and the
-    conclusion failed: a counterexample to the theorem as implemented.
+    ``finding`` (``finding_proof``) is True when the whole hypothesis held (the paper's (the
+    proof's) bound and the enforcement) and the conclusion failed: a counterexample to the
+    theorem as implemented.
     """
     w2 = x.omega_inf**2
     out = {}
     zeta1 = (x.alpha**2 + 5.0 * x.alpha + 3.0) / 2.0
     b1 = x.radius_m**2
     out["theorem1"] = _verdict(
-        bound=b1**2 * x.gamma_obstacle / zeta1, w2=w2, phi=zeta1 * w2 / x.gamma_obstacle,
+        bound=b1**2 * x.gamma_obstacle / zeta1, bound_proof=b1 * x.gamma_obstacle / zeta1,
+        w2=w2, phi=zeta1 * w2 / x.gamma_obstacle,
         min_h=x.min_h1_m2, enforced=x.robust_obstacle and x.exact, zeta=zeta1)
     for g in ("pf", "df"):
         inv_f, inv_r = 1.0 / x.T_f[g], 1.0 / x.T_r[g]
         zeta = 0.25 * (inv_f + inv_r + 2.0 * abs(inv_r - inv_f))
         out[f"theorem2_{g}"] = _verdict(
-            bound=x.gamma_fatigue * x.mu0[g] / zeta, w2=w2, phi=zeta * w2 / x.gamma_fatigue,
+            bound=x.gamma_fatigue * x.mu0[g] / zeta,
+            bound_proof=x.gamma_fatigue * (x.mu0[g] - x.mu_min[g]) / zeta,
+            w2=w2, phi=zeta * w2 / x.gamma_fatigue,
             min_h=x.min_h[g], enforced=x.robust_fatigue and x.exact, zeta=zeta)
     return out
 
 
-def _verdict(*, bound: float, w2: float, phi: float, min_h: float, enforced: bool,
-             zeta: float) -> dict:
-    bound_held = bool(w2 < bound)
+def _verdict(*, bound: float, bound_proof: float, w2: float, phi: float, min_h: float,
+             enforced: bool, zeta: float) -> dict:
+    enforced = bool(enforced)
     conclusion = bool(min_h + phi >= 0.0)
-    return {"zeta": zeta, "omega_bound_sq": bound, "omega_inf_sq": w2, "bound_held": bound_held,
-            "enforced": bool(enforced), "hypothesis_held": bound_held and bool(enforced),
-            "phi": phi, "min_h": min_h, "conclusion_held": conclusion,
-            "finding": bound_held and bool(enforced) and not conclusion}
+    out = {"zeta": zeta, "omega_inf_sq": w2, "enforced": enforced, "phi": phi, "min_h": min_h,
+           "conclusion_held": conclusion}
+    for suffix, b in (("", bound), ("_proof", bound_proof)):
+        held = bool(w2 < b)
+        out |= {f"omega_bound_sq{suffix}": b, f"bound_held{suffix}": held,
+                f"hypothesis_held{suffix}": held and enforced,
+                f"finding{suffix}": held and enforced and not conclusion}
+    return out

@@ -19,6 +19,7 @@ def _row(trial, variant="robust/fcbf/rti", *, clearance=1e-3, amp=10.0, status="
                omega_inf=0.005, thm1_bound_sq=5e-5)
     for p in ("thm1", "thm2_pf", "thm2_df"):
         row.update({f"{p}_bound_held": thm1_bound if p == "thm1" else True,
+                    f"{p}_bound_held_proof": True,
                     f"{p}_enforced": enforced, f"{p}_phi": 1e-6, f"{p}_min_h": 1e-5,
                     f"{p}_conclusion_held": thm1_conclusion if p == "thm1" else True,
                     f"{p}_bound_sq": 5e-5})

@@ -15,7 +15,8 @@ SCENARIO = replace(Scenario(), controller=replace(Scenario().controller, horizon
 BASE = TheoremInputs(omega_inf=0.005, alpha=10.0, gamma_obstacle=1500.0, gamma_fatigue=1500.0,
                      radius_m=0.04, mu0={"pf": 0.698, "df": 0.698},
                      T_f={"pf": 67.0, "df": 56.0}, T_r={"pf": 125.0, "df": 111.0},
-                     min_h1_m2=1e-5, min_h={"pf": 0.002, "df": 0.002}, robust_obstacle=True,
+                     min_h1_m2=1e-5, min_h={"pf": 0.002, "df": 0.002},
+                     mu_min={"pf": 0.2, "df": 0.2}, robust_obstacle=True,
                      robust_fatigue=True, exact=True)
 
 
@@ -30,6 +31,22 @@ def test_theorem_bounds_are_the_papers():
     assert t["theorem1"]["phi"] == pytest.approx(zeta1 * 0.005**2 / 1500)
     assert all(v["hypothesis_held"] and v["conclusion_held"] and not v["finding"]
                for v in t.values())
+
+
+def test_the_proofs_bounds_use_b_of_17():
+    """The comparison lemma needs ‖ω̄‖² < bγ/ζ with b = −inf h: R² for the disc, μ₀ − μ_min for
+    fatigue; the paper prints b²γ₁/ζ₁ and γμ₀/ζ."""
+    t = theorem_check(BASE)
+    zeta1 = (100 + 50 + 3) / 2
+    assert t["theorem1"]["omega_bound_sq_proof"] == pytest.approx(0.04**2 * 1500 / zeta1)
+    inv_f, inv_r = 1 / 56.0, 1 / 111.0
+    assert t["theorem2_df"]["omega_bound_sq_proof"] == pytest.approx(
+        4 * 1500 * (0.698 - 0.2) / (inv_f + inv_r + 2 * abs(inv_r - inv_f)))
+    # an ω between the two Theorem 1 bounds: the proof's hypothesis holds, the paper's does not
+    w = (0.5 * (t["theorem1"]["omega_bound_sq"] + t["theorem1"]["omega_bound_sq_proof"])) ** 0.5
+    between = theorem_check(replace(BASE, omega_inf=w, min_h1_m2=-1.0))["theorem1"]
+    assert not between["bound_held"] and between["bound_held_proof"]
+    assert between["finding_proof"] and not between["finding"]
 
 
 def test_a_collision_under_the_hypothesis_is_a_finding():
