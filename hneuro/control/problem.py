@@ -13,7 +13,8 @@ with the rest of the state by the same RK4 sub-steps the plant uses (relative er
 activation step ≈ (h/T_act)⁵/120: 8e-6 for the 20 ms motors at h = 5 ms, 1e-9 for FES).
 
 Stage cost l Δt = Δt (x̄ᵀQx̄ + νᵀRν); terminal V = ½eᵀe + ½rᵀM̄_z r + ½e_xᵀe_x + ½μ̃ᵀμ̃, both as
-least-squares residuals. Path constraints at every sub-step: the three barrier rows (scaled: h₁ by
+least-squares residuals r with cost ½‖r‖² (so the terminal residual is [e, U r, e_x, μ̃], with
+UᵀU = M̄_z). Path constraints at every sub-step: the three barrier rows (scaled: h₁ by
 1/R², h₂, h₃ by 100), soft with exact L1 slacks. Joint ranges are not OCP rows: the reference is
 physiological and Riener's passive moments stiffen steeply at the ends of the range; a row per
 joint per sub-step tripled the QP's inequality count for constraints that never became active.
@@ -121,7 +122,8 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     # Terminal V with the reference at the end of the last interval.
     eN = coords(s, P["zd1"], P["dzd1"], P["ad1"])
     U = task_space_inertia_sqrt(system, s[Q], eN.J)
-    rN = np.sqrt(0.5) * cs.vertcat(eN.e, U @ eN.r, eN.e_x, eN.mu_tilde)
+    # The solvers minimize ½‖residual‖², so this residual gives V itself (Section IV), not V/2.
+    rN = cs.vertcat(eN.e, U @ eN.r, eN.e_x, eN.mu_tilde)
     terminal = cs.Function("terminal_residual", [s, p], [rN], ["x", "p"], ["rN"])
 
     # Path constraints at the sub-step times frac ∈ (0, 1] of the interval.

@@ -131,3 +131,31 @@ def _state_with_toe_at(problem, target):
         q[:2] += np.linalg.lstsq(leg.J(q)[:, :2], target - leg.fk(q), rcond=None)[0]
     assert np.linalg.norm(leg.fk(q) - target) < 1e-10
     return pack_state(q, np.zeros(3), np.full(6, 0.1), [1.0, 1.0, 0.7, 0.7])
+
+
+def test_terminal_cost_is_V_of_section_IV(example_system, problem):
+    """½‖terminal residual‖² (what every solver minimizes) equals V = ½eᵀe + ½rᵀM̄_z r +
+    ½e_xᵀe_x + ½μ̃ᵀμ̃, with e, r and M̄_z = (Jᵀ)†MJ† from Pinocchio at random states."""
+    leg, rng = example_system.leg, np.random.default_rng(7)
+    term = problem.description.terminal_residual
+    sl = LAYOUT.slices
+    for _ in range(5):
+        q = np.array([-0.2, 0.6, 0.2]) + rng.uniform(-0.3, 0.3, 3)
+        v = rng.uniform(-1.0, 1.0, 3)
+        a = rng.uniform(0.0, 1.0, 6)
+        mu = rng.uniform(0.6, 1.0, 4)
+        s = pack_state(q, v, a, mu)
+        zd, dzd, ad = leg.fk(q) + rng.uniform(-0.05, 0.05, 2), rng.uniform(-1, 1, 2), \
+            rng.uniform(0, 1, 6)
+        p = _params(1)[0]
+        p[sl["zd1"]], p[sl["dzd1"]], p[sl["ad1"]] = zd, dzd, ad
+        J = leg.J(q)
+        e = zd - leg.fk(q)
+        r = (dzd - J @ v) + SETTINGS.alpha * e
+        J_pinv = J.T @ np.linalg.inv(J @ J.T)
+        M_z = J_pinv.T @ leg.M(q) @ J_pinv
+        e_x = a - np.asarray(problem.a_v(s, zd, dzd, ad)).ravel()
+        mu_tilde = mu[2:] - MU_D[4:]
+        V = 0.5 * (e @ e + r @ M_z @ r + e_x @ e_x + mu_tilde @ mu_tilde)
+        rN = np.asarray(term(s, p)).ravel()
+        assert 0.5 * rN @ rN == pytest.approx(V, rel=1e-9)
