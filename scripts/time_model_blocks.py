@@ -1,6 +1,6 @@
 """Cost of the model's building blocks (issue 2): one plant step, one casadi M, h, J evaluation.
 
-    .venv/bin/python scripts/bench_model.py
+    .venv/bin/python scripts/time_model_blocks.py
 
 A benchmark, not a test: prints medians over repeated calls on this machine.
 """
