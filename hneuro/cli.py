@@ -8,7 +8,6 @@ import sys
 from pathlib import Path
 
 from hneuro.io.atomic import write_text_atomic
-from hneuro.io.bundled import DEFAULT_SUBJECT
 from hneuro.io.errors import ConfigError
 from hneuro.io.names import SAFETY_FORMS, SOLVERS
 
@@ -86,9 +85,10 @@ def _cmd_campaign(args) -> int:
     from hneuro.campaign.runner import run_campaign
     from hneuro.campaign.spec import load_campaign
     from hneuro.campaign.table import read_trials
+    from hneuro.io.bundled import resolve_campaign
     from hneuro.viz.campaign_figures import campaign_figures
 
-    spec = load_campaign(args.spec)
+    spec = load_campaign(resolve_campaign(args.spec))
     if args.workers is not None and args.scheduler:
         raise ConfigError(None, "--workers", "give --workers or --scheduler, not both")
     done = run_campaign(spec, args.out, workers=args.workers, scheduler=args.scheduler,
@@ -145,6 +145,21 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _cmd_examples(args) -> int:
+    from hneuro.io.bundled import bundled
+
+    found = bundled()
+    name_w = max((len(b.name) for b in found), default=0)
+    path_w = max((len(str(b.path)) for b in found), default=0)
+    for b in found:  # one line each, so the list greps
+        print(f"{b.kind:<8} {b.name:<{name_w}}  {str(b.path):<{path_w}}  {b.description}")
+    return 0
+
+
+# A subject is resolved (and a bad one reported in one line) by load_subject, not by argparse.
+_SUBJECT_HELP = "subject TOML file, or the name of a bundled one (hneuro examples)"
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -161,16 +176,19 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("urdf", help="write a subject's URDF")
-    p.add_argument("subject", type=Path, help="subject TOML file")
+    p.add_argument("subject", help=_SUBJECT_HELP)
     p.add_argument("-o", "--output", required=True, help="output URDF path")
     p.set_defaults(func=_cmd_urdf)
 
     p = sub.add_parser("info", help="print a subject's model summary")
-    p.add_argument("subject", type=Path, nargs="?", default=DEFAULT_SUBJECT)
+    p.add_argument("subject", nargs="?", default="example", help=_SUBJECT_HELP)
     p.set_defaults(func=_cmd_info)
 
+    p = sub.add_parser("examples", help="list the bundled subjects and campaign specs")
+    p.set_defaults(func=_cmd_examples)
+
     p = sub.add_parser("run", help="one closed-loop swing; writes summary.json, trajectory.csv")
-    p.add_argument("subject", type=Path, help="subject TOML file")
+    p.add_argument("subject", help=_SUBJECT_HELP)
     p.add_argument("--scenario", type=Path, default=None, help="scenario TOML file")
     p.add_argument("--safety", choices=SAFETY_FORMS, default="robust")
     p.add_argument("--no-fatigue-cbf", action="store_true", help="drop the fatigue ZCBFs")
@@ -195,7 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("campaign", help="many disturbed swings on Dask: trials.csv, report.md")
-    p.add_argument("spec", type=Path, help="campaign TOML file")
+    p.add_argument("spec", help="campaign TOML file, or the name of a bundled one")
     p.add_argument("--out", type=Path, required=True, help="campaign folder")
     p.add_argument("--workers", type=_positive_int, default=None,
                    help="local Dask worker processes (default: one per CPU)")

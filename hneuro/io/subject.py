@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hneuro.io import anthropometry as anth
+from hneuro.io.bundled import resolve_subject
 from hneuro.io.names import AXES, FES_MUSCLES, SEGMENTS
 from hneuro.io.tables import Table, read_toml
 
@@ -162,6 +163,7 @@ def _read_muscle(tab: Table, base: MuscleParams) -> MuscleParams:
 
 def load_subject(path: str | Path) -> Subject:
     """Read and validate a subject file; raise :class:`ConfigError` on any problem."""
+    path = resolve_subject(path)  # a TOML path, or a bundled name such as "example"
     path = Path(path)
     root = Table(read_toml(path), path)
 

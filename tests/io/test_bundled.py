@@ -1,0 +1,134 @@
+"""Bundled files by name: every example resolves and loads, a wrong name lists the choices, and the
+CLI takes names wherever it takes a subject or campaign file."""
+
+from __future__ import annotations
+
+import importlib.resources
+from pathlib import Path
+
+import pytest
+
+import hneuro
+from hneuro.campaign.spec import load_campaign
+from hneuro.cli import main
+from hneuro.io import bundled
+from hneuro.io.bundled import (
+    bundled_names,
+    campaign_path,
+    describe,
+    resolve_campaign,
+    resolve_scenario,
+    resolve_subject,
+    subject_path,
+)
+from hneuro.io.errors import ConfigError
+
+SUBJECTS = ("example", "fatigue_prone", "small")
+CAMPAIGNS = ("default", "subjects")
+
+
+def test_bundled_names_are_the_shipped_files():
+    assert bundled_names("subject") == SUBJECTS
+    assert bundled_names("campaign") == CAMPAIGNS  # the specs, not the *_report.md beside them
+    assert bundled_names("scenario") == ()
+
+
+def test_files_come_from_the_data_packages():
+    assert bundled.URDF_DIR == importlib.resources.files("hneuro.urdf")
+    assert bundled.CAMPAIGNS_DIR == importlib.resources.files("hneuro.campaigns")
+    assert bundled.TEMPLATE_URDF.is_file() and bundled.TEMPLATE_URDF.name == "leg.urdf"
+
+
+@pytest.mark.parametrize("name", SUBJECTS)
+def test_every_bundled_subject_resolves_and_loads(name, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # a name, not a path relative to the checkout
+    assert resolve_subject(name) == subject_path(name) == bundled.SUBJECTS_DIR / f"{name}.toml"
+    subject = hneuro.load_subject(name)
+    assert subject.name == name and subject.file == subject_path(name)
+
+
+@pytest.mark.parametrize("name", CAMPAIGNS)
+def test_every_bundled_campaign_resolves_and_loads(name, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    path = resolve_campaign(name)
+    assert path == campaign_path(name)
+    spec = load_campaign(path)  # its "../urdf/subjects/..." entries hold beside the specs
+    assert spec.trials >= 1 and all(Path(f).is_file() for f in spec.subject_files)
+
+
+def test_unknown_name_is_one_error_naming_the_choices(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ConfigError) as err:
+        resolve_subject("nosuch")
+    msg = str(err.value)
+    assert msg.startswith("nosuch: file not found") and "\n" not in msg
+    assert all(name in msg for name in SUBJECTS)
+    with pytest.raises(ConfigError, match="default, subjects"):
+        resolve_campaign("nosuch")
+    with pytest.raises(ConfigError, match="no scenario file is bundled"):
+        resolve_scenario("paper")
+    with pytest.raises(ConfigError, match="example, fatigue_prone, small"):
+        hneuro.load_subject("nosuch")
+
+
+def test_a_missing_path_is_not_replaced_by_a_bundled_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for text in ("example.toml", "subjects/example", "./example"):
+        with pytest.raises(ConfigError, match="file not found"):
+            resolve_subject(text)
+
+
+def test_an_existing_file_wins_over_a_bundled_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "example").write_text('[subject]\nname = "mine"\nheight_m = 1.6\nmass_kg = 60.0\n')
+    assert resolve_subject("example") == Path("example")
+    assert hneuro.load_subject("example").name == "mine"
+
+
+def test_relative_paths_are_taken_from_base(tmp_path):
+    # How a campaign spec names its subjects: relative to the spec's own folder.
+    got = resolve_subject("../urdf/subjects/example.toml", bundled.CAMPAIGNS_DIR)
+    assert got.is_absolute() and got == subject_path("example").resolve()
+    assert resolve_subject("small", tmp_path) == subject_path("small")  # a name needs no base
+    (tmp_path / "mine.toml").write_text("")
+    assert resolve_subject("mine.toml", tmp_path) == (tmp_path / "mine.toml").resolve()
+
+
+def test_description_is_the_first_sentence_of_the_leading_comment(tmp_path):
+    assert describe(subject_path("example")) == (
+        "The default subject: an adult of average build in a hybrid neuroprosthesis.")
+    long = describe(subject_path("fatigue_prone"))
+    assert len(long) <= 90 and long.endswith("…") and long.startswith("The default subject with")
+    bare = tmp_path / "bare.toml"
+    bare.write_text('\n[subject]\nname = "Ann"  # comment after a key\nheight_m = 1.6\n')
+    assert describe(bare) == "subject Ann"
+
+
+def test_cli_takes_bundled_names(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["info", "fatigue_prone"]) == 0
+    assert "leg 'fatigue_prone'" in capsys.readouterr().out
+    assert main(["urdf", "small", "-o", "s.urdf"]) == 0
+    assert "<robot" in (tmp_path / "s.urdf").read_text()
+    assert main(["info", "nosuch"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "nosuch" in err and "example, fatigue_prone, small" in err
+    assert main(["campaign", "nosuch", "--out", "c"]) == 2
+    assert "default, subjects" in capsys.readouterr().err and not (tmp_path / "c").exists()
+
+
+def test_cli_info_defaults_to_the_example_subject(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["info"]) == 0
+    assert "leg 'example'" in capsys.readouterr().out
+
+
+def test_cli_examples_lists_one_line_per_bundled_file(capsys):
+    assert main(["examples"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == len(SUBJECTS) + len(CAMPAIGNS)
+    for line, (kind, name) in zip(lines, [("subject", n) for n in SUBJECTS]
+                                  + [("campaign", n) for n in CAMPAIGNS], strict=True):
+        fields = line.split()
+        assert fields[:2] == [kind, name] and Path(fields[2]).is_file()
+        assert Path(fields[2]).stem == name and len(fields) > 3  # and a description
