@@ -73,8 +73,10 @@ def test_measured_omega_grows_with_the_disturbance(loop):
     quiet = loop.run(disturbance=False, progress=False).summary
     one = loop.run(progress=False).summary
     two = loop.run(accel_scale=2.0, progress=False).summary
-    # without disturbance only the model's coarser integration remains
-    assert quiet["omega_inf"] < 0.05 * one["omega_inf"]
+    # without disturbance only the model's coarser integration (RK4 at 5 ms against the 1 ms
+    # plant) remains: an order of magnitude below the disturbed ω (measured 5.4 %, 3.3e-4 against
+    # 6.2e-3, with the terminal cost V; 4-5 % with the former V/2)
+    assert quiet["omega_inf"] < 0.1 * one["omega_inf"]
     # ω is linear in a small disturbance
     assert two["omega_inf"] / one["omega_inf"] == pytest.approx(2.0, rel=0.1)
     assert one["omega_parts_inf"]["delta"] > one["omega_parts_inf"]["epsilon"]
