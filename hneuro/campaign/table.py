@@ -20,31 +20,60 @@ from __future__ import annotations
 import csv
 import io
 import os
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from hneuro.io.atomic import atomic_path
 from hneuro.io.errors import ConfigError
+from hneuro.io.runfolder import RunSummary, SummaryPath, summary_field_type, summary_value
 
+
+def _setting(name: str, kind: type) -> tuple[str, type, None]:
+    """A column set by the campaign (the trial's sampled setting, its status, its attempts)."""
+    return name, kind, None
+
+
+def _summary(name: str, *path: str | int) -> tuple[str, type, SummaryPath]:
+    """A column copied from the swing's summary at ``path`` (default: the key ``name``); its
+    type is the summary field's (:class:`~hneuro.io.runfolder.RunSummary`)."""
+    path = path or (name,)
+    return name, summary_field_type(path), path
+
+
+# trials.csv column prefix → the summary's theorem; verdict column suffix → its field
 _THEOREMS = (("thm1", "theorem1"), ("thm2_pf", "theorem2_pf"), ("thm2_df", "theorem2_df"))
-COLUMNS: tuple[tuple[str, type], ...] = (
-    ("trial", int), ("variant", str), ("safety", str), ("fatigue_cbf", bool), ("solver", str),
-    ("status", str), ("error", str), ("attempts", int),
-    ("subject", str), ("height_m", float), ("mass_kg", float),
-    ("obstacle_along_swing", float), ("obstacle_below_path_m", float),
-    ("obstacle_radius_m", float), ("obstacle_x_m", float), ("obstacle_z_m", float),
-    ("accel_amplitude_deg_s2", float), ("activation_amplitude", float), ("frequency_hz", float),
-    ("phase_rad", float),
-    ("collided", bool), ("min_clearance_m", float), ("reached_target", bool),
-    ("final_error_m", float), ("min_mu_pf", float), ("min_mu_df", float), ("mu0_pf", float),
-    ("mu0_df", float), ("n_steps", int), ("slack_steps", int), ("solver_failures", int),
-    ("omega_inf", float),
-    *((f"{short}_{field}", kind) for short, _ in _THEOREMS for field, kind in (
-        ("bound_sq", float), ("bound_held", bool), ("bound_sq_proof", float),
-        ("bound_held_proof", bool), ("enforced", bool), ("phi", float),
-        ("min_h", float), ("conclusion_held", bool))),
-    ("solve_time_median_s", float), ("solve_time_p95_s", float), ("solve_time_max_s", float),
-    ("wall_time_s", float),
+_VERDICT = (("bound_sq", "omega_bound_sq"), ("bound_held", "bound_held"),
+            ("bound_sq_proof", "omega_bound_sq_proof"), ("bound_held_proof", "bound_held_proof"),
+            ("enforced", "enforced"), ("phi", "phi"), ("min_h", "min_h"),
+            ("conclusion_held", "conclusion_held"))
+# The table's columns in file order (existing trials.csv files and reports rely on it).
+_DECLARED: tuple[tuple[str, type, SummaryPath | None], ...] = (
+    _setting("trial", int), _setting("variant", str), _setting("safety", str),
+    _setting("fatigue_cbf", bool), _setting("solver", str),
+    _setting("status", str), _setting("error", str), _setting("attempts", int),
+    _summary("subject"),  # error rows: the subject file's name, as there is no summary
+    _setting("height_m", float), _setting("mass_kg", float),
+    _setting("obstacle_along_swing", float), _setting("obstacle_below_path_m", float),
+    _setting("obstacle_radius_m", float),
+    _summary("obstacle_x_m", "obstacle", "center_m", 0),
+    _summary("obstacle_z_m", "obstacle", "center_m", 1),
+    _setting("accel_amplitude_deg_s2", float), _setting("activation_amplitude", float),
+    _setting("frequency_hz", float), _setting("phase_rad", float),
+    _summary("collided"), _summary("min_clearance_m"), _summary("reached_target"),
+    _summary("final_error_m"), _summary("min_mu_pf", "min_mu", "pf"),
+    _summary("min_mu_df", "min_mu", "df"), _summary("mu0_pf", "mu0", "pf"),
+    _summary("mu0_df", "mu0", "df"), _summary("n_steps"), _summary("slack_steps"),
+    _summary("solver_failures"), _summary("omega_inf"),
+    *(_summary(f"{short}_{col}", "theorems", name, key)
+      for short, name in _THEOREMS for col, key in _VERDICT),
+    _summary("solve_time_median_s", "solve_time_s", "median"),
+    _summary("solve_time_p95_s", "solve_time_s", "p95"),
+    _summary("solve_time_max_s", "solve_time_s", "max"),
+    _summary("wall_time_s"),
 )
+COLUMNS: tuple[tuple[str, type], ...] = tuple((n, kind) for n, kind, _ in _DECLARED)
+FROM_SUMMARY: dict[str, SummaryPath] = {n: p for n, _, p in _DECLARED if p is not None}
 NAMES = tuple(n for n, _ in COLUMNS)
 TYPES = dict(COLUMNS)
 TIMING_COLUMNS = ("solve_time_median_s", "solve_time_p95_s", "solve_time_max_s", "wall_time_s")
@@ -67,30 +96,13 @@ def setting_columns(variant, setting, attempts: int) -> dict:
     }
 
 
-def result_row(variant, setting, s: dict, attempts: int) -> dict:
-    """A finished swing's row from its ``RunResult.summary``."""
+def result_row(variant, setting, s: RunSummary | Mapping[str, Any], attempts: int) -> dict:
+    """A finished swing's row from its summary (``RunResult.run_summary``, or its JSON form
+    ``RunResult.summary``): the setting columns and every :data:`FROM_SUMMARY` column."""
     row = setting_columns(variant, setting, attempts)
-    row.update({
-        "status": "ok", "error": "", "subject": s["subject"],
-        "obstacle_x_m": s["obstacle"]["center_m"][0], "obstacle_z_m": s["obstacle"]["center_m"][1],
-        "collided": s["collided"], "min_clearance_m": s["min_clearance_m"],
-        "reached_target": s["reached_target"], "final_error_m": s["final_error_m"],
-        "min_mu_pf": s["min_mu"]["pf"], "min_mu_df": s["min_mu"]["df"],
-        "mu0_pf": s["mu0"]["pf"], "mu0_df": s["mu0"]["df"], "n_steps": s["n_steps"],
-        "slack_steps": s["slack_steps"], "solver_failures": s["solver_failures"],
-        "omega_inf": s["omega_inf"],
-        "solve_time_median_s": s["solve_time_s"]["median"],
-        "solve_time_p95_s": s["solve_time_s"]["p95"], "solve_time_max_s": s["solve_time_s"]["max"],
-        "wall_time_s": s["wall_time_s"],
-    })
-    for short, name in _THEOREMS:
-        t = s["theorems"][name]
-        row.update({f"{short}_bound_sq": t["omega_bound_sq"], f"{short}_bound_held":
-                    t["bound_held"], f"{short}_bound_sq_proof": t["omega_bound_sq_proof"],
-                    f"{short}_bound_held_proof": t["bound_held_proof"],
-                    f"{short}_enforced": t["enforced"], f"{short}_phi": t["phi"],
-                    f"{short}_min_h": t["min_h"], f"{short}_conclusion_held":
-                    t["conclusion_held"]})
+    row.update({"status": "ok", "error": ""})
+    summary = s.to_dict() if isinstance(s, RunSummary) else s
+    row.update({name: summary_value(summary, path) for name, path in FROM_SUMMARY.items()})
     return row
 
 

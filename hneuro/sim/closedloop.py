@@ -1,15 +1,15 @@
 """The closed loop (measure → solve → apply for one step → disturb), its record and its files.
 
 ``hneuro.run(subject, scenario, safety="robust", solver="ipopt")`` returns a :class:`RunResult`
-with ``summary`` (dict, the numbers of ``summary.json``) and per-step arrays (the columns of
-``trajectory.csv``); ``result.save(DIR)`` writes both. Clearance is checked on every plant sample
-(the plant integrates at 1 ms or finer), not only at control steps.
+with ``run_summary`` (a :class:`~hneuro.io.runfolder.RunSummary`, the numbers of
+``summary.json``; ``summary`` is its JSON form, a dict) and per-step arrays (the columns of
+``trajectory.csv``); ``result.save(DIR)`` writes the run folder. The folder's format — file
+names, columns, summary keys — is declared once, in :mod:`hneuro.io.runfolder`. Clearance is
+checked on every plant sample (the plant integrates at 1 ms or finer), not only at control steps.
 """
 
 from __future__ import annotations
 
-import csv
-import json
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -19,40 +19,37 @@ from tqdm import tqdm
 
 from hneuro.control.controller import Decision, MpcController, place_obstacle
 from hneuro.control.reference import Reference, ReferenceSamples
-from hneuro.io.atomic import atomic_path, write_text_atomic
 from hneuro.io.errors import ConfigError
-from hneuro.io.names import ACTUATORS, ANKLE_MUSCLES, FES_MUSCLES
+from hneuro.io.names import ANKLE_MUSCLES, FES_MUSCLES
+from hneuro.io.runfolder import (
+    Gammas,
+    Obstacle,
+    RunSummary,
+    Stats,
+    Theorems,
+    TheoremVerdict,
+    TrajectoryStep,
+    trajectory_columns,
+    write_run,
+)
 from hneuro.io.scenario import NO_DISTURBANCE, Disturbance, Scenario
 from hneuro.io.subject import Subject
-from hneuro.model.layout import MU, MUSCLE, NQ, STATE_NAMES, A, Q, fatigue_of, pack_state
+from hneuro.model.layout import MU, MUSCLE, A, Q, V, fatigue_of, pack_state
 from hneuro.model.plant import Plant, PlantDiverged
 from hneuro.model.system import Neuroprosthesis
 from hneuro.sim.theorems import OmegaMeter, TheoremInputs, theorem_check
 from hneuro.solvers.description import rk4_step
 
 STOP_TOLERANCE_M2 = 1e-4  # the paper's stopping rule ‖z − z_d‖² ≤ 1e-4, at the landing point
-TRAJECTORY_COLUMNS = (
-    ["t"] + STATE_NAMES[: 2 * NQ] + ["x_toe", "z_toe", "x_d", "z_d"]
-    + [f"mu_{m}" for m in FES_MUSCLES]
-    + [f"a_{n}" for n in ACTUATORS] + [f"u_{n}" for n in ACTUATORS]
-    + ["h1", "h2", "h3", "clearance_m", "solve_time_s", "preparation_time_s", "feedback_time_s",
-       "iterations", "fallback", "slack_active"]
-)
-
-
-def _stats(x) -> dict[str, float]:
-    x = np.asarray(x, float)
-    if x.size == 0:
-        return {"median": float("nan"), "p95": float("nan"), "max": float("nan")}
-    return {"median": float(np.median(x)), "p95": float(np.percentile(x, 95)),
-            "max": float(np.max(x))}
 
 
 @dataclass
 class RunResult:
-    """A finished closed-loop swing: ``summary`` dict and per-step ``columns`` arrays."""
+    """A finished closed-loop swing: its :class:`RunSummary` and per-step ``columns`` arrays
+    (:data:`~hneuro.io.runfolder.TRAJECTORY_COLUMNS`, one entry per control step plus the final
+    state)."""
 
-    summary: dict
+    run_summary: RunSummary
     columns: dict[str, np.ndarray]
     samples_t: np.ndarray = field(repr=False)  # plant samples [s]
     samples_toe: np.ndarray = field(repr=False)  # (n, 2) true toe at every plant sample [m]
@@ -64,37 +61,18 @@ class RunResult:
     def __getitem__(self, name: str) -> np.ndarray:
         return self.columns[name]
 
-    def save(self, out_dir: str | Path) -> Path:
-        """Write ``summary.json``, ``trajectory.csv`` (and the rest) into ``out_dir``.
+    @property
+    def summary(self) -> dict:
+        """The summary's JSON form (the content of ``summary.json``): a fresh dict."""
+        return self.run_summary.to_dict()
 
-        Each file is replaced atomically, so a killed run leaves old or new files, never half
-        of one."""
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(out / "summary.json", json.dumps(self.summary, indent=2) + "\n")
-        names = list(self.columns)
-        rows = np.column_stack([np.asarray(self.columns[n], float) for n in names])
-        with atomic_path(out / "trajectory.csv") as tmp, open(tmp, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(names)
-            for row in rows:
-                w.writerow([f"{v:.10g}" for v in row])
-        with atomic_path(out / "toe_samples.csv") as tmp:
-            np.savetxt(tmp, np.column_stack([self.samples_t, self.samples_toe]), delimiter=",",
-                       header="t,x_toe,z_toe", comments="", fmt="%.10g")
-        pred = [np.column_stack([np.full(len(z), k), np.arange(len(z)), z])
-                for k, z in enumerate(self.predicted_toe) if z is not None]
-        if pred:
-            with atomic_path(out / "prediction.csv") as tmp:
-                np.savetxt(tmp, np.vstack(pred), delimiter=",",
-                           header="step,node,x_toe,z_toe", comments="", fmt="%.10g")
-        if self.urdf:
-            write_text_atomic(out / "leg.urdf", self.urdf)
-        for src, name in ((self.subject_file, "subject.toml"),
-                          (self.scenario_file, "scenario.toml")):
-            if src is not None and Path(src).is_file():
-                write_text_atomic(out / name, Path(src).read_text())
-        return out
+    def save(self, out_dir: str | Path) -> Path:
+        """Write the run folder (``summary.json``, ``trajectory.csv``, …) into ``out_dir``;
+        see :func:`hneuro.io.runfolder.write_run`."""
+        return write_run(out_dir, summary=self.run_summary, columns=self.columns,
+                         samples_t=self.samples_t, samples_toe=self.samples_toe,
+                         predicted_toe=self.predicted_toe, urdf=self.urdf,
+                         subject_file=self.subject_file, scenario_file=self.scenario_file)
 
 
 class ClosedLoop:
@@ -171,7 +149,7 @@ class ClosedLoop:
         :class:`Disturbance` to use instead; ``accel_scale`` multiplies both its amplitudes.
 
         If the plant's state becomes non-finite the swing stops there: the result holds the
-        trajectory so far, ``summary["status"] == "diverged"`` and ``summary["error"]`` says
+        trajectory so far, ``run_summary.status == "diverged"`` and ``run_summary.error`` says
         when and which states.
         """
         ctl, sc, sys = self.controller, self.scenario, self.system
@@ -191,7 +169,7 @@ class ClosedLoop:
         leg, zc, R = sys.leg, *self.obstacle
         landing = self.reference.landing_point
         n_max = int(np.ceil(sc.time_limit / ctl.dt))
-        rec: dict[str, list] = {name: [] for name in TRAJECTORY_COLUMNS}
+        rec: list[tuple[float, ...]] = []  # TrajectoryStep.values(), one per control step
         decisions: list[Decision] = []
         sample_t, sample_toe = [0.0], [leg.fk(plant.state[Q])]
         mu_min = plant.state[MU].copy()  # over every plant sample
@@ -216,7 +194,8 @@ class ClosedLoop:
             toe_pred = np.asarray(fk_fun_map(X[:, Q].T)).T if X is not None else None
             predicted.append(toe_pred)
             g = ctl.grid
-            self._record(rec, t, s, z, g.z[k], d, self._barriers(z, s), np.linalg.norm(z - zc) - R)
+            rec.append(self._record(t, s, z, g.z[k], d, self._barriers(z, s),
+                                    np.linalg.norm(z - zc) - R).values())
             decisions.append(d)
             if on_step is not None:
                 on_step(k, s, d, toe_pred)
@@ -241,18 +220,19 @@ class ClosedLoop:
         wall = time.perf_counter() - wall0
         # final row: the state after the last step
         s = plant.state.copy()
-        k_end = len(rec["t"])
+        k_end = len(rec)
         z = leg.fk(s[Q])
-        self._record(rec, k_end * ctl.dt, s, z, ctl.grid.z[min(k_end, len(ctl.grid.z) - 1)],
-                     None, self._barriers(z, s), np.linalg.norm(z - zc) - R)
+        rec.append(self._record(k_end * ctl.dt, s, z,
+                                ctl.grid.z[min(k_end, len(ctl.grid.z) - 1)], None,
+                                self._barriers(z, s), np.linalg.norm(z - zc) - R).values())
         toe = np.array(sample_toe)
         clearance = np.linalg.norm(toe - zc, axis=1) - R
-        cols = {n: np.asarray(v, float) for n, v in rec.items()}
+        cols = trajectory_columns(rec)
         n_slack = int(sum(d.slack_active for d in decisions))
         n_fail = int(sum(d.fallback for d in decisions))
         mu0 = sc.fatigue.mu0
         fat = sys.fatigue
-        theorems = theorem_check(TheoremInputs(
+        verdicts = theorem_check(TheoremInputs(
             omega_inf=self.omega.norm_max, alpha=sc.controller.alpha,
             gamma_obstacle=ctl.gamma_obstacle, gamma_fatigue=ctl.gamma_fatigue,
             radius_m=float(R), mu0=dict(mu0),
@@ -264,43 +244,45 @@ class ClosedLoop:
             robust_obstacle=ctl.safety == "robust",
             robust_fatigue=ctl.safety == "robust" and ctl.fatigue_cbf,
             exact=n_slack == 0 and n_fail == 0))
-        summary = {
-            "status": "ok" if error is None else "diverged",
-            "error": error,
-            "subject": self.subject.name,
-            "safety": ctl.safety,
-            "fatigue_cbf": ctl.fatigue_cbf,
-            "solver": ctl.solver_name,
-            "collided": bool(np.any(clearance < 0.0)),
-            "min_clearance_m": float(clearance.min()),
-            "reached_target": bool(reached),
-            "final_error_m": float(np.linalg.norm(z - landing)),
-            "min_mu": {m: float(mu_min[MUSCLE[m]]) for m in ANKLE_MUSCLES},
-            "mu0": dict(mu0),
-            "u_within_bounds": bool(u_ok),
-            "solve_time_s": _stats([d.solve_time_s for d in decisions]),
-            "iterations": _stats([d.iterations for d in decisions]),
-            "n_steps": len(decisions),
-            "slack_steps": n_slack,
-            "solver_failures": n_fail,
-            "gamma": {"obstacle": ctl.gamma_obstacle, "fatigue": ctl.gamma_fatigue},
-            "obstacle": {"center_m": [float(x) for x in zc], "radius_m": float(R)},
-            "sampling_margin_m": float(ctl.margin),
-            "landing_point_m": [float(x) for x in landing],
-            "disturbance": disturbed,
-            "disturbance_scale": float(accel_scale),
-            "seed": seed,
-            "dt_s": ctl.dt,
-            "horizon": ctl.N,
-            "simulated_time_s": float(len(decisions) * ctl.dt),
-            "wall_time_s": float(wall),
-            "omega_inf": self.omega.norm_max,
-            "omega_parts_inf": dict(self.omega.part_max),
-            "theorems": theorems,
-        }
-        if ctl.solver_name == "rti":
-            summary["preparation_time_s"] = _stats([d.preparation_time_s for d in decisions])
-            summary["feedback_time_s"] = _stats([d.feedback_time_s for d in decisions])
+        rti = ctl.solver_name == "rti"
+        summary = RunSummary(
+            status="ok" if error is None else "diverged",
+            error=error,
+            subject=self.subject.name,
+            safety=ctl.safety,
+            fatigue_cbf=ctl.fatigue_cbf,
+            solver=ctl.solver_name,
+            collided=bool(np.any(clearance < 0.0)),
+            min_clearance_m=float(clearance.min()),
+            reached_target=bool(reached),
+            final_error_m=float(np.linalg.norm(z - landing)),
+            min_mu={m: float(mu_min[MUSCLE[m]]) for m in ANKLE_MUSCLES},
+            mu0=dict(mu0),
+            u_within_bounds=bool(u_ok),
+            solve_time_s=Stats.of([d.solve_time_s for d in decisions]),
+            iterations=Stats.of([d.iterations for d in decisions]),
+            n_steps=len(decisions),
+            slack_steps=n_slack,
+            solver_failures=n_fail,
+            gamma=Gammas(obstacle=ctl.gamma_obstacle, fatigue=ctl.gamma_fatigue),
+            obstacle=Obstacle(center_m=(float(zc[0]), float(zc[1])), radius_m=float(R)),
+            sampling_margin_m=float(ctl.margin),
+            landing_point_m=(float(landing[0]), float(landing[1])),
+            disturbance=disturbed,
+            disturbance_scale=float(accel_scale),
+            seed=seed,
+            dt_s=ctl.dt,
+            horizon=ctl.N,
+            simulated_time_s=float(len(decisions) * ctl.dt),
+            wall_time_s=float(wall),
+            omega_inf=self.omega.norm_max,
+            omega_parts_inf=dict(self.omega.part_max),
+            # a verdict key theorems.py adds but the schema lacks fails here, not in a reader
+            theorems=Theorems(**{name: TheoremVerdict(**v) for name, v in verdicts.items()}),
+            preparation_time_s=(Stats.of([d.preparation_time_s for d in decisions]) if rti
+                                else None),
+            feedback_time_s=Stats.of([d.feedback_time_s for d in decisions]) if rti else None,
+        )
         return RunResult(summary, cols, np.array(sample_t), toe, predicted, urdf=leg.urdf,
                          subject_file=self.subject.file, scenario_file=sc.file)
 
@@ -312,29 +294,19 @@ class ClosedLoop:
                          *(fatigue_of(s, m) - mu0[m] for m in ANKLE_MUSCLES)])
 
     @staticmethod
-    def _record(rec, t, s, z, zd, d: Decision | None, h, clearance) -> None:
-        rec["t"].append(t)
-        for i, name in enumerate(STATE_NAMES[: 2 * NQ]):
-            rec[name].append(s[i])
-        rec["x_toe"].append(z[0])
-        rec["z_toe"].append(z[1])
-        rec["x_d"].append(zd[0])
-        rec["z_d"].append(zd[1])
-        for m in FES_MUSCLES:
-            rec[f"mu_{m}"].append(fatigue_of(s, m))
-        for i, n in enumerate(ACTUATORS):
-            rec[f"a_{n}"].append(s[A][i])
-            rec[f"u_{n}"].append(d.u[i] if d is not None else np.nan)
-        rec["h1"].append(h[0])
-        rec["h2"].append(h[1])
-        rec["h3"].append(h[2])
-        rec["clearance_m"].append(clearance)
-        rec["solve_time_s"].append(d.solve_time_s if d is not None else np.nan)
-        rec["preparation_time_s"].append(d.preparation_time_s if d is not None else np.nan)
-        rec["feedback_time_s"].append(d.feedback_time_s if d is not None else np.nan)
-        rec["iterations"].append(d.iterations if d is not None else np.nan)
-        rec["fallback"].append(float(d.fallback) if d is not None else np.nan)
-        rec["slack_active"].append(float(d.slack_active) if d is not None else np.nan)
+    def _record(t: float, s: np.ndarray, z: np.ndarray, zd: np.ndarray, d: Decision | None,
+                h: np.ndarray, clearance: float) -> TrajectoryStep:
+        """One row of ``trajectory.csv``: the measured state s at time t [s], toe z and its
+        reference zd [m], barriers h, clearance [m]; d None: the final state, no decision."""
+        return TrajectoryStep(
+            t=t, q=s[Q], dq=s[V], toe=z, toe_desired=zd, mu=s[MU], a=s[A], h=h,
+            clearance_m=clearance, u=None if d is None else d.u,
+            solve_time_s=None if d is None else d.solve_time_s,
+            preparation_time_s=None if d is None else d.preparation_time_s,
+            feedback_time_s=None if d is None else d.feedback_time_s,
+            iterations=None if d is None else d.iterations,
+            fallback=None if d is None else float(d.fallback),
+            slack_active=None if d is None else float(d.slack_active))
 
 
 def run(subject: Subject, scenario: Scenario | None = None, *, safety: str = "robust",

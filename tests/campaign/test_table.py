@@ -2,12 +2,40 @@
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import math
+import types
+import typing
+from types import SimpleNamespace
 
 import pytest
 
-from hneuro.campaign.table import NAMES, TYPES, TrialStore, format_line, read_trials
+from hneuro.campaign.table import (
+    FROM_SUMMARY,
+    NAMES,
+    TYPES,
+    TrialStore,
+    format_line,
+    read_trials,
+    result_row,
+    setting_columns,
+)
 from hneuro.io.errors import ConfigError
+from hneuro.io.runfolder import RunSummary, summary_field_type, summary_value
+
+# trials.csv's header as written before the summary had a schema (existing files must read)
+HEADER = (
+    "trial,variant,safety,fatigue_cbf,solver,status,error,attempts,subject,height_m,mass_kg,"
+    "obstacle_along_swing,obstacle_below_path_m,obstacle_radius_m,obstacle_x_m,obstacle_z_m,"
+    "accel_amplitude_deg_s2,activation_amplitude,frequency_hz,phase_rad,collided,"
+    "min_clearance_m,reached_target,final_error_m,min_mu_pf,min_mu_df,mu0_pf,mu0_df,n_steps,"
+    "slack_steps,solver_failures,omega_inf,"
+    + "".join(f"{t}_bound_sq,{t}_bound_held,{t}_bound_sq_proof,{t}_bound_held_proof,"
+              f"{t}_enforced,{t}_phi,{t}_min_h,{t}_conclusion_held,"
+              for t in ("thm1", "thm2_pf", "thm2_df"))
+    + "solve_time_median_s,solve_time_p95_s,solve_time_max_s,wall_time_s"
+)
 
 
 def _row(trial: int, variant: str = "robust/fcbf/rti", **kw) -> dict:
@@ -66,3 +94,56 @@ def test_foreign_table_is_refused(tmp_path):
     path.write_text("trial,variant,outcome\n0,a,b\n")
     with pytest.raises(ConfigError, match="columns are not this version"):
         TrialStore(path).load()
+
+
+def test_the_header_is_unchanged():
+    assert ",".join(NAMES) == HEADER
+
+
+def _distinct(tp, counter, meta=None):
+    """A value of type ``tp`` unlike every other one drawn from ``counter``."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):  # X | None
+        (tp,) = [a for a in args if a is not type(None)]
+        return _distinct(tp, counter)
+    if dataclasses.is_dataclass(tp):
+        hints = typing.get_type_hints(tp)
+        return tp(**{f.name: _distinct(hints[f.name], counter, f.metadata)
+                     for f in dataclasses.fields(tp)})
+    if origin is tuple:
+        return tuple(_distinct(a, counter) for a in args)
+    if origin is dict:
+        return {k: _distinct(args[1], counter) for k in (meta or {}).get("keys", ("a", "b"))}
+    n = next(counter)
+    return {bool: n % 2 == 0, int: n, float: n + 0.25, str: f"s{n}"}[tp]
+
+
+def test_every_summary_column_is_a_declared_summary_field():
+    """Each summary-derived column names a field of the typed summary, has its type and
+    carries that field's value; every other column is set by the campaign."""
+    summary = _distinct(RunSummary, itertools.count())
+    variant = SimpleNamespace(name="robust/fcbf/rti", safety="robust", fatigue_cbf=True,
+                              solver="rti")
+    setting = SimpleNamespace(index=3, subject_file="subjects/tall.toml", height_m=1.9,
+                              mass_kg=80.0, along_swing=0.5, below_path_m=0.02, radius_m=0.04,
+                              accel_amplitude_deg_s2=100.0, activation_amplitude=0.1,
+                              frequency_hz=2.0, phase_rad=0.3)
+    assert len(FROM_SUMMARY) == 43 and set(FROM_SUMMARY) < set(NAMES)
+    for json_form in (False, True):
+        row = result_row(variant, setting, summary.to_dict() if json_form else summary, 1)
+        assert set(row) == set(NAMES)
+        for name, path in FROM_SUMMARY.items():
+            assert summary_field_type(path) is TYPES[name], name
+            assert row[name] == summary_value(summary, path) and type(row[name]) is TYPES[name]
+        campaign = set(NAMES) - set(FROM_SUMMARY)
+        assert campaign == (set(setting_columns(variant, setting, 1)) - {"subject"}) | {
+            "status", "error"}
+    # spot checks against the summary's attributes: the paths point where the names say
+    assert row["obstacle_z_m"] == summary.obstacle.center_m[1]
+    assert row["min_mu_df"] == summary.min_mu["df"]
+    assert row["thm2_pf_bound_sq_proof"] == summary.theorems.theorem2_pf.omega_bound_sq_proof
+    assert row["thm1_conclusion_held"] == summary.theorems.theorem1.conclusion_held
+    assert row["solve_time_p95_s"] == summary.solve_time_s.p95
+    assert row["subject"] == summary.subject != setting_columns(variant, setting, 1)["subject"]
+    with pytest.raises(KeyError):
+        summary_field_type(("theorems", "theorem1", "bound_sq"))  # a column name, no field

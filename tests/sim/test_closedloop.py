@@ -10,8 +10,9 @@ import pytest
 
 from hneuro.cli import main
 from hneuro.io.bundled import subject_path
+from hneuro.io.runfolder import TRAJECTORY_COLUMNS
 from hneuro.io.scenario import Scenario
-from hneuro.sim.closedloop import TRAJECTORY_COLUMNS, ClosedLoop
+from hneuro.sim.closedloop import ClosedLoop
 from hneuro.solvers.qp_common import QpOutcome
 
 SCENARIO = replace(Scenario(), controller=replace(Scenario().controller, horizon=10))

@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hneuro.io import runfolder
 from hneuro.io.errors import ConfigError
-from hneuro.viz.rundata import REQUIRED_COLUMNS, load_run
+from hneuro.viz.rundata import REQUIRED_COLUMNS, RunData, load_run
 
 
 @pytest.fixture
@@ -29,6 +30,15 @@ def test_loads_synthetic_run(synthetic_run_dir):
     assert run.obstacle[1] == pytest.approx(0.04)
     assert run.mu0 == {"pf": 0.698, "df": 0.698}
     assert "<robot" in run.urdf
+
+
+def test_reads_through_the_schema(synthetic_run_dir):
+    """viz keeps no column list of its own: the schema's reader, plus a legend label."""
+    run = load_run(synthetic_run_dir)
+    assert isinstance(run, RunData) and isinstance(run, runfolder.RunFolder)
+    assert REQUIRED_COLUMNS is runfolder.REQUIRED_COLUMNS
+    assert run.label == "robust/ipopt"
+    assert list(run.columns) == [c for c in runfolder.TRAJECTORY_COLUMNS if c in run.columns]
 
 
 def test_not_a_run_folder(tmp_path):
