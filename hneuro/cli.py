@@ -137,6 +137,22 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+def _cmd_schema(args) -> int:
+    from hneuro.io.settings import SCHEMAS, markdown_block, text_table
+
+    names = [args.kind] if args.kind else list(SCHEMAS)
+    for i, name in enumerate(names):
+        if i:
+            print()
+        if args.markdown:  # the README's tables, marker comments included
+            print(markdown_block(SCHEMAS[name]))
+        else:
+            if len(names) > 1:
+                print(f"# {SCHEMAS[name].title}")
+            print(text_table(SCHEMAS[name]))
+    return 0
+
+
 def _cmd_bench(args) -> int:
     from hneuro.sim.bench import run_bench
 
@@ -232,6 +248,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", type=Path)
     p.add_argument("--out", type=Path, default=None, help="folder for the PNGs (default: run)")
     p.set_defaults(func=_cmd_plot)
+
+    p = sub.add_parser("schema", help="every configuration key: type, unit, default, range")
+    p.add_argument("kind", nargs="?", choices=("subject", "scenario", "campaign"),
+                   help="one kind of file (default: all three)")
+    p.add_argument("--markdown", action="store_true", help="as the README's tables")
+    p.set_defaults(func=_cmd_schema)
     return parser
 
 

@@ -1,7 +1,10 @@
 """A campaign: many disturbed swings over sampled subjects, obstacles and disturbances.
 
 The specification is one TOML file (validated like every other input; relative paths are relative
-to it). Ranges are ``[low, high]`` (uniform) or a single number (fixed)::
+to it). Every key is declared once, with its unit, default and range, in
+:data:`hneuro.io.settings.CAMPAIGN` (``hneuro schema campaign``); the obstacle and disturbance keys
+are the scenario file's, in the same units. Ranges are ``[low, high]`` (uniform) or a single
+number (fixed)::
 
     trials = 200                  # per variant
     seed = 1
@@ -18,7 +21,7 @@ to it). Ranges are ``[low, high]`` (uniform) or a single number (fixed)::
     accel_amplitude_deg_s2 = [0.0, 48.3]
     activation_amplitude = [0.0, 0.025]
     frequency_hz = [1.0, 3.0]
-    phase_rad = [0.0, 6.2832]
+    phase_deg = [0.0, 360.0]      # read as radians (TrialSetting, trials.csv: phase_rad)
     [variants]                    # every combination is a variant
     safety = ["robust", "nominal", "euclidean"]
     fatigue_cbf = [true]
@@ -29,6 +32,9 @@ generator seeded with ``(seed, index)`` and do not depend on the variant, so all
 trial face the same subject, obstacle and disturbance (paired comparisons), and a worker that
 reuses a built controller resets everything a swing could leave behind. Running a trial is
 :mod:`hneuro.campaign.trial`; this module only reads the spec and draws the trials.
+
+The old spelling ``phase_rad`` (radians; ``[0.0, 6.2832]`` was the full circle) still reads, with
+a notice, and gives the very same ranges and draws as before.
 """
 
 from __future__ import annotations
@@ -42,8 +48,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hneuro.io.names import SAFETY_FORMS, SEGMENTS, SOLVERS
+from hneuro.io.names import SEGMENTS
 from hneuro.io.scenario import Disturbance, load_scenario
+from hneuro.io.settings import CAMPAIGN
 from hneuro.io.subject import Segment, Subject, load_subject
 from hneuro.io.tables import Table, read_toml
 
@@ -124,40 +131,9 @@ class TrialSetting:
 
 
 # ----------------------------------------------------------------------------- reading a spec
-def _range(tab: Table, name: str, default: Range | None, *, lo: float | None = None,
-           hi: float | None = None, positive: bool = False) -> Range | None:
-    if not tab.has(name):
-        return default
-    raw = tab.raw(name)
-    values = [raw] if isinstance(raw, int | float) and not isinstance(raw, bool) else raw
-    if (not isinstance(values, list) or len(values) not in (1, 2)
-            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)):
-        raise tab.error(name, f"must be a number or a range [low, high], got {raw!r}")
-    low, high = float(values[0]), float(values[-1])
-    if not (np.isfinite(low) and np.isfinite(high)):
-        raise tab.error(name, f"must be finite, got {raw!r}")
-    if low > high:
-        raise tab.error(name, f"range is reversed: low {low:g} > high {high:g}")
-    if lo is not None and low < lo or hi is not None and high > hi:
-        raise tab.error(name, f"must lie in [{lo:g}, {hi:g}], got [{low:g}, {high:g}]")
-    if positive and low <= 0:
-        raise tab.error(name, f"must be positive, got [{low:g}, {high:g}]")
-    return Range(low, high)
-
-
-def _choices(tab: Table, name: str, allowed: tuple, default: list) -> list:
-    if not tab.has(name):
-        return default
-    raw = tab.raw(name)
-    if not isinstance(raw, list) or not raw:
-        raise tab.error(name, f"must be a non-empty list, got {raw!r}")
-    for v in raw:
-        if v not in allowed or type(v) is not type(allowed[0]):
-            raise tab.error(name, f"unknown variant {v!r}; choose from "
-                            f"{', '.join(map(str, allowed))}")
-    if len(set(raw)) != len(raw):
-        raise tab.error(name, f"lists a value twice: {raw!r}")
-    return raw
+def _range(tab: Table, name: str) -> Range | None:
+    low_high = tab.get(name)
+    return None if low_high is None else Range(*low_high)
 
 
 def _resolve(base: Path, name: str) -> Path:
@@ -169,25 +145,18 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     """Read and validate a campaign file; every subject and scenario it names is loaded once
     here, so a broken one is reported before any trial runs."""
     path = Path(path)
-    root = Table(read_toml(path), path)
-    trials = root.integer("trials", 0, lo=1, hi=10_000_000) if root.has("trials") else None
-    if trials is None:
-        raise root.error("trials", "required key is missing (trials per variant, >= 1)")
-    seed = root.integer("seed", 0, lo=0)
+    root = Table(read_toml(path), path, schema=CAMPAIGN)
+    trials = root.get("trials")
+    seed = root.get("seed")
     scenario_file = None
     if root.has("scenario"):
-        scenario_file = _resolve(path, root.string("scenario"))
+        scenario_file = _resolve(path, root.get("scenario"))
         load_scenario(scenario_file)
 
     t = root.sub("subjects")
-    files = t.raw("files") if t.has("files") else None
-    if files is None:
-        raise t.error("files", "required key is missing (a list of subject TOML files)")
-    if not isinstance(files, list) or not files or not all(isinstance(f, str) for f in files):
-        raise t.error("files", f"must be a non-empty list of paths, got {files!r}")
-    subject_files = tuple(_resolve(path, f) for f in files)
-    height = _range(t, "height_m", None, lo=0.5, hi=2.5)
-    mass = _range(t, "mass_kg", None, positive=True)
+    subject_files = tuple(_resolve(path, f) for f in t.get("files"))
+    height = _range(t, "height_m")
+    mass = _range(t, "mass_kg")
     t.done()
     for f in subject_files:
         subject = load_subject(f)
@@ -196,25 +165,23 @@ def load_campaign(path: str | Path) -> CampaignSpec:
                              "rescaled by height_m / mass_kg")
 
     t = root.sub("obstacle")
-    along = _range(t, "along_swing", Range(0.5, 0.5), lo=0.0, hi=1.0)
-    below = _range(t, "below_path_m", Range(0.02, 0.02), lo=-0.5, hi=0.5)
-    radius = _range(t, "radius_m", Range(0.04, 0.04), positive=True)
+    along = _range(t, "along_swing")
+    below = _range(t, "below_path_m")
+    radius = _range(t, "radius_m")
     t.done()
 
     t = root.sub("disturbance")
-    d = Disturbance()
-    accel = _range(t, "accel_amplitude_deg_s2", Range(*[float(np.rad2deg(
-        d.accel_amplitude_rad_s2))] * 2), lo=0.0)
-    act = _range(t, "activation_amplitude", Range(d.activation_amplitude,
-                                                  d.activation_amplitude), lo=0.0)
-    freq = _range(t, "frequency_hz", Range(d.frequency_hz, d.frequency_hz), positive=True)
-    phase = _range(t, "phase_rad", Range(0.0, 2 * np.pi))
+    accel = _range(t, "accel_amplitude_deg_s2")
+    act = _range(t, "activation_amplitude")
+    freq = _range(t, "frequency_hz")
+    (low, high), in_rad = t.get_renamed("phase_deg")
+    # the old phase_rad is used as written, so an old spec draws (and fingerprints) as before
+    phase = Range(low, high) if in_rad else Range(float(np.deg2rad(low)),
+                                                  float(np.deg2rad(high)))
     t.done()
 
     t = root.sub("variants")
-    safety = _choices(t, "safety", SAFETY_FORMS, ["robust"])
-    fatigue = _choices(t, "fatigue_cbf", (True, False), [True])
-    solver = _choices(t, "solver", SOLVERS, ["rti"])
+    safety, fatigue, solver = (t.get(k) for k in ("safety", "fatigue_cbf", "solver"))
     t.done()
     root.done()
     variants = tuple(Variant(*v) for v in itertools.product(safety, fatigue, solver))

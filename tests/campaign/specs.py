@@ -23,7 +23,7 @@ radius_m = [0.03, 0.05]
 accel_amplitude_deg_s2 = [0.0, 48.3]
 activation_amplitude = [0.0, 0.025]
 frequency_hz = [1.0, 3.0]
-phase_rad = [0.0, 6.2832]
+phase_deg = [0.0, 360.0]
 [variants]
 safety = {safety}
 fatigue_cbf = [true]

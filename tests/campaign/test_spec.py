@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import logging
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -33,7 +36,7 @@ def test_trial_draws_depend_on_seed_and_index_only(tmp_path):
 
 
 @pytest.mark.parametrize("edit, key, problem", [
-    (("trials = 3", "trials = 0"), "trials", "must be"),
+    (("trials = 3", "trials = 0"), "trials", "must lie in [1, 10000000]"),
     (("radius_m = [0.03, 0.05]", "radius_m = [0.05, 0.03]"), "obstacle.radius_m", "reversed"),
     (('safety = ["robust", "nominal"]', 'safety = ["robust", "safest"]'), "variants.safety",
      "unknown variant 'safest'"),
@@ -41,7 +44,12 @@ def test_trial_draws_depend_on_seed_and_index_only(tmp_path):
     (("seed = 3", "seed = 3\nworkers = 2"), "workers", "unknown key"),
     (("along_swing = [0.4, 0.6]", "along_swing = [0.4, 1.6]"), "obstacle.along_swing",
      "must lie in"),
-    (("phase_rad = [0.0, 6.2832]", 'phase_rad = "any"'), "disturbance.phase_rad", "range"),
+    (("phase_deg = [0.0, 360.0]", 'phase_deg = "any"'), "disturbance.phase_deg", "range"),
+    (("phase_deg = [0.0, 360.0]", "phase_deg = [0.0, nan]"), "disturbance.phase_deg", "finite"),
+    (("radius_m = [0.03, 0.05]", "radius_m = [0.0, 0.05]"), "obstacle.radius_m", "positive"),
+    (("seed = 3", "seed = 3.5"), "seed", "integer"),
+    (("phase_deg = [0.0, 360.0]", "phase_deg = [0.0, 360.0]\nphase_rad = [0.0, 6.2832]"),
+     "disturbance.phase_rad", "also given"),
 ])
 def test_bad_spec_names_file_and_key_and_exits_2(tmp_path, capsys, edit, key, problem):
     path = write_spec(tmp_path)
@@ -53,6 +61,40 @@ def test_bad_spec_names_file_and_key_and_exits_2(tmp_path, capsys, edit, key, pr
     msg = capsys.readouterr().err
     assert str(path) in msg and key in msg and "Traceback" not in msg
     assert not (tmp_path / "out").exists()  # nothing was started
+
+
+def test_phase_is_read_in_degrees_and_drawn_in_radians(tmp_path):
+    path = write_spec(tmp_path, trials=50)
+    path.write_text(path.read_text().replace("phase_deg = [0.0, 360.0]", "phase_deg = [90, 180]"))
+    spec = load_campaign(path)
+    assert (spec.phase_rad.low, spec.phase_rad.high) == (np.pi / 2, np.pi)
+    phases = [sample_trial(spec, i).phase_rad for i in range(50)]
+    assert min(phases) >= np.pi / 2 and max(phases) <= np.pi and np.ptp(phases) > 1.0
+
+
+def test_old_phase_rad_still_reads_with_one_notice_and_the_same_spec(tmp_path, caplog):
+    new = load_campaign(write_spec(tmp_path / "new"))
+    old_path = write_spec(tmp_path / "old")
+    # [0, pi] rad is [0, 180] deg to the bit: the two spellings give the same spec and draws
+    old_path.write_text(old_path.read_text().replace("phase_deg = [0.0, 360.0]",
+                                                     "phase_rad = [0.0, 3.141592653589793]"))
+    new_path = write_spec(tmp_path / "new180")
+    new_path.write_text(new_path.read_text().replace("phase_deg = [0.0, 360.0]",
+                                                     "phase_deg = [0.0, 180.0]"))
+    with caplog.at_level(logging.WARNING, logger="hneuro.io"):
+        old = load_campaign(old_path)
+    notes = [r.getMessage() for r in caplog.records if r.name == "hneuro.io"]
+    assert len(notes) == 1 and "\n" not in notes[0]
+    assert str(old_path) in notes[0] and "disturbance.phase_rad" in notes[0]
+    assert "disturbance.phase_deg" in notes[0]
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="hneuro.io"):
+        new180 = load_campaign(new_path)
+    assert not caplog.records  # the new spelling is quiet
+    assert replace(old, file=None, scenario_file=None) == replace(new180, file=None,
+                                                                  scenario_file=None)
+    assert sample_trial(old, 7) == sample_trial(new180, 7)
+    assert new.phase_rad.high == 2 * np.pi  # the full circle, where 6.2832 was a rounding
 
 
 def test_missing_subject_file_is_reported_before_any_trial(tmp_path):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import pytest
 
@@ -79,3 +81,65 @@ def test_infeasible_swing_is_reported(tmp_path, capsys):
                  str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert code == 2 and "swing.duration_s" in err and "N·m at the hip" in err
+
+
+def _notes(caplog) -> list[str]:
+    return [r.getMessage() for r in caplog.records if r.name == "hneuro.io"]
+
+
+@pytest.mark.parametrize("old, new", [
+    ("path_fraction = 0.3", "along_swing = 0.3"),
+    ("radius_m = 0.03\ndepth_fraction = 0.5", "radius_m = 0.03\nbelow_path_m = 0.015"),
+    ("depth_fraction = -0.25", "below_path_m = -0.01"),  # 0.04 R: above the path
+])
+def test_old_obstacle_spellings_give_one_notice_and_the_same_obstacle(tmp_path, caplog, old, new):
+    old_file, new_file = tmp_path / "old.toml", tmp_path / "new.toml"
+    old_file.write_text(f"[obstacle]\n{old}\n")
+    new_file.write_text(f"[obstacle]\n{new}\n")
+    with caplog.at_level(logging.WARNING, logger="hneuro.io"):
+        from_old = load_scenario(old_file)
+    notes = _notes(caplog)
+    old_key = "obstacle." + old.split("\n")[-1].split(" = ")[0]
+    new_key = "obstacle." + new.split("\n")[-1].split(" = ")[0]
+    assert len(notes) == 1 and "\n" not in notes[0]
+    assert str(old_file) in notes[0] and old_key in notes[0] and new_key in notes[0]
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="hneuro.io"):
+        from_new = load_scenario(new_file)
+    assert not _notes(caplog)
+    assert from_old.obstacle == from_new.obstacle  # floats compared exactly
+
+
+def test_old_and_new_spelling_together_is_an_error(tmp_path, capsys):
+    path = tmp_path / "both.toml"
+    path.write_text("[obstacle]\nalong_swing = 0.4\npath_fraction = 0.4\n")
+    code = main(["run", str(subject_path("example")), "--scenario", str(path), "--out",
+                 str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert str(path) in err and "obstacle.path_fraction" in err and "also given" in err
+
+
+class _Path:
+    """A stand-in for the desired swing: place_obstacle reads only duration and sample()."""
+
+    duration = 0.7
+
+    def sample(self, times):
+        t = float(times[0])
+
+        class S:
+            z = np.array([[0.3 * t + 0.1, -0.9 + 0.2 * t * t]])
+        return S()
+
+
+def test_default_obstacle_centre_is_bit_identical_to_the_old_fractions():
+    from hneuro.control.controller import place_obstacle
+
+    sc = load_scenario(None)
+    center, radius = place_obstacle(sc, _Path())
+    ref = _Path()
+    # the old rule: path_fraction = 0.5 of the swing, depth_fraction = 0.5 radii below the path
+    old = ref.sample([0.5 * ref.duration]).z[0] - np.array([0.0, 0.5 * 0.04])
+    assert radius == 0.04 and sc.obstacle.below_path_m == 0.02
+    assert np.array_equal(center, old)  # to the bit, not approximately

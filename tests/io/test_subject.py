@@ -82,12 +82,21 @@ def test_model_subject_loads_and_adds_exoskeleton(tmp_path):
      "'left_knee_Q' not in"),
     ({"endpoint_frame": "left_toe"}, "model.endpoint_frame", "'left_toe' not in"),
     ({"joint_signs": (1.0, 0.5, 1.0)}, "model.joint_signs", "1 or -1"),
+    ({"up_axis": "-x"}, "model.up_axis", "must differ from forward_axis"),
 ])
 def test_wrong_names_in_model(tmp_path, capsys, override, key, problem):
     path = _model_toml(tmp_path, **override)
     assert main(["info", str(path)]) == 2
     err = capsys.readouterr().err
     assert key in err and problem in err and str(path) in err
+
+
+def test_segment_overrides_and_model_exclude_each_other(tmp_path, capsys):
+    path = _model_toml(tmp_path)
+    path.write_text(path.read_text() + "[segments.thigh]\nlength_m = 0.4\n")
+    assert main(["info", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "segments.thigh" in err and "template URDF only" in err and err.count("\n") == 1
 
 
 def test_missing_file_exit_status_from_real_process(tmp_path):

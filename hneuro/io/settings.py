@@ -1,0 +1,512 @@
+"""Every configuration key, declared once: dotted name, type, unit, default, range and meaning.
+
+Three schemas — :data:`SUBJECT`, :data:`SCENARIO`, :data:`CAMPAIGN` — are what the loaders read
+through (:func:`hneuro.io.subject.load_subject`, :func:`hneuro.io.scenario.load_scenario`,
+:func:`hneuro.campaign.spec.load_campaign`: a :class:`~hneuro.io.tables.Table` given a schema
+checks each key against its :class:`Setting`), what ``hneuro schema`` prints and what the
+README's key tables are generated from (:func:`markdown_table`). The dataclasses the loaders
+return take their defaults from here, so a default is written once.
+
+Units are SI inside; degrees appear only in keys ending ``_deg`` (the file edge, converted to
+radians on reading). A key written with a placeholder — ``muscles.<muscle>.T_f_s`` — is
+declared once and stands for one concrete key per name (:data:`PLACEHOLDERS`); its default may
+differ per name (:class:`PerName`). Cross-key rules (c5 ≥ 2 c4, μ₀ ≤ μ(t₀), …) are checked by
+the loaders and stated here in ``rule``.
+
+A :class:`Renamed` key is an old spelling that still reads (with one notice line) under its own
+old declaration; the loader converts its value. This module needs only the standard library and
+the name tuples: reading a file never imports Pinocchio, casadi or ProxQP.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+from typing import TYPE_CHECKING, Any
+
+from hneuro.io import anthropometry as anth
+from hneuro.io.names import ANKLE_MUSCLES, AXES, FES_MUSCLES, SAFETY_FORMS, SEGMENTS, SOLVERS
+from hneuro.io.tables import NONNEG, POSITIVE, Bounds, fmt
+
+if TYPE_CHECKING:
+    from hneuro.io.tables import Table
+
+PLACEHOLDERS: dict[str, tuple[str, ...]] = {
+    "<muscle>": FES_MUSCLES,
+    "<ankle_muscle>": ANKLE_MUSCLES,
+    "<segment>": SEGMENTS,
+}
+
+# kind: what ``hneuro schema`` calls it (vectors and rows add their length)
+KINDS = {
+    "number": "number", "integer": "integer", "boolean": "boolean", "string": "string",
+    "path": "path", "choice": "choice", "vector": "vector", "names": "names", "rows": "rows",
+    "range": "range", "subset": "list", "paths": "paths",
+}
+
+
+class PerName(dict):
+    """A default (or a default's note) that differs per placeholder name: ``PerName(kf=40.0,
+    ke=60.0, …)``. A plain dict default would be ambiguous with a dict-valued setting."""
+
+
+def _pick(value: Any, name: str) -> Any:
+    return value[name] if isinstance(value, PerName) else value
+
+
+def _toml(value: Any) -> str:
+    """A value as it would be written in the file."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        return fmt(value)
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, tuple | list):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    return str(value)
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One configuration key.
+
+    ``kind`` is one of :data:`KINDS`; ``unit`` an SI symbol (``1``: dimensionless, ``-``: not a
+    quantity); ``default`` the value when the key is absent (None: none, or derived as ``note``
+    says); ``bounds`` the interval of a number, of each vector element or of both ends of a
+    range; ``choices`` the allowed values of a choice, subset or vector; ``length`` of a vector
+    or names list, or the width of rows; ``required`` whether a file must give it; ``rule`` a
+    cross-key condition the loader checks.
+    """
+
+    key: str
+    kind: str
+    unit: str
+    meaning: str
+    default: Any = None
+    bounds: Bounds | None = None
+    choices: tuple = ()
+    length: int | None = None
+    required: bool = False
+    note: Any = ""
+    rule: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"{self.key}: unknown kind {self.kind!r}")
+        if self.kind in ("vector", "names", "rows") and self.length is None:
+            raise ValueError(f"{self.key}: a {self.kind} needs a length")
+        if self.kind in ("choice", "subset") and not self.choices:
+            raise ValueError(f"{self.key}: a {self.kind} needs choices")
+
+    @property
+    def name(self) -> str:
+        """The key's last part, as written in its table."""
+        return self.key.rpartition(".")[2]
+
+    def expand(self) -> tuple[Setting, ...]:
+        """The concrete keys this declaration stands for (itself without a placeholder)."""
+        for ph, names in PLACEHOLDERS.items():
+            if ph in self.key:
+                return tuple(replace(self, key=self.key.replace(ph, n),
+                                     default=_pick(self.default, n), note=_pick(self.note, n))
+                             for n in names)
+        return (self,)
+
+    def read(self, tab: Table, name: str, *, required: bool | None = None) -> Any:
+        """The key ``name`` of ``tab`` checked against this declaration; its default if
+        absent (``required`` overrides the declaration's)."""
+        req = self.required if required is None else required
+        if req and not tab.has(name):
+            raise tab.error(name, f"required key is missing ({self.meaning})")
+        k, default = self.kind, self.default
+        if k == "number":
+            return tab.number(name, default, bounds=self.bounds, required=req)
+        if k == "integer":
+            return tab.integer(name, default, bounds=self.bounds, required=req)
+        if k == "boolean":
+            return tab.boolean(name, default)
+        if k in ("string", "path"):
+            return tab.string(name, default, required=req)
+        if k == "choice":
+            return tab.string(name, default, choices=self.choices, required=req)
+        if k == "vector":
+            return tab.vector(name, default, self.length, bounds=self.bounds,
+                              choices=self.choices, required=req)
+        if k == "names":
+            return tab.strings(name, self.length, required=req)
+        if k == "rows":
+            return tab.rows(name, default, self.length)
+        if k == "range":
+            return tab.range(name, default, bounds=self.bounds, required=req)
+        if k == "subset":
+            return tab.subset(name, default, self.choices)
+        return tab.paths(name, required=req)  # "paths"
+
+    # ---------------------------------------------------------------- the schema's columns
+    @property
+    def type_text(self) -> str:
+        kind = KINDS[self.kind]
+        return f"{kind}[{self.length}]" if self.kind in ("vector", "names", "rows") else kind
+
+    @property
+    def default_text(self) -> str:
+        if self.note:
+            return self.note
+        if self.required:
+            return "required"
+        if self.default is None:
+            return "none"
+        if self.kind == "range":
+            low, high = self.default
+            return _toml(low) if low == high else _toml([low, high])
+        return _toml(self.default)
+
+    @property
+    def range_text(self) -> str:
+        if self.kind in ("choice", "subset"):
+            text = ", ".join(_toml(c).strip('"') for c in self.choices)
+        elif self.kind == "vector" and self.choices:
+            text = "each " + " or ".join(_toml(c) for c in self.choices)
+        elif self.bounds is not None:
+            text = self.bounds.text()
+            text = f"each {text}" if self.kind == "vector" else text
+        else:
+            text = "any" if self.kind in ("number", "integer", "vector", "range") else ""
+        return "; ".join(t for t in (text, self.rule) if t)
+
+
+@dataclass(frozen=True)
+class Renamed:
+    """An old spelling that still reads: ``old`` declares it as it was (its unit and range),
+    ``new`` is the key it became, ``how`` says how the value maps (for the notice)."""
+
+    old: Setting
+    new: str
+    how: str
+
+
+@dataclass(frozen=True)
+class Schema:
+    """The keys of one kind of file, in declaration order."""
+
+    name: str
+    title: str
+    declared: tuple[Setting, ...]
+    renamed: tuple[Renamed, ...] = field(default=())
+
+    @cached_property
+    def settings(self) -> tuple[Setting, ...]:
+        """Every concrete key (placeholders expanded), in declaration order."""
+        return tuple(s for d in self.declared for s in d.expand())
+
+    @cached_property
+    def _index(self) -> dict[str, Setting]:
+        index: dict[str, Setting] = {}
+        for s in (*self.settings, *self.declared):
+            if s.key in index and index[s.key] is not s and "<" not in s.key:
+                raise ValueError(f"{self.name}: {s.key} declared twice")
+            index[s.key] = s
+        return index
+
+    def __getitem__(self, key: str) -> Setting:
+        """The declaration of a concrete key, or of a placeholder key (``muscles.<muscle>.c2``)."""
+        return self._index[key]
+
+    def __contains__(self, key: str) -> bool:
+        return key in self._index
+
+    def default(self, key: str) -> Any:
+        """The default of ``key``; a placeholder key only if its default is the same for all."""
+        value = self[key].default
+        if isinstance(value, PerName):
+            raise KeyError(f"{key}: the default differs per name; ask for a concrete key")
+        return value
+
+    def defaults(self, table: str) -> dict[str, Any]:
+        """{name: default} of the keys directly in ``table`` (e.g. ``"controller"``)."""
+        return {s.name: s.default for s in self.settings if s.key == f"{table}.{s.name}"}
+
+    def renamed_to(self, new_key: str) -> Renamed:
+        for r in self.renamed:
+            if r.new == new_key:
+                return r
+        raise KeyError(f"{self.name}: {new_key} has no old spelling")
+
+    def children(self, table: str) -> list[str]:
+        """Names allowed directly in ``table`` (keys and sub-tables; old spellings too)."""
+        prefix = f"{table}." if table else ""
+        keys = [s.key for s in self.settings] + [r.old.key for r in self.renamed]
+        return sorted({k[len(prefix):].split(".")[0] for k in keys if k.startswith(prefix)})
+
+
+# ================================================================================ subject
+_WINTER_LENGTH = PerName({s: f"{anth.WINTER[s][1]:g} × height_m" for s in SEGMENTS})
+_WINTER_MASS = PerName({s: f"{anth.WINTER[s][0]:g} × mass_kg" for s in SEGMENTS})
+_MODEL_ONLY = "required in [model]"
+
+
+def _per_muscle(kf: float, ke: float, pf: float, df: float) -> PerName:
+    return PerName(kf=kf, ke=ke, pf=pf, df=df)
+
+
+SUBJECT = Schema("subject", "Subject file", (
+    Setting("subject.name", "string", "-", "the subject's name in results", note="file name"),
+    Setting("subject.height_m", "number", "m", "body height (segments scale with it)",
+            bounds=Bounds(0.5, 2.5), required=True, note="required unless [model]"),
+    Setting("subject.mass_kg", "number", "kg", "body mass (segments scale with it)",
+            bounds=POSITIVE, required=True, note="required unless [model]"),
+    # Winter, Biomechanics and Motor Control of Human Movement, Table 4.1 (anthropometry.py)
+    Setting("segments.<segment>.length_m", "number", "m",
+            "segment length, joint to joint (foot: heel to toe); template URDF only",
+            bounds=POSITIVE, note=_WINTER_LENGTH),
+    Setting("segments.<segment>.mass_kg", "number", "kg", "segment mass; template URDF only",
+            bounds=POSITIVE, note=_WINTER_MASS),
+    Setting("exoskeleton.thigh_mass_kg", "number", "kg",
+            "exoskeleton bar along the thigh (uniform, centred on the segment)", 0.0, NONNEG),
+    Setting("exoskeleton.shank_mass_kg", "number", "kg", "exoskeleton bar along the shank",
+            0.0, NONNEG),
+    Setting("exoskeleton.foot_mass_kg", "number", "kg", "foot plate along the sole", 0.0,
+            NONNEG),
+    # 40 N·m: estimate for a wearable exoskeleton (30-60 N·m is typical)
+    Setting("exoskeleton.hip_motor_Nm", "number", "N·m", "peak hip motor torque κ_h (u = ±1)",
+            40.0, POSITIVE),
+    Setting("exoskeleton.knee_motor_Nm", "number", "N·m", "peak knee motor torque κ_k (u = ±1)",
+            40.0, POSITIVE),
+    Setting("exoskeleton.motor_T_act_s", "number", "s", "motor time constant (estimate)", 0.02,
+            POSITIVE),
+    # Peak FES torques and fatigue/recovery times: the 2025 hybrid-neuroprosthesis model;
+    # c2..c6: Anderson, Madigan & Nussbaum 2007, Table 3 (young males); see parameters.md.
+    Setting("muscles.<muscle>.tau_max_Nm", "number", "N·m", "peak FES torque",
+            _per_muscle(40.0, 60.0, 60.0, 32.0), POSITIVE),
+    Setting("muscles.<muscle>.c2", "number", "1", "torque-angle width: ψ_l = cos(c2 (θ − c3))",
+            _per_muscle(0.869, 1.258, 1.391, 1.510), POSITIVE),
+    Setting("muscles.<muscle>.c3_rad", "number", "rad",
+            "angle of peak torque (Anderson's θ: knee flexion +, ankle dorsiflexion +)",
+            _per_muscle(0.522, 1.133, 0.408, -0.187), Bounds(-3.2, 3.2)),
+    Setting("muscles.<muscle>.c4_rad_s", "number", "rad/s", "torque-velocity shape c4",
+            _per_muscle(2.008, 1.517, 0.987, 0.699), POSITIVE),
+    Setting("muscles.<muscle>.c5_rad_s", "number", "rad/s", "torque-velocity shape c5",
+            _per_muscle(5.233, 3.952, 3.558, 1.940), POSITIVE,
+            rule="≥ 2 c4_rad_s (else ψ_v has a pole)"),
+    Setting("muscles.<muscle>.c6", "number", "1", "eccentric plateau ψ_ecc = 1.1 + 0.2 c6",
+            _per_muscle(0.304, 0.095, 0.295, 0.828), NONNEG),
+    Setting("muscles.<muscle>.T_f_s", "number", "s", "fatigue time constant",
+            _per_muscle(50.0, 40.0, 67.0, 56.0), POSITIVE),
+    Setting("muscles.<muscle>.T_r_s", "number", "s", "recovery time constant",
+            _per_muscle(100.0, 77.0, 125.0, 111.0), POSITIVE),
+    # μ_min 0.2: the 2025 hybrid-neuroprosthesis model; also an FES OCP library's default
+    Setting("muscles.<muscle>.mu_min", "number", "1", "fatigue floor μ_min of (2)", 0.2,
+            Bounds(0.0, 1.0, open_lo=True, open_hi=True)),
+    Setting("muscles.<muscle>.T_act_s", "number", "s",
+            "activation time constant (estimate; literature 0.01-0.26 s)", 0.1, POSITIVE),
+    Setting("passive.enabled", "boolean", "-",
+            "Riener & Edrich 1999 elastic moments and viscous damping", True),
+    # leg alone, estimates
+    Setting("passive.hip_damping_Nms", "number", "N·m·s/rad", "hip viscous damping", 1.0,
+            NONNEG),
+    Setting("passive.knee_damping_Nms", "number", "N·m·s/rad", "knee viscous damping", 0.5,
+            NONNEG),
+    Setting("passive.ankle_damping_Nms", "number", "N·m·s/rad", "ankle viscous damping", 0.3,
+            NONNEG),
+    Setting("model.urdf", "path", "-",
+            "an existing URDF instead of the template (relative to this file)",
+            required=True, note=_MODEL_ONLY, rule="no [segments] with it"),
+    Setting("model.joints", "names", "-", "its hip, knee and ankle joints", length=3,
+            required=True, note=_MODEL_ONLY),
+    Setting("model.endpoint_frame", "string", "-", "the frame the toe is fixed to",
+            required=True, note=_MODEL_ONLY),
+    Setting("model.endpoint_offset_m", "vector", "m", "toe position in that frame",
+            (0.0, 0.0, 0.0), length=3),
+    Setting("model.forward_axis", "choice", "-", "the URDF axis pointing forward", "x",
+            choices=AXES),
+    Setting("model.up_axis", "choice", "-", "the URDF axis pointing up", "z", choices=AXES,
+            rule="≠ forward_axis"),
+    Setting("model.joint_signs", "vector", "1",
+            "flip joint axes into hneuro's convention (−1: flip)", (1.0, 1.0, 1.0), length=3,
+            choices=(1.0, -1.0)),
+))
+
+# ================================================================================ scenario
+SCENARIO = Schema("scenario", "Scenario file", (
+    Setting("obstacle.center_m", "vector", "m", "disc centre (forward, up) in the hip frame",
+            length=2, note="on the path"),
+    Setting("obstacle.radius_m", "number", "m", "disc radius", 0.04, POSITIVE),
+    Setting("obstacle.along_swing", "number", "1",
+            "without center_m: the centre is on the desired toe path at this fraction of the "
+            "swing time", 0.5, Bounds(0.0, 1.0)),
+    # half a radius: the desired path then crosses the disc, so the barrier has to act
+    Setting("obstacle.below_path_m", "number", "m",
+            "without center_m: how far below that path point the centre lies",
+            bounds=Bounds(-0.5, 0.5), note="radius_m / 2"),
+    # 0.7 s: FES users swing slowly, and a 0.55 s swing needs ~75 N·m at the hip, more than a
+    # 40 N·m motor
+    Setting("swing.duration_s", "number", "s", "swing time", 0.7, POSITIVE),
+    Setting("swing.landing_point_m", "vector", "m",
+            "toe target (forward, up); terminal hip and knee by inverse kinematics", length=2,
+            note="last keyframe"),
+    Setting("swing.time_limit_s", "number", "s", "when the run stops", bounds=POSITIVE,
+            note="duration_s + 0.5", rule="≥ duration_s"),
+    Setting("swing.keyframes_deg", "rows", "deg",
+            "desired swing: rows [fraction of swing, hip, knee, ankle]",
+            # toe-off, initial, mid and terminal swing
+            ((0.0, -10.0, 40.0, 20.0), (0.3, 15.0, 65.0, 5.0), (0.65, 25.0, 25.0, 0.0),
+             (1.0, 20.0, 3.0, 0.0)), length=4, note="toe-off, initial, mid, terminal swing",
+            rule="fractions rise from 0 to 1"),
+    # the paper: μ_pf(t₀) = μ_df(t₀) = 0.7, μ₀ = 0.698
+    Setting("fatigue.mu_initial.<muscle>", "number", "1",
+            "initial fatigue state μ(t₀), also the desired μ_d",
+            PerName(kf=1.0, ke=1.0, pf=0.7, df=0.7), Bounds(0.0, 1.0)),
+    Setting("fatigue.mu0.<ankle_muscle>", "number", "1", "fatigue ZCBF floor μ₀", 0.698,
+            Bounds(0.0, 1.0), rule="≤ mu_initial"),
+    # planning prototype (design.md §5): α = 10, k₁ = 50, Δt = 20 ms, N = 20, 4 sub-steps
+    Setting("controller.dt_s", "number", "s", "control step Δt", 0.02, Bounds(1e-3, 0.2)),
+    Setting("controller.horizon", "integer", "1", "prediction horizon N (control steps)", 20,
+            Bounds(2, 200)),
+    Setting("controller.substeps", "integer", "1",
+            "RK4 sub-steps per control step (every barrier holds at each)", 4, Bounds(1, 50)),
+    Setting("controller.alpha", "number", "1/s", "α of the filtered error r = ė + α e", 10.0,
+            POSITIVE),
+    Setting("controller.k1", "number", "1", "gain k₁ of the virtual activation law", 50.0,
+            POSITIVE),
+    Setting("controller.gamma_obstacle", "number", "1", "obstacle ZCBF gain γ₁ (paper)",
+            1500.0, POSITIVE),
+    Setting("controller.gamma_fatigue", "number", "1", "fatigue ZCBF gains γ₂,₃ (paper)", 1500.0,
+            POSITIVE),
+    Setting("controller.q_e", "number", "1", "cost weight on the endpoint error e", 1e4,
+            POSITIVE),
+    Setting("controller.q_r", "number", "1", "cost weight on the filtered error r", 1e2,
+            POSITIVE),
+    Setting("controller.q_ex", "number", "1", "cost weight on the activation error e_x", 1.0,
+            POSITIVE),
+    Setting("controller.q_mu", "number", "1", "cost weight on the fatigue error μ̃", 10.0,
+            POSITIVE),
+    Setting("controller.r_nu", "number", "1", "cost weight on the input rate ν", 1e-3,
+            POSITIVE),
+    # Exact L1 penalty: any weight above the rows' multipliers gives the unsoftened solution.
+    # 1e3 (on rows scaled to ~unit size) gave the same Ipopt swings as 1e6 (toe paths within
+    # 0.03 mm, no active slacks) and kept ProxQP at 3-6 iterations instead of hundreds.
+    Setting("controller.slack_weight", "number", "1", "L1 penalty on softened barrier rows",
+            1e3, POSITIVE),
+    Setting("controller.max_iter", "integer", "1", "Ipopt iterations per solve", 100,
+            Bounds(1, None)),
+    Setting("controller.max_cpu_time_s", "number", "s", "Ipopt CPU time per solve", 2.0,
+            POSITIVE),
+    Setting("controller.hessian", "choice", "-", "Ipopt Hessian", "gauss-newton",
+            choices=("gauss-newton", "exact")),
+    Setting("controller.sampling_margin_m", "number", "m",
+            "disc inflation covering the gap between checked sub-steps", bounds=NONNEG,
+            note="sagitta (v h)²/(8R)"),
+    # Section V of the paper
+    Setting("disturbance.enabled", "boolean", "-", "the Section V sinusoidal disturbance",
+            True),
+    Setting("disturbance.accel_amplitude_deg_s2", "number", "deg/s²",
+            "amplitude of the joint-acceleration sinusoids", 48.3, NONNEG),
+    Setting("disturbance.activation_amplitude", "number", "1",
+            "amplitude of the activation sinusoids", 0.025, NONNEG),
+    Setting("disturbance.frequency_hz", "number", "Hz", "frequency of every sinusoid", 2.0,
+            NONNEG),
+    Setting("disturbance.phase_deg", "number", "deg", "phase of every channel", 0.0),
+    Setting("disturbance.random_phase", "boolean", "-",
+            "draw each channel's phase from seed instead", False),
+    Setting("disturbance.seed", "integer", "1", "seed of the random phases", 0, NONNEG),
+    Setting("plant.dt_int_s", "number", "s", "plant integration step", 1e-3,
+            Bounds(1e-5, 1e-3)),
+), renamed=(
+    Renamed(Setting("obstacle.path_fraction", "number", "1", "old name of along_swing", 0.5,
+                    Bounds(0.0, 1.0)), "obstacle.along_swing", "the same fraction"),
+    Renamed(Setting("obstacle.depth_fraction", "number", "1",
+                    "old: below_path_m in units of the radius", 0.5, Bounds(-1.0, 1.0)),
+            "obstacle.below_path_m", "below_path_m = depth_fraction × radius_m"),
+))
+
+# ================================================================================ campaign
+def _fixed(value: float) -> tuple[float, float]:
+    return (value, value)
+
+
+_R0 = SCENARIO.default("obstacle.radius_m")
+
+CAMPAIGN = Schema("campaign", "Campaign file", (
+    Setting("trials", "integer", "1", "trials per variant", bounds=Bounds(1, 10_000_000),
+            required=True),
+    Setting("seed", "integer", "1", "trial i draws from the generator seeded by (seed, i)", 0,
+            NONNEG),
+    Setting("scenario", "path", "-",
+            "scenario file: controller, swing and fatigue settings (relative to this file)",
+            note="the paper's"),
+    Setting("subjects.files", "paths", "-",
+            "subject files, one drawn per trial (relative to this file)", required=True),
+    Setting("subjects.height_m", "range", "m", "rescale the drawn subject to this height",
+            bounds=Bounds(0.5, 2.5), note="the file's"),
+    Setting("subjects.mass_kg", "range", "kg", "rescale the drawn subject to this mass",
+            bounds=POSITIVE, note="the file's"),
+    Setting("obstacle.along_swing", "range", "1",
+            "the centre is on the trial's desired toe path at this fraction of the swing time",
+            _fixed(SCENARIO.default("obstacle.along_swing")), Bounds(0.0, 1.0)),
+    Setting("obstacle.below_path_m", "range", "m", "how far below that path point",
+            _fixed(0.5 * _R0), SCENARIO["obstacle.below_path_m"].bounds),
+    Setting("obstacle.radius_m", "range", "m", "disc radius", _fixed(_R0), POSITIVE),
+    Setting("disturbance.accel_amplitude_deg_s2", "range", "deg/s²",
+            "amplitude of the joint-acceleration sinusoids",
+            _fixed(SCENARIO.default("disturbance.accel_amplitude_deg_s2")), NONNEG),
+    Setting("disturbance.activation_amplitude", "range", "1",
+            "amplitude of the activation sinusoids",
+            _fixed(SCENARIO.default("disturbance.activation_amplitude")), NONNEG),
+    Setting("disturbance.frequency_hz", "range", "Hz", "frequency of every sinusoid",
+            _fixed(SCENARIO.default("disturbance.frequency_hz")), POSITIVE),
+    Setting("disturbance.phase_deg", "range", "deg",
+            "phase of every channel (one draw per trial)", (0.0, 360.0)),
+    Setting("variants.safety", "subset", "-", "safety forms to run", ("robust",),
+            choices=SAFETY_FORMS),
+    Setting("variants.fatigue_cbf", "subset", "-", "with and/or without the fatigue ZCBFs",
+            (True,), choices=(True, False)),
+    Setting("variants.solver", "subset", "-", "solvers to run", ("rti",), choices=SOLVERS),
+), renamed=(
+    Renamed(Setting("disturbance.phase_rad", "range", "rad", "old: phase_deg in radians",
+                    (0.0, 6.283185307179586)),
+            "disturbance.phase_deg",
+            "in radians; the old [0, 6.2832] is phase_deg = [0, 360]"),
+))
+
+SCHEMAS: dict[str, Schema] = {s.name: s for s in (SUBJECT, SCENARIO, CAMPAIGN)}
+
+COLUMNS = ("key", "type", "unit", "default", "range", "meaning")
+
+
+def _rows(schema: Schema) -> list[tuple[str, ...]]:
+    return [(s.key, s.type_text, s.unit, s.default_text, s.range_text, s.meaning)
+            for s in schema.settings]
+
+
+def text_table(schema: Schema) -> str:
+    """``hneuro schema``: a header, one aligned line per concrete key, then the old spellings
+    (lines starting with ``#``)."""
+    rows = [COLUMNS, *_rows(schema)]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(COLUMNS) - 1)]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=False)) + "  " + r[-1]
+             for r in rows]
+    for r in schema.renamed:
+        lines.append(f"# old spelling {r.old.key} ({r.old.unit}): read as {r.new} ({r.how})")
+    return "\n".join(line.rstrip() for line in lines)
+
+
+def markdown_table(schema: Schema) -> str:
+    """The README's key table of ``schema`` (a test keeps the README equal to this)."""
+    def cell(text: str) -> str:
+        return text.replace("|", "\\|")
+
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    for key, *rest in _rows(schema):
+        lines.append("| " + " | ".join([f"`{key}`", *map(cell, rest)]) + " |")
+    for r in schema.renamed:
+        lines.append("")
+        lines.append(f"Old spelling `{r.old.key}` ({r.old.unit}) still reads, with a notice: "
+                     f"as `{r.new}` ({r.how}).")
+    return "\n".join(lines)
+
+
+def markdown_block(schema: Schema) -> str:
+    """The table between the README's marker comments, markers included."""
+    name = schema.name
+    return f"<!-- schema:{name} -->\n{markdown_table(schema)}\n<!-- /schema:{name} -->"
