@@ -69,7 +69,7 @@ def compile_function(fn: cs.Function, flags: tuple[str, ...] = DEFAULT_FLAGS,
         cg.generate(tmp + os.sep)
         src = Path(tmp) / f"{name}.c"
         text = src.read_bytes()
-        key = hashlib.sha256(text + " ".join(flags).encode() + cs.__version__.encode()
+        key = hashlib.sha256(text + " ".join(flags).encode() + cs.CasadiMeta.version().encode()
                              + _host_id().encode())
         target = cache_dir() / f"{name}_{key.hexdigest()[:20]}.so"
         if not target.is_file():

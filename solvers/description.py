@@ -11,9 +11,18 @@ interval's parameters, ``P[N-1]`` (no separate terminal parameter vector).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TypeAlias
 
 import casadi as cs
 import numpy as np
+import numpy.typing as npt
+
+#: Float arrays of this package (states, inputs, parameters, multipliers).
+FloatArray: TypeAlias = npt.NDArray[np.float64]
+BoolArray: TypeAlias = npt.NDArray[np.bool_]
+IntArray: TypeAlias = npt.NDArray[np.int_]
+#: An initial guess (X (N+1, nx), U (N, nu)) of a plan.
+Guess: TypeAlias = tuple[FloatArray, FloatArray]
 
 
 def _io_sizes(f: cs.Function) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
@@ -40,10 +49,10 @@ def _check_function(
     r, c = outs[0]
     if c != 1:
         raise ValueError(f"{name} must return a column vector, got ({r}x{c})")
-    return r
+    return int(r)
 
 
-def _as_vector(name: str, v, n: int) -> np.ndarray:
+def _as_vector(name: str, v: npt.ArrayLike, n: int) -> FloatArray:
     a = np.asarray(v, dtype=float).reshape(-1)
     if a.shape != (n,):
         raise ValueError(f"{name} must have {n} entries, got shape {np.shape(v)}")
@@ -69,12 +78,13 @@ class OcpDescription:
     n_sub: int
     stage_residual: cs.Function
     terminal_residual: cs.Function
-    u_lb: np.ndarray
-    u_ub: np.ndarray
+    u_lb: FloatArray
+    u_ub: FloatArray
     path_constraint: cs.Function | None = None
-    lc: np.ndarray | None = None
-    uc: np.ndarray | None = None
-    soft: np.ndarray | None = None
+    # Optional on input; arrays (nc,) after __post_init__, read them through path_bounds().
+    lc: FloatArray | None = None
+    uc: FloatArray | None = None
+    soft: BoolArray | None = None
     slack_weight: float = 1e6
     # Derived sizes, filled by __post_init__.
     nx: int = field(init=False)
@@ -113,34 +123,37 @@ class OcpDescription:
         set_(self, "u_lb", u_lb)
         set_(self, "u_ub", u_ub)
         nc = 0
+        lc, uc = np.zeros(0), np.zeros(0)
+        soft = np.zeros(0, bool)
         if self.path_constraint is not None:
             nc = _check_function(
                 "path_constraint",
                 self.path_constraint,
                 [("x", nx), ("u", nu), ("p", np_), ("s", 1)],
             )
+            bounds = []
             for bname in ("lc", "uc"):
-                b = getattr(self, bname)
-                if b is None:
+                given = getattr(self, bname)
+                if given is None:
                     raise ValueError(f"path_constraint given but {bname} is None")
-                b = np.asarray(b, dtype=float).reshape(-1)
+                b = np.asarray(given, dtype=float).reshape(-1)
                 if b.shape != (nc,):
                     raise ValueError(f"path_constraint returns {nc} rows but {bname} has {b.size}")
                 if np.isnan(b).any():
                     raise ValueError(f"{bname} must not contain NaN")
-                set_(self, bname, b)
-            if np.any(self.lc > self.uc):
+                bounds.append(b)
+            lc, uc = bounds
+            if np.any(lc > uc):
                 raise ValueError("lc must be <= uc elementwise")
             soft = np.zeros(nc, bool) if self.soft is None else np.asarray(self.soft, bool)
             if soft.reshape(-1).shape != (nc,):
                 raise ValueError(f"path_constraint returns {nc} rows but soft has {soft.size}")
-            set_(self, "soft", soft.reshape(-1))
-        else:
-            if self.lc is not None or self.uc is not None or self.soft is not None:
-                raise ValueError("lc/uc/soft given without a path_constraint")
-            set_(self, "lc", np.zeros(0))
-            set_(self, "uc", np.zeros(0))
-            set_(self, "soft", np.zeros(0, bool))
+            soft = soft.reshape(-1)
+        elif self.lc is not None or self.uc is not None or self.soft is not None:
+            raise ValueError("lc/uc/soft given without a path_constraint")
+        set_(self, "lc", lc)
+        set_(self, "uc", uc)
+        set_(self, "soft", soft)
         if not (np.isfinite(self.slack_weight) and self.slack_weight > 0):
             raise ValueError(f"slack_weight must be positive and finite, got {self.slack_weight}")
         for name, val in (("nx", nx), ("nu", nu), ("np_", np_), ("nr", nr)):
@@ -148,23 +161,29 @@ class OcpDescription:
         set_(self, "nr_terminal", int(nrN))
         set_(self, "nc", int(nc))
 
+    def path_bounds(self) -> tuple[FloatArray, FloatArray, BoolArray]:
+        """(lc, uc, soft), each (nc,): the normalized path-row bounds and soft flags."""
+        # __post_init__ replaced every None by an array; this narrows the declared Optional.
+        assert self.lc is not None and self.uc is not None and self.soft is not None
+        return self.lc, self.uc, self.soft
+
     @property
     def n_soft(self) -> int:
         """Number of soft path-constraint rows (= slacks per interval)."""
-        return int(np.count_nonzero(self.soft))
+        return int(np.count_nonzero(self.path_bounds()[2]))
 
-    def check_P(self, P) -> np.ndarray:
+    def check_P(self, P: npt.ArrayLike) -> FloatArray:
         """Return P as a float (N, np) array; raise ValueError on a wrong shape."""
-        P = np.asarray(P, dtype=float)
-        if self.np_ == 0 and P.size == 0:
+        a = np.asarray(P, dtype=float)
+        if self.np_ == 0 and a.size == 0:
             return np.zeros((self.N, 0))
-        if P.ndim == 1 and P.size == self.np_:
-            P = np.tile(P, (self.N, 1))  # one parameter vector for all intervals
-        if P.shape != (self.N, self.np_):
-            raise ValueError(f"P must have shape (N, np) = ({self.N}, {self.np_}), got {P.shape}")
-        return P
+        if a.ndim == 1 and a.size == self.np_:
+            a = np.tile(a, (self.N, 1))  # one parameter vector for all intervals
+        if a.shape != (self.N, self.np_):
+            raise ValueError(f"P must have shape (N, np) = ({self.N}, {self.np_}), got {a.shape}")
+        return a
 
-    def check_guess(self, guess) -> tuple[np.ndarray, np.ndarray]:
+    def check_guess(self, guess: tuple[npt.ArrayLike, npt.ArrayLike]) -> Guess:
         """A user's initial guess ``(X (N+1, nx), U (N, nu))`` as float copies, U clipped to its
         bounds; raise ValueError on wrong shapes."""
         X, U = (np.array(a, dtype=float) for a in guess)
@@ -173,11 +192,12 @@ class OcpDescription:
                              f" got {X.shape}, {U.shape}")
         return X, np.clip(U, self.u_lb, self.u_ub)
 
-    def check_x0(self, x0) -> np.ndarray:
-        x0 = np.asarray(x0, dtype=float).reshape(-1)
-        if x0.shape != (self.nx,):
-            raise ValueError(f"x0 must have {self.nx} entries, got {x0.size}")
-        return x0
+    def check_x0(self, x0: npt.ArrayLike) -> FloatArray:
+        """Return x0 as a float (nx,) array; raise ValueError on a wrong size."""
+        x = np.asarray(x0, dtype=float).reshape(-1)
+        if x.shape != (self.nx,):
+            raise ValueError(f"x0 must have {self.nx} entries, got {x.size}")
+        return x
 
 
 def rk4_step(desc: OcpDescription) -> cs.Function:
@@ -225,16 +245,17 @@ def rk4_substep(desc: OcpDescription) -> cs.Function:
                        ["x_next"]).expand()
 
 
-def simulate(desc: OcpDescription, x0, U, P, integrator: cs.Function | None = None) -> np.ndarray:
+def simulate(desc: OcpDescription, x0: npt.ArrayLike, U: npt.ArrayLike, P: npt.ArrayLike,
+             integrator: cs.Function | None = None) -> FloatArray:
     """Roll out x_{k+1} = F(x_k, u_k, p_k) from x0; U (N', nu), P (N', np) -> X (N'+1, nx).
 
     ``integrator`` lets callers reuse a prebuilt ``rk4_step(desc)`` (it is built here otherwise).
     """
     F = rk4_step(desc) if integrator is None else integrator
-    U = np.atleast_2d(np.asarray(U, dtype=float))
-    P = np.asarray(P, dtype=float).reshape(U.shape[0], desc.np_)
-    X = np.empty((U.shape[0] + 1, desc.nx))
+    Ua = np.atleast_2d(np.asarray(U, dtype=float))
+    Pa = np.asarray(P, dtype=float).reshape(Ua.shape[0], desc.np_)
+    X = np.empty((Ua.shape[0] + 1, desc.nx))
     X[0] = desc.check_x0(x0)
-    for k in range(U.shape[0]):
-        X[k + 1] = np.asarray(F(X[k], U[k], P[k])[0]).reshape(-1)
+    for k in range(Ua.shape[0]):
+        X[k + 1] = np.asarray(F(X[k], Ua[k], Pa[k])[0]).reshape(-1)
     return X

@@ -12,29 +12,43 @@ Hessian options:
   casadi's Ipopt interface expects ``hess_lag`` with inputs (x, p, lam_f, lam_g) and one output,
   the UPPER triangular part of the Hessian ("triu:hess:gamma:x:x").
 
-Measured on the Van der Pol toy (``examples.van_der_pol``, N=20, n_sub=2, tol 1e-10, cold
-start, 2 cores, ``python -m hneuro.solvers.toybench``): exact 10 iterations / 2.6 ms,
-Gauss-Newton 19 iterations / 3.4 ms, identical optimum (cost 22.8923116531). On the linear
-double integrator both take 8 iterations. Default: exact (faster at equal outcome).
+Default: Gauss-Newton, the Hessian the MPC controller uses (scenario key ``hessian``, default
+``gauss-newton``). It needs first derivatives only, so its functions can be compiled to C
+(``compiled=True``); the exact Hessian's second derivatives stay an SX graph. On a toy the exact
+Hessian is the faster one: measured on the Van der Pol toy (``toys.van_der_pol``, N=20, n_sub=2,
+tol 1e-10, cold start, 2 cores, ``python -m hneuro.solvers.toybench``): exact 10 iterations /
+2.6 ms, Gauss-Newton 19 iterations / 3.4 ms, identical optimum (cost 22.8923116531); re-run on
+the current code (machine shared with other jobs): exact 10 / 3.3 ms, Gauss-Newton 16 / 6.6 ms,
+the same cost. On the linear double integrator both take 8 iterations.
+
+Initial guess of a solve: the shifted previous primal-dual solution (warm start) if there is one,
+else the caller's ``guess=(X, U)``, else a rollout with u = clip(0). ``reset`` forgets the warm
+start, so ``reset`` then ``solve(..., guess)`` starts from the guess.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from typing import Any
 
 import casadi as cs
 import numpy as np
+import numpy.typing as npt
 
-from hneuro.solvers.codegen import codegen_enabled, compile_function
-from hneuro.solvers.description import OcpDescription
-from hneuro.solvers.result import OcpSolution, SolveStats
-from hneuro.solvers.transcription import Transcription, shift_blocks, shift_trajectory
+from .codegen import codegen_enabled, compile_function
+from .description import FloatArray, Guess, OcpDescription
+from .result import OcpSolution, SolveStats
+from .transcription import Transcription, shift_blocks, shift_trajectory
 
-DEFAULT_HESSIAN = "exact"
+DEFAULT_HESSIAN = "gauss-newton"
 
 
 class IpoptSolver:
     """Ipopt on the multiple-shooting NLP; ``solve`` warm starts from the shifted last solution.
+
+    Implements :class:`~hneuro.solvers.protocol.OcpSolver`; ``prepare`` has nothing to do (every
+    part of an Ipopt solve needs the measured state).
 
     Attributes after a solve: ``last_primal`` (w), ``last_lam_g``, ``last_lam_x`` (Ipopt duals,
     casadi sign convention) and ``last_solution`` (:class:`OcpSolution`).
@@ -50,7 +64,7 @@ class IpoptSolver:
         tol: float = 1e-8,
         print_level: int = 0,
         warm_start: bool = True,
-        ipopt_options: dict | None = None,
+        ipopt_options: dict[str, Any] | None = None,
         compiled: bool = True,
     ) -> None:
         if hessian not in ("gauss-newton", "exact"):
@@ -71,7 +85,8 @@ class IpoptSolver:
             if path is not None:
                 path = compile_function(path.expand(), with_jacobian=True)
             self.compiled = substep is not tr.substep
-        sym = cs.MX.sym if self.compiled else cs.SX.sym
+        # casadi's stubs have no common type for the MX and SX graphs: symbols are Any here.
+        sym: Callable[..., Any] = cs.MX.sym if self.compiled else cs.SX.sym
         X = sym("X", nx, N + 1)
         U = sym("U", nu, N)
         S = sym("S", ns, N)
@@ -105,7 +120,7 @@ class IpoptSolver:
         rows = tr.rows
         lbg = [np.zeros(nx), np.zeros(N * nsub * nx)]
         ubg = [np.zeros(nx), np.zeros(N * nsub * nx)]
-        if rows.m:
+        if rows.m and path is not None:  # path rows exist only with a path constraint
             s_end = cs.DM(np.tile(np.arange(1, nsub + 1) / nsub, N)).T
             Csub = path.map(N * nsub)(Yend, Urep, Prep, s_end)  # (nc, N*n_sub)
             C = cs.reshape(Csub, d.nc * nsub, N)  # sub-step major within each interval
@@ -135,7 +150,7 @@ class IpoptSolver:
         f = 0.5 * cs.sumsqr(R) + d.slack_weight * cs.sum1(cs.vec(S)) if ns else 0.5 * cs.sumsqr(R)
         nlp = {"x": w, "p": p, "f": f, "g": g}
 
-        base = {
+        base: dict[str, Any] = {
             "ipopt.max_iter": int(max_iter),
             "ipopt.max_cpu_time": float(max_cpu_time_s),
             "ipopt.tol": float(tol),
@@ -170,17 +185,18 @@ class IpoptSolver:
             }
         )
         self._warm = cs.nlpsol("ocp_warm", "ipopt", nlp, warm)
-        self.last_primal: np.ndarray | None = None
-        self.last_lam_g: np.ndarray | None = None
-        self.last_lam_x: np.ndarray | None = None
+        self.last_primal: FloatArray | None = None
+        self.last_lam_g: FloatArray | None = None
+        self.last_lam_x: FloatArray | None = None
         self.last_solution: OcpSolution | None = None
         self.shift_guard_used = False
 
     # ---- packing -------------------------------------------------------------------------
-    def pack(self, X: np.ndarray, U: np.ndarray, S: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    def pack(self, X: FloatArray, U: FloatArray, S: FloatArray, Z: FloatArray) -> FloatArray:
+        """The NLP's primal vector w of nodes X, inputs U, slacks S and lifted sub-states Z."""
         return np.concatenate([X.reshape(-1), U.reshape(-1), S.reshape(-1), Z.reshape(-1)])
 
-    def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def unpack(self, w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(X, U, S) of a primal vector (the lifted sub-states are internal)."""
         d = self.desc
         a, b, c, _ = self._sizes
@@ -190,14 +206,14 @@ class IpoptSolver:
             w[a + b : a + b + c].reshape(d.N, d.n_soft),
         )
 
-    def substates(self, X: np.ndarray, U: np.ndarray, P: np.ndarray) -> np.ndarray:
+    def substates(self, X: FloatArray, U: FloatArray, P: FloatArray) -> FloatArray:
         """Lifted sub-step states (N*(n_sub-1), nx) integrated from the nodes of (X, U)."""
         d = self.desc
-        Xsub = self.tr._F_map(X[:-1].T, U.T, P.T)[1].full()  # (nx, N*n_sub)
+        Xsub: FloatArray = self.tr._F_map(X[:-1].T, U.T, P.T)[1].full()  # (nx, N*n_sub)
         Xsub = Xsub.T.reshape(d.N, d.n_sub, d.nx)[:, : d.n_sub - 1]
         return Xsub.reshape(-1, d.nx)
 
-    def _initial_rollout(self, x0: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _initial_rollout(self, x0: FloatArray, P: FloatArray) -> Guess:
         d = self.desc
         u = np.clip(np.zeros(d.nu), d.u_lb, d.u_ub)
         X = np.empty((d.N + 1, d.nx))
@@ -208,15 +224,17 @@ class IpoptSolver:
             X = np.tile(x0, (d.N + 1, 1))
         return X, np.tile(u, (d.N, 1))
 
-    def _shifted_guess(self, x0: np.ndarray, P: np.ndarray):
+    def _shifted_guess(
+        self, x0: FloatArray, P: FloatArray, w: FloatArray, lx: FloatArray, lg: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """The last solution (w, its duals lx, lg) shifted by one interval, starting at x0."""
         d = self.desc
-        X, U, S = self.unpack(self.last_primal)
+        X, U, S = self.unpack(w)
         x_app = self.tr.integrate(X[-1], U[-1], P[-1])
         X, U, S, self.shift_guard_used = shift_trajectory(X, U, S, x_app)
         X[0] = x0
         a, b, c, _ = self._sizes
         nx, N = d.nx, d.N
-        lx = self.last_lam_x
         lam_x = np.concatenate(
             [
                 shift_blocks(lx[:a], N + 1),
@@ -225,53 +243,62 @@ class IpoptSolver:
                 shift_blocks(lx[a + b + c :], N),
             ]
         )
-        lg = self.last_lam_g
         nd = N * d.n_sub * nx  # lifted continuity rows, interval-major
         lam_g = np.concatenate(
             [lg[:nx], shift_blocks(lg[nx : nx + nd], N), shift_blocks(lg[nx + nd :], N)]
         )
         return X, U, S, lam_x, lam_g
 
-    # ---- solve ---------------------------------------------------------------------------
-    def solve(self, x0, P, guess: tuple[np.ndarray, np.ndarray] | None = None) -> OcpSolution:
+    # ---- the solver interface ------------------------------------------------------------
+    @property
+    def integrator(self) -> cs.Function:
+        """RK4 interval map (x, u, p) -> (x_end, X_sub) of the NLP's dynamics."""
+        return self.tr.F
+
+    def prepare(self, P: npt.ArrayLike) -> float:
+        """Nothing to do before the state is measured (the interface's preparation): 0.0 [s]."""
+        return 0.0
+
+    def solve(self, x0: npt.ArrayLike, P: npt.ArrayLike, guess: Guess | None = None) -> OcpSolution:
         """Solve the OCP from initial state x0 (nx,) with parameters P (N, np).
 
-        Initial guess: ``guess=(X (N+1,nx), U (N,nu))`` if given, else the shifted previous
-        primal-dual solution, else a rollout with u = clip(0). Returns an :class:`OcpSolution`;
-        on a non-finite Ipopt result the initial guess is returned with success=False.
+        Initial guess: the shifted previous primal-dual solution, else ``guess=(X (N+1,nx),
+        U (N,nu))``, else a rollout with u = clip(0) (call :meth:`reset` first to start from a
+        guess). Returns an :class:`OcpSolution`; on a non-finite Ipopt result the initial guess
+        is returned with success=False. ``stats.feedback_time_s`` is the wall time of this call.
         """
+        t_start = time.perf_counter()
         d = self.desc
-        x0 = d.check_x0(x0)
-        P = d.check_P(P)
+        x = d.check_x0(x0)
+        Pc = d.check_P(P)
         lam_x = lam_g = None
         self.shift_guard_used = False
-        if guess is not None:
-            X, U = d.check_guess(guess)
-            S = self.tr.min_slacks(X, U, P)
-        elif self.warm_start and self.last_primal is not None:
-            X, U, S, lam_x, lam_g = self._shifted_guess(x0, P)
+        w_last, lx_last, lg_last = self.last_primal, self.last_lam_x, self.last_lam_g
+        if self.warm_start and w_last is not None and lx_last is not None and lg_last is not None:
+            X, U, S, lam_x, lam_g = self._shifted_guess(x, Pc, w_last, lx_last, lg_last)
         else:
-            X, U = self._initial_rollout(x0, P)
-            S = self.tr.min_slacks(X, U, P)
-        w0 = self.pack(X, U, S, self.substates(X, U, P))
+            X, U = d.check_guess(guess) if guess is not None else self._initial_rollout(x, Pc)
+            S = self.tr.min_slacks(X, U, Pc)
+        w0 = self.pack(X, U, S, self.substates(X, U, Pc))
         args = dict(
             x0=w0,
-            p=np.concatenate([x0, P.reshape(-1)]),
+            p=np.concatenate([x, Pc.reshape(-1)]),
             lbx=self._lbx,
             ubx=self._ubx,
             lbg=self._lbg,
             ubg=self._ubg,
         )
         solver = self._cold
-        if lam_x is not None:
+        if lam_x is not None and lam_g is not None:
             args.update(lam_x0=lam_x, lam_g0=lam_g)
             solver = self._warm
         t0 = time.perf_counter()
         out = solver(**args)
-        wall = time.perf_counter() - t0
+        ipopt_time = time.perf_counter() - t0
         st = solver.stats()
-        w = out["x"].full().reshape(-1)
-        lg, lx = out["lam_g"].full().reshape(-1), out["lam_x"].full().reshape(-1)
+        w: FloatArray = out["x"].full().reshape(-1)
+        lg: FloatArray = out["lam_g"].full().reshape(-1)
+        lx: FloatArray = out["lam_x"].full().reshape(-1)
         finite = bool(
             np.all(np.isfinite(w)) and np.all(np.isfinite(lg)) and np.all(np.isfinite(lx))
         )
@@ -284,19 +311,22 @@ class IpoptSolver:
         Xs, Us, Ss = self.unpack(w)
         Us = np.clip(Us, d.u_lb, d.u_ub)  # Ipopt may relax bounds by ~1e-8
         Ss = np.maximum(Ss, 0.0)
+        Xs, Us, Ss = Xs.copy(), Us.copy(), Ss.copy()
         stats = SolveStats(
             status=status,
             success=success,
             iterations=int(st.get("iter_count", -1)),
-            wall_time_s=wall,
-            extra={"warm_started": solver is self._warm, "shift_guard_used": self.shift_guard_used},
+            preparation_time_s=0.0,
+            feedback_time_s=time.perf_counter() - t_start,
+            extra={"warm_started": solver is self._warm, "shift_guard_used": self.shift_guard_used,
+                   "ipopt_time_s": ipopt_time},
         )
-        Xs, Us, Ss = Xs.copy(), Us.copy(), Ss.copy()
-        sol = OcpSolution(Xs, Us, Ss, stats, lambda: self.tr.total_cost(Xs, Us, Ss, P))
+        sol = OcpSolution(Xs, Us, Ss, stats, lambda: self.tr.total_cost(Xs, Us, Ss, Pc))
         if finite:
             self.last_solution = sol
         return sol
 
     def reset(self) -> None:
-        """Forget the warm start (next solve is a cold start)."""
-        self.last_primal = self.last_lam_g = self.last_lam_x = self.last_solution = None
+        """Forget the warm start (the next solve starts from its guess, else a rollout)."""
+        self.last_primal = self.last_lam_g = self.last_lam_x = None
+        self.last_solution = None

@@ -11,8 +11,9 @@ from dataclasses import dataclass
 import casadi as cs
 import numpy as np
 
-from hneuro.solvers.codegen import compile_function
-from hneuro.solvers.transcription import Transcription
+from .codegen import compile_function
+from .description import FloatArray
+from .transcription import Transcription
 
 
 @dataclass
@@ -26,20 +27,25 @@ class Linearization:
     (values WITHOUT slack terms) and their Jacobians wrt (x_k, u_k) through the integrator.
     """
 
-    A: np.ndarray
-    B: np.ndarray
-    d: np.ndarray
-    r: np.ndarray
-    Jx: np.ndarray
-    Ju: np.ndarray
-    rN: np.ndarray
-    JN: np.ndarray
-    c: np.ndarray
-    Cx: np.ndarray
-    Cu: np.ndarray
+    A: FloatArray
+    B: FloatArray
+    d: FloatArray
+    r: FloatArray
+    Jx: FloatArray
+    Ju: FloatArray
+    rN: FloatArray
+    JN: FloatArray
+    c: FloatArray
+    Cx: FloatArray
+    Cu: FloatArray
 
 
-def _blocks(M: np.ndarray, N: int, rows: int, cols: int) -> np.ndarray:
+# _BUFFER: casadi's stubs give FunctionBuffer.set_arg/set_res a third ``size`` argument that its
+# binding rejects (it reads the size off the buffer), and numpy declares ndarray a Buffer only
+# for Python >= 3.12.
+
+
+def _blocks(M: FloatArray, N: int, rows: int, cols: int) -> FloatArray:
     """Mapped output (rows, cols*N) -> (N, rows, cols)."""
     return np.reshape(M, (rows, N, cols)).transpose(1, 0, 2).copy()
 
@@ -60,8 +66,9 @@ class Linearizer:
         y_next = tr.substep(y, u, p, s0)
         jac_sub = cs.Function("jac_sub", [y, u, p, s0],
                               [y_next, cs.jacobian(y_next, y), cs.jacobian(y_next, u)])
-        if d.nc:
-            cj = d.path_constraint(y, u, p, s0)
+        path = d.path_constraint
+        if d.nc and path is not None:  # nc > 0 only with a path constraint
+            cj = path(y, u, p, s0)
             jac_path = cs.Function("jac_path", [y, u, p, s0],
                                    [cj, cs.jacobian(cj, y), cs.jacobian(cj, u)])
         Sx, Su = cs.SX.eye(nx), cs.SX(nx, nu)
@@ -98,7 +105,7 @@ class Linearizer:
         self._buf, self._trigger = self._stage.buffer()
         flat = [np.zeros(self._stage.nnz_out(i)) for i in range(self._stage.n_out())]
         for i, o in enumerate(flat):
-            self._buf.set_res(i, memoryview(o))
+            self._buf.set_res(i, memoryview(o))  # type: ignore[call-arg, arg-type]  # _BUFFER
         self._flat = flat  # the buffers casadi writes into; _out are 2-D column-major views
         self._out = [o.reshape((self._stage.size1_out(i), self._stage.size2_out(i)), order="F")
                      for i, o in enumerate(flat)]
@@ -107,13 +114,13 @@ class Linearizer:
                                  [cs.densify(rN), cs.densify(cs.jacobian(rN, x))])
         self._term = self._term.expand()
 
-    def __call__(self, X: np.ndarray, U: np.ndarray, P: np.ndarray) -> Linearization:
+    def __call__(self, X: FloatArray, U: FloatArray, P: FloatArray) -> Linearization:
         """Linearize about X (N+1,nx), U (N,nu) with parameters P (N,np)."""
         d = self.tr.desc
         N, nx, nu, m, nr = d.N, d.nx, d.nu, self.tr.rows.m, d.nr
         args = [np.ravel(a, order="F") for a in (X[:-1].T, U.T, P.T, X[1:].T)]
         for i, a in enumerate(args):  # ``args`` keeps the inputs alive through the call
-            self._buf.set_arg(i, memoryview(a))
+            self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]  # _BUFFER
         self._trigger()
         A, B, dd, r, Jx, Ju, c, Cx, Cu = self._out
         rN, JN = (o.full() for o in self._term(X[-1], P[-1]))

@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 import abc
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 from proxsuite import proxqp
+
+from .description import FloatArray
+
+#: A ProxQP problem object (``proxqp.dense.QP`` or ``proxqp.sparse.QP``; proxsuite is untyped).
+ProxQp = Any
 
 
 @dataclass
@@ -32,9 +39,9 @@ class QpOutcome:
     """Raw result of one QP solve. x, y, z are in the backend's (possibly scaled) variables."""
 
     status: str
-    x: np.ndarray
-    y: np.ndarray
-    z: np.ndarray
+    x: FloatArray
+    y: FloatArray
+    z: FloatArray
     iterations: int
     solve_time_s: float
 
@@ -48,12 +55,13 @@ class QpOutcome:
 class QpStep:
     """Step in OCP coordinates: dX (N+1,nx), dU (N,nu), S absolute slacks (N,n_soft)."""
 
-    dX: np.ndarray
-    dU: np.ndarray
-    S: np.ndarray
+    dX: FloatArray
+    dU: FloatArray
+    S: FloatArray
 
 
-def apply_settings(qp, s: QpSettings) -> None:
+def apply_settings(qp: ProxQp, s: QpSettings) -> None:
+    """Copy our settings onto a ProxQP object (timings on: the solve time is reported)."""
     qp.settings.eps_abs = s.eps_abs
     qp.settings.eps_rel = s.eps_rel
     qp.settings.max_iter = s.max_iter
@@ -67,9 +75,12 @@ class ReusableQp(abc.ABC):
     problem. Subclasses set ``settings`` and build the object in ``_new_qp``."""
 
     settings: QpSettings
+    qp: ProxQp
+    _initialized: bool
+    warm: tuple[FloatArray, FloatArray] | None  # duals of the last good solve (backend's own)
 
     @abc.abstractmethod
-    def _new_qp(self):
+    def _new_qp(self) -> ProxQp:
         """A new ProxQP object of the backend's dimensions."""
 
     def reset(self) -> None:
@@ -87,7 +98,7 @@ class ReusableQp(abc.ABC):
         self.warm = None
 
 
-def load_qp(qp, kw: dict, initialized: bool, settings: QpSettings) -> bool:
+def load_qp(qp: ProxQp, kw: dict[str, Any], initialized: bool, settings: QpSettings) -> bool:
     """``init`` a ProxQP object the first time, ``update`` it afterwards; returns True."""
     if not initialized:
         qp.init(**kw)
@@ -96,7 +107,9 @@ def load_qp(qp, kw: dict, initialized: bool, settings: QpSettings) -> bool:
     return True
 
 
-def run_qp(qp, warm: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> QpOutcome:
+def run_qp(
+    qp: ProxQp, warm: tuple[FloatArray, FloatArray | None, FloatArray] | None
+) -> QpOutcome:
     """Solve an initialized ProxQP object, warm started from (x, y, z) if given."""
     if warm is not None:
         qp.settings.initial_guess = proxqp.InitialGuess.WARM_START
@@ -115,6 +128,10 @@ def run_qp(qp, warm: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> QpOutc
     )
 
 
+#: One group of K equal dense blocks: (row0 (K,), col0 (K,), nrows, ncols).
+Block = tuple[Sequence[int] | np.ndarray, Sequence[int] | np.ndarray, int, int]
+
+
 class CscPattern:
     """Fixed CSC sparsity built once from dense blocks; ``assemble`` only permutes data.
 
@@ -123,17 +140,18 @@ class CscPattern:
     Keeping explicit zeros keeps the pattern identical between steps (ProxQP ``update``).
     """
 
-    def __init__(self, shape: tuple[int, int], blocks, upper_only: bool = False) -> None:
-        rows, cols = [], []
+    def __init__(self, shape: tuple[int, int], blocks: Sequence[Block],
+                 upper_only: bool = False) -> None:
+        row_parts, col_parts = [], []
         for r0, c0, nr, nc in blocks:
-            r0, c0 = np.asarray(r0), np.asarray(c0)
-            ri = r0[:, None, None] + np.arange(nr)[None, :, None] + 0 * np.arange(nc)[None, None, :]
-            ci = c0[:, None, None] + 0 * np.arange(nr)[None, :, None] + np.arange(nc)[None, None, :]
-            rows.append(ri.reshape(-1))
-            cols.append(ci.reshape(-1))
-        rows = np.concatenate(rows) if rows else np.zeros(0, int)
-        cols = np.concatenate(cols) if cols else np.zeros(0, int)
-        keep = rows <= cols if upper_only else np.ones(rows.size, bool)
+            r, c = np.asarray(r0), np.asarray(c0)
+            ri = r[:, None, None] + np.arange(nr)[None, :, None] + 0 * np.arange(nc)[None, None, :]
+            ci = c[:, None, None] + 0 * np.arange(nr)[None, :, None] + np.arange(nc)[None, None, :]
+            row_parts.append(ri.reshape(-1))
+            col_parts.append(ci.reshape(-1))
+        rows = np.concatenate(row_parts) if row_parts else np.zeros(0, int)
+        cols = np.concatenate(col_parts) if col_parts else np.zeros(0, int)
+        keep = rows <= cols if upper_only else np.ones(rows.size, dtype=np.bool_)
         self._keep = np.flatnonzero(keep)
         rows, cols = rows[keep], cols[keep]
         order = np.lexsort((rows, cols))
@@ -145,7 +163,8 @@ class CscPattern:
         self.indptr = self.indptr.astype(np.int32)
         self.shape = shape
 
-    def assemble(self, values: list[np.ndarray]) -> sp.csc_matrix:
+    def assemble(self, values: Sequence[FloatArray]) -> Any:
+        """The CSC matrix (scipy.sparse.csc_matrix) of one array per block group."""
         data = np.concatenate([np.asarray(v, float).reshape(-1) for v in values])
         data = data[self._keep][self._order]
         return sp.csc_matrix((data, self.indices, self.indptr), shape=self.shape)

@@ -17,9 +17,18 @@ from __future__ import annotations
 import numpy as np
 from proxsuite import proxqp
 
-from hneuro.solvers.linearization import Linearization
-from hneuro.solvers.qp_common import QpOutcome, QpSettings, QpStep, ReusableQp, load_qp, run_qp
-from hneuro.solvers.transcription import Transcription, shift_blocks
+from .description import FloatArray
+from .linearization import Linearization
+from .qp_common import (
+    ProxQp,
+    QpOutcome,
+    QpSettings,
+    QpStep,
+    ReusableQp,
+    load_qp,
+    run_qp,
+)
+from .transcription import Transcription, shift_blocks
 
 
 class CondensedQp(ReusableQp):
@@ -43,17 +52,17 @@ class CondensedQp(ReusableQp):
         self._valid = False
         self.reset()
         self._Ct = np.vstack([np.zeros((self.n_path, self.nv)), np.eye(self.nv)])
-        self.warm: tuple[np.ndarray, np.ndarray] | None = None  # unscaled (z_in, z_box)
+        self.warm = None  # unscaled (z_in, z_box)
         self._S = np.zeros((N, ns))
 
-    def _new_qp(self):
+    def _new_qp(self) -> ProxQp:
         return proxqp.dense.QP(*self._dims)
 
-    def prepare(self, lin: Linearization, U: np.ndarray, S: np.ndarray) -> None:
+    def prepare(self, lin: Linearization, U: FloatArray, S: FloatArray) -> None:
         with np.errstate(over="ignore", invalid="ignore"):  # checked below: ``_valid``
             self._prepare(lin, U, S)
 
-    def _prepare(self, lin: Linearization, U: np.ndarray, S: np.ndarray) -> None:
+    def _prepare(self, lin: Linearization, U: FloatArray, S: FloatArray) -> None:
         d, reg, tr = self.tr.desc, self.reg, self.tr
         N, nx, m, nv = d.N, d.nx, tr.rows.m, self.nv
         # --- condensing: dX_k = E_k dx0 + G_k v + m_k
@@ -118,13 +127,13 @@ class CondensedQp(ReusableQp):
         if self._valid:
             self._initialized = load_qp(self.qp, kw, self._initialized, self.settings)
 
-    def _scaled_bounds(self, dx0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _scaled_bounds(self, dx0: FloatArray) -> tuple[FloatArray, FloatArray]:
         shift = self._L @ dx0
         l = np.concatenate([self._Rs * (self._l0 - shift), self._lbox])
         u = np.concatenate([self._Rs * (self._u0 - shift), self._ubox])
         return l, u
 
-    def solve(self, dx0: np.ndarray) -> QpOutcome:
+    def solve(self, dx0: FloatArray) -> QpOutcome:
         if not self._valid:
             nan = np.full(self.nv, np.nan)
             return QpOutcome(status="non-finite QP data", x=nan, y=np.zeros(0),
@@ -150,7 +159,7 @@ class CondensedQp(ReusableQp):
             N = self.tr.desc.N
             self.warm = (shift_blocks(self.warm[0], N), shift_blocks(self.warm[1], N))
 
-    def step(self, out: QpOutcome, dx0: np.ndarray) -> QpStep:
+    def step(self, out: QpOutcome, dx0: FloatArray) -> QpStep:
         d = self.tr.desc
         v = self._D * out.x
         dX = self._E @ dx0 + self._G @ v + self._m

@@ -12,9 +12,11 @@ from __future__ import annotations
 import numpy as np
 from proxsuite import proxqp
 
-from hneuro.solvers.linearization import Linearization
-from hneuro.solvers.qp_common import (
+from .description import FloatArray
+from .linearization import Linearization
+from .qp_common import (
     CscPattern,
+    ProxQp,
     QpOutcome,
     QpSettings,
     QpStep,
@@ -22,7 +24,7 @@ from hneuro.solvers.qp_common import (
     load_qp,
     run_qp,
 )
-from hneuro.solvers.transcription import Transcription, shift_blocks
+from .transcription import Transcription, shift_blocks
 
 
 class SparseQp(ReusableQp):
@@ -68,12 +70,12 @@ class SparseQp(ReusableQp):
         self.reset()
         self._b = np.zeros(self.n_eq)
         self._S = np.zeros((N, ns))
-        self.warm: tuple[np.ndarray, np.ndarray] | None = None  # (y, z) of the last good solve
+        self.warm = None  # (y, z) of the last good solve
 
-    def _new_qp(self):
+    def _new_qp(self) -> ProxQp:
         return proxqp.sparse.QP(*self._dims)
 
-    def prepare(self, lin: Linearization, U: np.ndarray, S: np.ndarray) -> None:
+    def prepare(self, lin: Linearization, U: FloatArray, S: FloatArray) -> None:
         """Build H, g, A, C, l, u about (X̄, Ū, S̄) and hand them to ProxQP (b set later)."""
         d, reg = self.tr.desc, self.reg
         N, nx, nu, ns = d.N, d.nx, d.nu, d.n_soft
@@ -95,7 +97,7 @@ class SparseQp(ReusableQp):
         self._initialized = load_qp(self.qp, kw, self._initialized, self.settings)
         self._S = S
 
-    def solve(self, dx0: np.ndarray) -> QpOutcome:
+    def solve(self, dx0: FloatArray) -> QpOutcome:
         """Set dx_0 = dx0 (nx,) and solve; warm start: zero step, S̄ slacks, previous duals."""
         self._b[: self.tr.desc.nx] = dx0
         self.qp.update(b=self._b, update_preconditioner=False)
@@ -115,7 +117,7 @@ class SparseQp(ReusableQp):
             d = self.tr.desc
             self.warm = (shift_blocks(self.warm[0], d.N + 1), shift_blocks(self.warm[1], d.N))
 
-    def step(self, out: QpOutcome, dx0: np.ndarray) -> QpStep:
+    def step(self, out: QpOutcome, dx0: FloatArray) -> QpStep:
         d = self.tr.desc
         N, nx, nu = d.N, d.nx, d.nu
         zz = out.x[: N * self.blk].reshape(N, self.blk)

@@ -5,8 +5,11 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+
+from .description import FloatArray
 
 #: A slack larger than this [constraint units] counts as "active" (constraint softened).
 ACTIVE_SLACK_TOL = 1e-7
@@ -14,24 +17,32 @@ ACTIVE_SLACK_TOL = 1e-7
 
 @dataclass
 class SolveStats:
-    """Outcome of one solve / control step.
+    """Outcome of one solve / control step, filled the same way by every solver.
 
     status: solver status string (Ipopt ``return_status`` or ProxQP status name).
     success: True only if the solver converged AND the returned arrays are finite.
     iterations: Ipopt iterations, or QP iterations of the RTI feedback step.
-    wall_time_s: wall time of the call [s] (RTI: feedback time).
-    preparation_time_s / feedback_time_s: RTI phase timings [s] (None for Ipopt).
+    preparation_time_s: wall time [s] of the work that needed no measured state (RTI:
+        linearization and QP build, whether done in advance by ``prepare`` or inside ``solve``,
+        plus any re-initialization; Ipopt: 0).
+    feedback_time_s: wall time [s] of the work after the state was known (RTI: the QP and its
+        step; Ipopt: the whole ``solve`` call).
     qp_iterations: ProxQP iterations (None for Ipopt).
+    extra: solver-specific details (e.g. ``warm_started``, ``qp_solve_time_s``).
     """
 
     status: str
     success: bool
     iterations: int
-    wall_time_s: float
-    preparation_time_s: float | None = None
-    feedback_time_s: float | None = None
+    preparation_time_s: float
+    feedback_time_s: float
     qp_iterations: int | None = None
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def solve_time_s(self) -> float:
+        """The solver's work for this step [s]: preparation + feedback."""
+        return self.preparation_time_s + self.feedback_time_s
 
 
 @dataclass
@@ -44,14 +55,15 @@ class OcpSolution:
     leg model at N = 20) and the control loop never needs it.
     """
 
-    X: np.ndarray
-    U: np.ndarray
-    slacks: np.ndarray
+    X: FloatArray
+    U: FloatArray
+    slacks: FloatArray
     stats: SolveStats
     cost_of: Callable[[], float] = field(repr=False)
 
     @functools.cached_property
     def cost(self) -> float:
+        """Total cost at (X, U, slacks)."""
         return float(self.cost_of())
 
     @property
@@ -64,6 +76,7 @@ class OcpSolution:
         return bool(self.slacks.size and np.max(self.slacks) > ACTIVE_SLACK_TOL)
 
     @property
-    def u0(self) -> np.ndarray:
+    def u0(self) -> FloatArray:
         """First input (nu,) -- the one to apply in MPC."""
-        return self.U[0]
+        u: FloatArray = self.U[0]
+        return u

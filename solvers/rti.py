@@ -1,10 +1,16 @@
 """Real-time iteration (RTI): one Gauss-Newton SQP step per control step, QPs by ProxQP.
 
-Per control step:
+Per control step (the two phases, also callable on their own):
   ``prepare(P)``   shift the last plan (X̄, Ū, S̄), linearize over the horizon (one mapped
                    casadi call), build every QP matrix that does not depend on x0; timed.
   ``feedback(x0)`` set dx_0 = x0 - x̄_0, solve the QP warm started from the previous duals
                    (primal guess: zero step, the current slacks), apply the full step; timed.
+
+``solve(x0, P, guess)`` (the :class:`~hneuro.solvers.protocol.OcpSolver` interface) adds the
+closed-loop policy: after ``reset`` it initializes the plan from ``guess`` with
+``init_sqp_iters`` full SQP iterations; after a failed QP it re-initializes from ``guess`` with
+``restart_sqp_iters``; otherwise it reuses a ``prepare`` done in advance for the same P (or
+prepares now) and runs the feedback.
 
 QP: min sum 0.5||r_k + Jx dx_k + Ju du_k||^2 + 0.5||rN + JN dx_N||^2 + w sum s
         + 0.5*regularization*||(dx, du, s)||^2
@@ -28,23 +34,38 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+import casadi as cs
 import numpy as np
+import numpy.typing as npt
 
-from hneuro.solvers.description import OcpDescription
-from hneuro.solvers.linearization import Linearizer
-from hneuro.solvers.qp_common import QpOutcome, QpSettings
-from hneuro.solvers.qp_condensed import CondensedQp
-from hneuro.solvers.qp_sparse import SparseQp
-from hneuro.solvers.result import OcpSolution, SolveStats
-from hneuro.solvers.transcription import Transcription, shift_trajectory
+from .description import FloatArray, Guess, OcpDescription
+from .linearization import Linearizer
+from .qp_common import QpOutcome, QpSettings
+from .qp_condensed import CondensedQp
+from .qp_sparse import SparseQp
+from .result import OcpSolution, SolveStats
+from .transcription import Transcription, shift_trajectory
 
 DEFAULT_BACKEND = "condensed"
+# The first solve, and the solve after a failed QP, start from the caller's guess: a plan whose
+# QP failed is a poor linearization point, and shifting it again failed again and again on the
+# leg model (56 of 60 steps in one campaign trial, which then collided). The first solve runs 10
+# full SQP iterations; a restart only 1, since 10 QPs that keep failing cost seconds.
+DEFAULT_INIT_SQP_ITERS = 10
+DEFAULT_RESTART_SQP_ITERS = 1
 
 
 class RtiSolver:
     """RTI controller for an :class:`OcpDescription`.
 
-    Typical loop::
+    Closed loop through the solver interface (the policy is in the module docstring)::
+
+        rti.reset()
+        while True:
+            sol = rti.solve(x0, P, guess)         # sol.U[0] is applied
+            rti.prepare(P_next)                   # while the plant moves
+
+    or with the raw phases (no restart policy)::
 
         rti.initialize(x0, P, sqp_iters=5)        # or guess=(X, U) e.g. from Ipopt
         while True:
@@ -67,6 +88,8 @@ class RtiSolver:
         warm_start: bool = True,
         update_preconditioner: bool | None = None,
         compiled: bool = True,
+        init_sqp_iters: int = DEFAULT_INIT_SQP_ITERS,
+        restart_sqp_iters: int = DEFAULT_RESTART_SQP_ITERS,
     ) -> None:
         if backend not in ("sparse", "condensed"):
             raise ValueError(f"backend must be 'sparse' or 'condensed', got {backend!r}")
@@ -85,79 +108,112 @@ class RtiSolver:
             warm_start=warm_start,
             update_preconditioner=update_preconditioner,
         )
-        qp_cls = SparseQp if backend == "sparse" else CondensedQp
-        self.qp = qp_cls(self.tr, settings, regularization)
+        self.qp: SparseQp | CondensedQp = (
+            SparseQp(self.tr, settings, regularization)
+            if backend == "sparse"
+            else CondensedQp(self.tr, settings, regularization)
+        )
+        self.init_sqp_iters = int(init_sqp_iters)
+        self.restart_sqp_iters = int(restart_sqp_iters)
         self.qp_result_hook: Callable[[QpOutcome], QpOutcome] | None = None
-        self.X: np.ndarray | None = None  # current plan (N+1, nx)
-        self.U: np.ndarray | None = None  # (N, nu)
-        self.S: np.ndarray | None = None  # (N, n_soft)
-        self.P: np.ndarray | None = None
+        self.X: FloatArray | None = None  # current plan (N+1, nx)
+        self.U: FloatArray | None = None  # (N, nu)
+        self.S: FloatArray | None = None  # (N, n_soft)
+        self.P: FloatArray | None = None  # parameters of the last preparation (N, np)
         self._needs_shift = False
         self._prepared = False
+        self._prepared_P: FloatArray | None = None  # a copy: callers may pass views they mutate
         self._prep_time = 0.0
+        self._restart = False  # the last solve's QP failed: the next solve starts from its guess
         self.shift_guard_used = False
+
+    @property
+    def integrator(self) -> cs.Function:
+        """RK4 interval map (x, u, p) -> (x_end, X_sub) the plan follows."""
+        return self.tr.F
+
+    def reset(self) -> None:
+        """Forget the plan, the QP warm start and any pending preparation or restart."""
+        self.X = self.U = self.S = self.P = None
+        self._needs_shift = self._prepared = self._restart = False
+        self._prepared_P = None
+        self.shift_guard_used = False
+        self.qp.reset()
+
+    def _plan(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        if self.X is None or self.U is None or self.S is None:
+            raise RuntimeError("RtiSolver has no plan: call solve or initialize first")
+        return self.X, self.U, self.S
 
     # ---- trajectory handling -----------------------------------------------------------
     def initialize(
         self,
-        x0,
-        P,
-        guess: tuple[np.ndarray, np.ndarray] | None = None,
+        x0: npt.ArrayLike,
+        P: npt.ArrayLike,
+        guess: Guess | None = None,
         sqp_iters: int = 0,
     ) -> OcpSolution | None:
         """Set the first plan from ``guess=(X, U)`` (or a rollout with u = clip(0)), then run
         ``sqp_iters`` full unshifted SQP iterations. Returns the last iteration's solution."""
         d = self.desc
-        x0, P = d.check_x0(x0), d.check_P(P)
+        x, Pc = d.check_x0(x0), d.check_P(P)
         if guess is not None:
             X, U = d.check_guess(guess)
         else:
             U = np.tile(np.clip(np.zeros(d.nu), d.u_lb, d.u_ub), (d.N, 1))
             X = np.empty((d.N + 1, d.nx))
-            X[0] = x0
+            X[0] = x
             for k in range(d.N):
-                X[k + 1] = self.tr.integrate(X[k], U[k], P[k])
+                X[k + 1] = self.tr.integrate(X[k], U[k], Pc[k])
             if not np.all(np.isfinite(X)):  # unstable open loop: constant-state guess
-                X = np.tile(x0, (d.N + 1, 1))
-        self.X, self.U, self.P = X, U, P
-        self.S = self.tr.min_slacks(X, U, P)
+                X = np.tile(x, (d.N + 1, 1))
+        self.X, self.U, self.P = X, U, Pc
+        self.S = self.tr.min_slacks(X, U, Pc)
         self.qp.reset()  # a new problem: nothing of earlier ones may shape this one's solves
-        self._needs_shift = False
+        self._needs_shift = self._prepared = self._restart = False
         sol = None
         for _ in range(sqp_iters):
-            self.prepare(P, shift=False)
-            sol = self.feedback(x0)
+            self.prepare(Pc, shift=False)
+            sol = self.feedback(x)
             if not sol.success:  # the plan is unchanged: the next iteration is the same QP
                 break
         self._needs_shift = False  # the plan is for the current time: do not shift next
         return sol
 
-    def _shift(self, P: np.ndarray) -> None:
-        x_app = self.tr.integrate(self.X[-1], self.U[-1], P[-1])
-        self.X, self.U, self.S, self.shift_guard_used = shift_trajectory(
-            self.X, self.U, self.S, x_app
-        )
+    def _shift(self, P: FloatArray) -> None:
+        X, U, S = self._plan()
+        x_app = self.tr.integrate(X[-1], U[-1], P[-1])
+        self.X, self.U, self.S, self.shift_guard_used = shift_trajectory(X, U, S, x_app)
         self.qp.shift_duals()
 
     # ---- RTI phases -----------------------------------------------------------------------
-    def prepare(self, P, shift: bool | None = None) -> float:
-        """Preparation phase; ``shift=None`` shifts iff a feedback happened since the last
-        initialize (``shift=False`` iterates on a fixed problem). Returns its wall time [s]."""
-        if self.X is None:
-            raise RuntimeError("RtiSolver.initialize must be called before prepare")
+    def prepare(self, P: npt.ArrayLike, shift: bool | None = None) -> float:
+        """Preparation phase for parameters P (N, np); returns its wall time [s].
+
+        ``shift=None`` shifts iff a feedback happened since the last initialize or preparation
+        (``shift=False`` iterates on a fixed problem). Without a plan (after ``reset``), or when
+        the next :meth:`solve` restarts from its guess, there is nothing to prepare: 0.0.
+        """
+        if self.X is None or self._restart:
+            return 0.0
         t0 = time.perf_counter()
-        P = self.desc.check_P(P)
+        Pc = self.desc.check_P(P)
         self.shift_guard_used = False
         if self._needs_shift if shift is None else shift:
-            self._shift(P)
-        self.P = P
-        lin = self.lin(self.X, self.U, P)
-        self.qp.prepare(lin, self.U, self.S)
+            self._shift(Pc)
+        # The plan now belongs to this preparation; only a feedback makes it one step old (a
+        # second prepare before the feedback, for other P, must not shift it again).
+        self._needs_shift = False
+        self.P = Pc
+        X, U, S = self._plan()
+        lin = self.lin(X, U, Pc)
+        self.qp.prepare(lin, U, S)
         self._prepared = True
+        self._prepared_P = Pc.copy()
         self._prep_time = time.perf_counter() - t0
         return self._prep_time
 
-    def feedback(self, x0) -> OcpSolution:
+    def feedback(self, x0: npt.ArrayLike) -> OcpSolution:
         """Feedback phase: solve the QP for the measured x0 (nx,) and apply the full step.
 
         On a QP failure (status not solved or non-finite result) the plan is left unchanged
@@ -167,8 +223,9 @@ class RtiSolver:
             raise RuntimeError("RtiSolver.prepare must be called before feedback")
         d = self.desc
         t0 = time.perf_counter()
-        x0 = d.check_x0(x0)
-        dx0 = x0 - self.X[0]
+        x = d.check_x0(x0)
+        Xp, Up, _ = self._plan()
+        dx0 = x - Xp[0]
         out = self.qp.solve(dx0)
         if self.qp_result_hook is not None:
             out = self.qp_result_hook(out)
@@ -176,13 +233,13 @@ class RtiSolver:
         status = out.status if ok or out.status != "PROXQP_SOLVED" else "non-finite QP result"
         if ok:
             st = self.qp.step(out, dx0)
-            X = self.X + st.dX
-            U = np.clip(self.U + st.dU, d.u_lb, d.u_ub)  # remove QP-tolerance bound violations
+            X = Xp + st.dX
+            U = np.clip(Up + st.dU, d.u_lb, d.u_ub)  # remove QP-tolerance bound violations
             S = np.maximum(st.S, 0.0)
             ok = all(np.all(np.isfinite(a)) for a in (X, U, S))
             status = status if ok else "non-finite step"
             if ok:
-                X[0] = x0  # dx_0 = x0 - x̄_0 holds up to QP tolerance; make it exact
+                X[0] = x  # dx_0 = x0 - x̄_0 holds up to QP tolerance; make it exact
                 self.X, self.U, self.S = X, U, S
                 self.qp.accept(out)
         fb_time = time.perf_counter() - t0
@@ -192,16 +249,42 @@ class RtiSolver:
             status=status,
             success=ok,
             iterations=out.iterations,
-            wall_time_s=fb_time,
             preparation_time_s=self._prep_time,
             feedback_time_s=fb_time,
             qp_iterations=out.iterations,
             extra={"qp_solve_time_s": out.solve_time_s, "shift_guard_used": self.shift_guard_used},
         )
-        X, U, S, P = self.X.copy(), self.U.copy(), self.S.copy(), self.P
-        return OcpSolution(X, U, S, stats, lambda: self.tr.total_cost(X, U, S, P))
+        Xs, Us, Ss = (a.copy() for a in self._plan())
+        Ps = self.P
+        assert Ps is not None  # set by every preparation, and feedback needs one
+        return OcpSolution(Xs, Us, Ss, stats, lambda: self.tr.total_cost(Xs, Us, Ss, Ps))
 
-    def step(self, x0, P) -> OcpSolution:
+    def step(self, x0: npt.ArrayLike, P: npt.ArrayLike) -> OcpSolution:
         """prepare(P) followed by feedback(x0) (when preparation cannot be done in advance)."""
         self.prepare(P)
         return self.feedback(x0)
+
+    # ---- the solver interface ------------------------------------------------------------
+    def solve(self, x0: npt.ArrayLike, P: npt.ArrayLike, guess: Guess | None = None) -> OcpSolution:
+        """One closed-loop step for the measured x0 (nx,) and parameters P (N, np).
+
+        After :meth:`reset` or a failed QP the plan is (re-)initialized from ``guess`` (a
+        rollout if None) with ``init_sqp_iters`` / ``restart_sqp_iters`` SQP iterations, whose
+        time counts as preparation; otherwise ``guess`` is ignored and a preparation done in
+        advance for equal P is reused. ``stats.preparation_time_s`` is that preparation's time.
+        """
+        t0 = time.perf_counter()
+        Pc = self.desc.check_P(P)
+        if self.X is None or self._restart:
+            iters = self.restart_sqp_iters if self._restart else self.init_sqp_iters
+            self.initialize(x0, Pc, guess=guess, sqp_iters=iters)
+            prep = time.perf_counter() - t0 + self.prepare(Pc)
+        elif self._prepared and self._prepared_P is not None and np.array_equal(
+                self._prepared_P, Pc):
+            prep = self._prep_time
+        else:
+            prep = self.prepare(Pc)
+        self._prep_time = prep
+        sol = self.feedback(x0)
+        self._restart = not sol.success
+        return sol

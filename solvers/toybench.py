@@ -9,33 +9,39 @@ from __future__ import annotations
 
 import numpy as np
 
-from hneuro.solvers.ipopt import IpoptSolver
-from hneuro.solvers.rti import RtiSolver
-from hneuro.solvers.toys import van_der_pol
+from .description import FloatArray
+from .ipopt import IpoptSolver
+from .rti import RtiSolver
+from .toys import van_der_pol
 
 X0, P = np.array([1.5, 0.5]), np.array([1.0])
 
 
 def bench_ipopt(reps: int = 20) -> None:
+    """Cold-start Ipopt on the Van der Pol toy with each Hessian (times: the Ipopt call)."""
     d = van_der_pol()
     for h in ("exact", "gauss-newton"):
         s = IpoptSolver(d, hessian=h, tol=1e-10)
-        times, sol = [], None
+        times = []
         for _ in range(reps):
             s.reset()
             sol = s.solve(X0, P)
-            times.append(sol.stats.wall_time_s)
+            times.append(sol.stats.extra["ipopt_time_s"])
         print(
             f"ipopt {h:13s} iters {sol.stats.iterations:3d}  median {np.median(times) * 1e3:.2f} ms"
             f"  cost {sol.cost:.10f}"
         )
 
 
-def closed_loop(backend: str, N: int, warm: bool, steps: int = 30, x2_min=None):
+def closed_loop(backend: str, N: int, warm: bool, steps: int = 30,
+                x2_min: float | None = None) -> tuple[float, float, float, float, bool]:
+    """RTI in closed loop on the toy: median preparation, feedback and QP time [s], mean QP
+    iterations, and whether every step succeeded."""
     d = van_der_pol(N=N, x2_min=x2_min)
     rti = RtiSolver(d, backend=backend, warm_start=warm)
     rti.initialize(X0, P, sqp_iters=3)
-    x, fb, qp, prep, it, ok = X0.copy(), [], [], [], [], True
+    x: FloatArray = X0.copy()
+    fb, qp, prep, it, ok = [], [], [], [], True
     for _ in range(steps):
         rti.prepare(P)
         sol = rti.feedback(x)
@@ -43,9 +49,10 @@ def closed_loop(backend: str, N: int, warm: bool, steps: int = 30, x2_min=None):
         fb.append(sol.stats.feedback_time_s)
         prep.append(sol.stats.preparation_time_s)
         qp.append(sol.stats.extra["qp_solve_time_s"])
-        it.append(sol.stats.qp_iterations)
+        it.append(sol.stats.iterations)
         x = rti.tr.integrate(x, sol.U[0], P)
-    return np.median(prep), np.median(fb), np.median(qp), np.mean(it), ok
+    return (float(np.median(prep)), float(np.median(fb)), float(np.median(qp)),
+            float(np.mean(it)), ok)
 
 
 def main() -> None:

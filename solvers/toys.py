@@ -5,7 +5,7 @@ from __future__ import annotations
 import casadi as cs
 import numpy as np
 
-from hneuro.solvers.description import OcpDescription
+from .description import OcpDescription
 
 
 def double_integrator(
@@ -58,13 +58,19 @@ def van_der_pol(
     return _one_input_ocp(ode, stage, term, (x, u, p, s), bound, u_max, dt, N, n_sub)
 
 
-def _one_input_ocp(ode, stage, term, syms, bound, u_max, dt, N, n_sub) -> OcpDescription:
+#: One path row of a toy: (expression c(x, u, p, s), lower bound, upper bound, soft?).
+Bound = tuple[cs.SX, float, float, bool]
+
+
+def _one_input_ocp(ode: cs.Function, stage: cs.Function, term: cs.Function,
+                   syms: tuple[cs.SX, cs.SX, cs.SX, cs.SX], bound: Bound | None, u_max: float,
+                   dt: float, N: int, n_sub: int) -> OcpDescription:
     """The toys' common description: u in [-u_max, u_max], optional path row lc <= c <= uc."""
-    kw = {}
+    path = lc = uc = soft = None
     if bound is not None:
-        expr, lo, hi, soft = bound
-        kw = dict(path_constraint=cs.Function("c", list(syms), [expr]), lc=np.array([lo]),
-                  uc=np.array([hi]), soft=np.array([soft]))
+        expr, lo, hi, is_soft = bound
+        path = cs.Function("c", list(syms), [expr])
+        lc, uc, soft = np.array([lo]), np.array([hi]), np.array([is_soft])
     return OcpDescription(ode=ode, dt=dt, N=N, n_sub=n_sub, stage_residual=stage,
                           terminal_residual=term, u_lb=np.array([-u_max]),
-                          u_ub=np.array([u_max]), **kw)
+                          u_ub=np.array([u_max]), path_constraint=path, lc=lc, uc=uc, soft=soft)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import casadi as cs
 import numpy as np
 
-from hneuro.solvers.description import OcpDescription, rk4_step, rk4_substep
+from .description import FloatArray, IntArray, OcpDescription, rk4_step, rk4_substep
 
 
 @dataclass(frozen=True)
@@ -30,40 +30,41 @@ class RowMap:
     -1 (c - s) or 0 (hard); lo, hi (m,): row bounds (may be +-inf).
     """
 
-    src: np.ndarray
-    slack: np.ndarray
-    sign: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
+    src: IntArray
+    slack: IntArray
+    sign: FloatArray
+    lo: FloatArray
+    hi: FloatArray
 
     @property
     def m(self) -> int:
+        """Solver rows per interval."""
         return int(self.src.size)
 
 
 def build_row_map(desc: OcpDescription) -> RowMap:
-    soft_col = np.cumsum(desc.soft) - 1  # column of soft row i in the slack vector
-    src, slack, sign, lo, hi = [], [], [], [], []
+    """The solver rows of one interval (see the module docstring)."""
+    lc, uc, soft = desc.path_bounds()
+    soft_col = np.cumsum(soft) - 1  # column of soft row i in the slack vector
+    rows: list[tuple[int, int, float, float, float]] = []  # (src, slack, sign, lo, hi)
     for j in range(desc.n_sub):
         for i in range(desc.nc):
             idx = j * desc.nc + i
-            l, u = desc.lc[i], desc.uc[i]
-            if desc.soft[i]:
+            l, u = float(lc[i]), float(uc[i])
+            if soft[i]:
                 if np.isfinite(l):
-                    src.append(idx), slack.append(soft_col[i]), sign.append(1.0)
-                    lo.append(l), hi.append(np.inf)
+                    rows.append((idx, int(soft_col[i]), 1.0, l, np.inf))
                 if np.isfinite(u):
-                    src.append(idx), slack.append(soft_col[i]), sign.append(-1.0)
-                    lo.append(-np.inf), hi.append(u)
+                    rows.append((idx, int(soft_col[i]), -1.0, -np.inf, u))
             elif np.isfinite(l) or np.isfinite(u):
-                src.append(idx), slack.append(-1), sign.append(0.0)
-                lo.append(l), hi.append(u)
+                rows.append((idx, -1, 0.0, l, u))
+    table = np.array(rows, dtype=float).reshape(-1, 5)  # indices are small: exact as floats
     return RowMap(
-        np.asarray(src, int),
-        np.asarray(slack, int),
-        np.asarray(sign, float),
-        np.asarray(lo, float),
-        np.asarray(hi, float),
+        table[:, 0].astype(int),
+        table[:, 1].astype(int),
+        table[:, 2],
+        table[:, 3],
+        table[:, 4],
     )
 
 
@@ -87,10 +88,9 @@ class Transcription:
         x_end, X_sub = self.F(x, u, p)
         r = d.stage_residual(x, u, p, x_end)
         self.r_stage = cs.Function("r_stage", [x, u, p], [r]).expand()
-        if d.nc:
-            c = [
-                d.path_constraint(X_sub[:, j - 1], u, p, j / d.n_sub) for j in range(1, d.n_sub + 1)
-            ]
+        path = d.path_constraint
+        if d.nc and path is not None:  # nc > 0 only with a path constraint
+            c = [path(X_sub[:, j - 1], u, p, j / d.n_sub) for j in range(1, d.n_sub + 1)]
             c_sub = cs.vertcat(*c)
         else:
             c_sub = cs.SX(0, 1)
@@ -106,35 +106,39 @@ class Transcription:
         self._F_map = self.F.map(N)
 
     # ---- numpy helpers (no graph construction) ------------------------------------------
-    def total_cost(self, X: np.ndarray, U: np.ndarray, S: np.ndarray, P: np.ndarray) -> float:
+    def total_cost(self, X: FloatArray, U: FloatArray, S: FloatArray, P: FloatArray) -> float:
         """Cost of a trajectory; X (N+1, nx), U (N, nu), S (N, n_soft), P (N, np)."""
         return float(self.cost(X.T, U.T, S.reshape(self.desc.N, -1).T, P.T))
 
-    def constraint_values(self, X: np.ndarray, U: np.ndarray, P: np.ndarray) -> np.ndarray:
+    def constraint_values(self, X: FloatArray, U: FloatArray, P: FloatArray) -> FloatArray:
         """Path constraint at all sub-steps: (N, n_sub, nc)."""
         d = self.desc
         if d.nc == 0:
             return np.zeros((d.N, d.n_sub, 0))
-        c = self._c_map(X[:-1].T, U.T, P.T).full()  # (nc*n_sub, N)
+        c: FloatArray = self._c_map(X[:-1].T, U.T, P.T).full()  # (nc*n_sub, N)
         return c.T.reshape(d.N, d.n_sub, d.nc)
 
-    def min_slacks(self, X: np.ndarray, U: np.ndarray, P: np.ndarray) -> np.ndarray:
+    def min_slacks(self, X: FloatArray, U: FloatArray, P: FloatArray) -> FloatArray:
         """Smallest slacks (N, n_soft) making the soft rows of a given trajectory feasible."""
         d = self.desc
         if d.n_soft == 0:
             return np.zeros((d.N, 0))
-        c = self.constraint_values(X, U, P)[:, :, d.soft]  # (N, n_sub, ns)
-        lc, uc = d.lc[d.soft], d.uc[d.soft]
+        lc_all, uc_all, soft = d.path_bounds()
+        c = self.constraint_values(X, U, P)[:, :, soft]  # (N, n_sub, ns)
+        lc, uc = lc_all[soft], uc_all[soft]
         viol = np.maximum(np.maximum(lc - c, c - uc), 0.0)
-        return viol.max(axis=1)
+        worst: FloatArray = viol.max(axis=1)  # over the sub-steps
+        return worst
 
-    def integrate(self, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
-        return self.F(x, u, p)[0].full().reshape(-1)
+    def integrate(self, x: FloatArray, u: FloatArray, p: FloatArray) -> FloatArray:
+        """x_end (nx,) of one interval from x with input u and parameters p."""
+        x_end: FloatArray = self.F(x, u, p)[0].full().reshape(-1)
+        return x_end
 
 
 def shift_trajectory(
-    X: np.ndarray, U: np.ndarray, S: np.ndarray, x_append: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    X: FloatArray, U: FloatArray, S: FloatArray, x_append: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, bool]:
     """Shift a plan by one interval for warm starting.
 
     Drops the first interval, repeats the last input and slack, appends ``x_append`` (usually
@@ -151,7 +155,7 @@ def shift_trajectory(
     return Xs, Us, Ss, guard
 
 
-def shift_blocks(v: np.ndarray, n_blocks: int) -> np.ndarray:
+def shift_blocks(v: FloatArray, n_blocks: int) -> FloatArray:
     """Split v into ``n_blocks`` equal per-interval blocks; drop the first, repeat the last."""
     v = np.asarray(v, dtype=float)
     if n_blocks <= 1 or v.size == 0:

@@ -1,5 +1,10 @@
 """The MPC-ZCBF controller (do-mpc's "controller"): one description, Ipopt or RTI behind it.
 
+The controller holds its solver only through :class:`~hneuro.solvers.protocol.OcpSolver`: each
+step calls ``solver.solve(x0, P, guess)`` with the reference as the guess, and
+:meth:`MpcController.prepare` calls ``solver.prepare(P_next)`` while the plant moves. Which
+solver it is (and its warm-start and restart policy) is decided once, in :func:`make_solver`.
+
 Everything expensive is built once in the constructor — the casadi functions, the solver, the
 reference on the whole control grid and the per-interval parameter table — so :meth:`step` only
 slices arrays, calls the solver and checks its answer. A variant (safety form, fatigue ZCBFs on
@@ -12,7 +17,6 @@ previous plan (clipped) is used and the failure counted.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,12 +25,14 @@ from hneuro.control.barriers import form_flags
 from hneuro.control.problem import LAYOUT, MpcProblem, build_problem
 from hneuro.control.reference import Reference, ReferenceSamples
 from hneuro.io.names import SOLVERS
-from hneuro.io.scenario import Scenario
+from hneuro.io.scenario import ControllerSettings, Scenario
 from hneuro.model.layout import MU, NS, A, Q, V
 from hneuro.model.system import Neuroprosthesis
+from hneuro.solvers.description import OcpDescription
 from hneuro.solvers.ipopt import IpoptSolver
+from hneuro.solvers.protocol import OcpSolver
 from hneuro.solvers.result import OcpSolution
-from hneuro.solvers.rti import RtiSolver
+from hneuro.solvers.rti import DEFAULT_BACKEND, RtiSolver
 
 # Measured on the default swing at N = 20 (warm-started steps): the monotone barrier update took
 # ~31 iterations per step, the adaptive update with the probing oracle 6-15. The Gauss-Newton
@@ -39,6 +45,26 @@ IPOPT_OPTIONS = {"ipopt.mu_strategy": "adaptive", "ipopt.mu_oracle": "probing",
                  "ipopt.acceptable_constr_viol_tol": 1e-6}
 
 
+def make_solver(name: str, desc: OcpDescription, settings: ControllerSettings, *,
+                rti_backend: str | None = None, rti_init_iters: int = 10,
+                rti_restart_iters: int = 1, compiled: bool = True) -> OcpSolver:
+    """The solver called ``name`` (one of :data:`~hneuro.io.names.SOLVERS`) for ``desc``, set up
+    as the controller uses it (``settings``: the scenario's ``[controller]`` table)."""
+    if name == "ipopt":
+        return IpoptSolver(desc, hessian=settings.hessian, max_iter=settings.max_iter,
+                           max_cpu_time_s=settings.max_cpu_time_s, tol=1e-6,
+                           ipopt_options=IPOPT_OPTIONS, compiled=compiled)
+    if name == "rti":
+        # A real-time step must end. Converging QPs of the default swing and of campaign trials
+        # took at most 16 outer and ~200 inner iterations in all; a QP that does not converge
+        # ran 200 outer x 1500 inner (~17 s) with ProxQP's inner cap. 40 x 50 bounds a failing
+        # QP to ~0.1 s; it is then a fallback, not a stall.
+        return RtiSolver(desc, backend=rti_backend or DEFAULT_BACKEND, qp_max_iter=40,
+                         qp_max_iter_in=50, compiled=compiled, init_sqp_iters=rti_init_iters,
+                         restart_sqp_iters=rti_restart_iters)
+    raise ValueError(f"solver must be one of {SOLVERS}, got {name!r}")
+
+
 @dataclass
 class Decision:
     """What the controller decided at one control step."""
@@ -46,10 +72,10 @@ class Decision:
     u: np.ndarray  # (6,) applied input, within bounds
     solution: OcpSolution | None
     fallback: bool  # the solver failed; u comes from the previous plan
-    solve_time_s: float
-    preparation_time_s: float
-    feedback_time_s: float
-    iterations: int
+    solve_time_s: float  # [s] the solver's work for this step: preparation + feedback
+    preparation_time_s: float  # [s] work without the measured state (RTI; Ipopt: 0)
+    feedback_time_s: float  # [s] work after the state was measured (Ipopt: the whole solve)
+    iterations: int  # Ipopt iterations, or the RTI feedback's QP iterations
     status: str
     slack_active: bool
 
@@ -59,9 +85,9 @@ def place_obstacle(scenario: Scenario, reference: Reference) -> tuple[np.ndarray
     obs = scenario.obstacle
     if obs.center_m is not None:
         return np.array(obs.center_m, float), obs.radius_m
-    t = obs.along_swing * reference.duration
+    t = obs.path_fraction * reference.duration
     z = reference.sample([t]).z[0]
-    return z - np.array([0.0, obs.below_path_m]), obs.radius_m
+    return z - np.array([0.0, obs.depth_fraction * obs.radius_m]), obs.radius_m
 
 
 class MpcController:
@@ -85,22 +111,10 @@ class MpcController:
         self.dt, self.N = c.dt_s, c.horizon
         self.mu_d = scenario.fatigue.mu_d6()
         self.problem = problem or build_problem(system, c, self.mu_d)
-        desc = self.problem.description
         self.solver_name = solver
-        if solver == "ipopt":
-            self.solver = IpoptSolver(desc, hessian=c.hessian, max_iter=c.max_iter,
-                                      max_cpu_time_s=c.max_cpu_time_s, tol=1e-6,
-                                      ipopt_options=IPOPT_OPTIONS, compiled=compiled)
-        else:
-            kw = {"backend": rti_backend} if rti_backend else {}
-            # A real-time step must end. Converging QPs of the default swing and of campaign
-            # trials took at most 16 outer and ~200 inner iterations in all; a QP that does
-            # not converge ran 200 outer x 1500 inner (~17 s) with ProxQP's inner cap. 40 x 50
-            # bounds a failing QP to ~0.1 s; it is then a fallback, not a stall.
-            self.solver = RtiSolver(desc, qp_max_iter=40, qp_max_iter_in=50, compiled=compiled,
-                                    **kw)
-        self.rti_init_iters = rti_init_iters
-        self.rti_restart_iters = rti_restart_iters
+        self.solver: OcpSolver = make_solver(
+            solver, self.problem.description, c, rti_backend=rti_backend,
+            rti_init_iters=rti_init_iters, rti_restart_iters=rti_restart_iters, compiled=compiled)
         # Reference on the whole control grid (+ one horizon): steps only slice it.
         n_steps = int(np.ceil(scenario.time_limit / self.dt)) + 1
         self.grid = reference.sample(self.dt * np.arange(n_steps + self.N + 1))
@@ -166,13 +180,9 @@ class MpcController:
 
     def reset(self) -> None:
         """Forget warm starts and the previous plan (before a new swing)."""
-        if isinstance(self.solver, IpoptSolver):
-            self.solver.reset()
+        self.solver.reset()
         self._plan: np.ndarray | None = None
         self._plan_age = 0
-        self._started = False
-        self._restart = False  # RTI: the last QP failed; start over from the reference guess
-        self._prepared: tuple[int, float] | None = None  # (step, preparation time [s])
 
     # ------------------------------------------------------------ guesses
     def reference_guess(self, k: int, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -189,46 +199,23 @@ class MpcController:
 
     # ------------------------------------------------------------ the step
     def prepare(self, k: int) -> float:
-        """RTI preparation phase for step k, before its state is measured (linearize, condense).
+        """The solver's preparation for step k, before its state is measured (RTI: linearize,
+        condense; Ipopt: nothing).
 
-        Call it while the plant runs step k-1; :meth:`step` then only solves the feedback QP.
-        Returns its wall time [s] (0 for Ipopt, or before the first step).
+        Call it while the plant runs step k-1; :meth:`step` then only does the feedback.
+        Returns its wall time [s] (0 when the solver has nothing to prepare).
         """
-        if self.solver_name != "rti" or not self._started or self._restart:
-            return 0.0
-        self._prepared = (k, self.solver.prepare(self.parameters(k)))
-        return self._prepared[1]
+        return self.solver.prepare(self.parameters(k))
 
     def step(self, k: int, s: np.ndarray) -> Decision:
         """Decide the input for control step k from the measured state s (16,)."""
-        P = self.parameters(k)
-        prep = 0.0
-        t0 = time.perf_counter()
-        if self.solver_name == "ipopt":
-            guess = None if self._started else self.reference_guess(k, s)
-            sol = self.solver.solve(s, P, guess=guess)
-            fb = sol.stats.wall_time_s
-        else:
-            # The first step, and the step after a failed QP, start from the reference guess
-            # (counted as preparation): a plan whose QP failed is a poor linearization point,
-            # and shifting it again failed again and again (56 of 60 steps in one campaign
-            # trial, which then collided). The first step runs 10 full SQP iterations; a
-            # restart only 1, since 10 QPs that keep failing cost seconds.
-            if not self._started or self._restart:
-                iters = self.rti_restart_iters if self._started else self.rti_init_iters
-                self.solver.initialize(s, P, guess=self.reference_guess(k, s), sqp_iters=iters)
-                prep = time.perf_counter() - t0 + self.solver.prepare(P)
-            elif self._prepared is not None and self._prepared[0] == k:
-                prep = self._prepared[1]
-            else:
-                prep = self.solver.prepare(P)
-            self._prepared = None
-            sol = self.solver.feedback(s)
-            fb = sol.stats.feedback_time_s
-        wall = time.perf_counter() - t0
-        self._started = True
-        ok = sol.success and np.all(np.isfinite(sol.U))
-        self._restart = self.solver_name == "rti" and not ok
+        # The solver uses the reference guess only when it has no plan of its own (after a
+        # reset, RTI after a failed QP); building it costs ~25 µs against milliseconds per
+        # solve, so it is built every step rather than asking the solver whether it needs one.
+        guess = self.reference_guess(k, s)
+        sol = self.solver.solve(s, self.parameters(k), guess)
+        st = sol.stats
+        ok = bool(sol.success and np.all(np.isfinite(sol.U)))
         lo, hi = self.system.u_min, self.system.u_max
         if ok:
             self._plan, self._plan_age = sol.U.copy(), 0
@@ -238,10 +225,9 @@ class MpcController:
             if self._plan is not None:
                 u = self._plan[min(self._plan_age, len(self._plan) - 1)]
             else:  # no plan yet: the reference activation is the best safe guess
-                u = self.reference_guess(k, s)[1][0]
+                u = guess[1][0]
         u = np.clip(np.nan_to_num(u, nan=0.0), lo, hi)
-        solve_time = prep + fb if self.solver_name == "rti" else wall
-        return Decision(u=u, solution=sol, fallback=not ok, solve_time_s=solve_time,
-                        preparation_time_s=prep, feedback_time_s=fb,
-                        iterations=int(sol.stats.iterations), status=sol.stats.status,
-                        slack_active=bool(sol.active_slacks))
+        return Decision(u=u, solution=sol, fallback=not ok, solve_time_s=st.solve_time_s,
+                        preparation_time_s=st.preparation_time_s,
+                        feedback_time_s=st.feedback_time_s, iterations=int(st.iterations),
+                        status=st.status, slack_active=bool(sol.active_slacks))

@@ -16,6 +16,7 @@ import time
 import warnings
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import casadi as cs
 import numpy as np
@@ -53,19 +54,21 @@ def peer_do_mpc(loop: ClosedLoop, n_steps: int) -> dict | None:
     except ImportError:
         return None
     ctl = loop.controller
-    desc = ctl.problem.description
-    tr_F = ctl.solver.tr.F if hasattr(ctl.solver, "tr") else None
+    desc = ctl.solver.desc
+    path = desc.path_constraint
+    if path is None:  # the controller's OCP always has its barrier rows
+        raise ValueError("peer_do_mpc needs an OCP with path constraints")
+    F = ctl.solver.integrator  # the very discretization our solvers plan with
     model = do_mpc.model.Model("discrete", "SX")
     x = model.set_variable("_x", "x", (desc.nx, 1))
     u = model.set_variable("_u", "u", (desc.nu, 1))
     p = model.set_variable("_tvp", "p", (desc.np_, 1))
-    x_end, X_sub = tr_F(x, u, p)
+    x_end, X_sub = F(x, u, p)
     model.set_rhs("x", x_end)
     r = desc.stage_residual(x, u, p, x_end)
     model.set_expression("lterm", 0.5 * cs.sumsqr(r))
     model.set_expression("mterm", 0.5 * cs.sumsqr(desc.terminal_residual(x, p)))
-    c = cs.vertcat(*[desc.path_constraint(X_sub[:, j], u, p, (j + 1) / desc.n_sub)
-                     for j in range(desc.n_sub)])
+    c = cs.vertcat(*[path(X_sub[:, j], u, p, (j + 1) / desc.n_sub) for j in range(desc.n_sub)])
     model.set_expression("cbf", -c)
     model.setup()
     mpc = do_mpc.controller.MPC(model)
@@ -109,7 +112,8 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
     """Run the benchmark, print the table and write ``bench.json``."""
     subject = load_subject(subject_path("example"))
     base = Scenario()
-    rows, results = [], {}
+    rows: list[dict[str, Any]] = []
+    results: dict[str, Any] = {}
     for N in horizons:
         sc = replace(base, controller=replace(base.controller, horizon=N))
         runs = {}
@@ -123,10 +127,9 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
                    "real_time_factor": float(np.median(step_t) / sc.controller.dt_s),
                    "collided": s["collided"], "min_clearance_mm": 1e3 * s["min_clearance_m"],
                    "reached_target": s["reached_target"], "solver_failures": s["solver_failures"],
-                   "iterations_median": s["iterations"]["median"]}
-            if solver == "rti":
-                row["feedback"] = _stats_ms(r["feedback_time_s"][:-1])
-                row["preparation"] = _stats_ms(r["preparation_time_s"][:-1])
+                   "iterations_median": s["iterations"]["median"],
+                   "feedback": _stats_ms(r["feedback_time_s"][:-1]),
+                   "preparation": _stats_ms(r["preparation_time_s"][:-1])}
             runs[solver] = (loop, r, row)
             rows.append(row)
             log(_fmt(row))

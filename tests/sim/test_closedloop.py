@@ -144,15 +144,15 @@ def test_cli_run_writes_outputs(tmp_path, capsys):
 
 def test_out_of_range_solver_output_never_leaves_the_controller(rti_loop, monkeypatch):
     ctl, sys = rti_loop.controller, rti_loop.system
-    real = ctl.solver.feedback
+    real = ctl.solver.solve
     wild = {"U0": np.array([5.0, -3.0, 2.0, -2.0, 1.5, -0.2])}
 
-    def wild_feedback(x0):
-        sol = real(x0)
+    def wild_solve(x0, P, guess=None):
+        sol = real(x0, P, guess)
         sol.U[0] = wild["U0"]  # reported a success, yet out of every bound
         return sol
 
-    monkeypatch.setattr(ctl.solver, "feedback", wild_feedback)
+    monkeypatch.setattr(ctl.solver, "solve", wild_solve)
     ctl.reset()
     d = ctl.step(0, rti_loop.initial_state())
     assert not d.fallback

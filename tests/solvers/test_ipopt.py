@@ -44,12 +44,13 @@ def test_double_integrator_matches_lq_optimum(hessian):
     np.testing.assert_allclose(sol.U.ravel(), U, atol=1e-6)
     np.testing.assert_allclose(sol.X, X, atol=1e-6)
     assert sol.X.shape == (21, 2) and sol.U.shape == (20, 1) and sol.slacks.shape == (20, 0)
-    assert sol.stats.iterations > 0 and sol.stats.wall_time_s > 0
+    assert sol.stats.iterations > 0 and sol.stats.feedback_time_s > 0
+    assert sol.stats.preparation_time_s == 0.0  # nothing of an Ipopt solve can be done early
 
 
 def test_bounds_hold_exactly():
     d = double_integrator(u_max=2.0)
-    sol = IpoptSolver(d).solve([0.0, 0.0], [1.0])
+    sol = IpoptSolver(d, hessian="exact").solve([0.0, 0.0], [1.0])
     assert sol.success
     assert np.isclose(sol.U.max(), 2.0)  # active bound ...
     assert np.all(sol.U <= 2.0) and np.all(sol.U >= -2.0)  # ... never exceeded
@@ -57,8 +58,8 @@ def test_bounds_hold_exactly():
 
 def test_soft_path_constraint_respected_at_substeps():
     d = double_integrator(p_max=0.5, n_sub=4)
-    sol = IpoptSolver(d, tol=1e-10).solve([0.0, 0.0], [1.0])
-    free = IpoptSolver(double_integrator(n_sub=4)).solve([0.0, 0.0], [1.0])
+    sol = IpoptSolver(d, hessian="exact", tol=1e-10).solve([0.0, 0.0], [1.0])
+    free = IpoptSolver(double_integrator(n_sub=4), hessian="exact").solve([0.0, 0.0], [1.0])
     assert free.X[:, 0].max() > 0.9  # unconstrained optimum goes to ~1
     c = Transcription(d).constraint_values(sol.X, sol.U, np.ones((20, 1)))
     assert sol.success and not sol.active_slacks
@@ -69,7 +70,7 @@ def test_soft_path_constraint_respected_at_substeps():
 def test_infeasible_soft_constraint_reports_active_slacks():
     # starting at p = 0.4 with v = 3 m/s and |a| <= 2: p <= 0.5 cannot hold early on
     d = double_integrator(p_max=0.5, u_max=2.0)
-    sol = IpoptSolver(d, tol=1e-10).solve([0.4, 3.0], [0.0])
+    sol = IpoptSolver(d, hessian="exact", tol=1e-10).solve([0.4, 3.0], [0.0])
     assert sol.success and sol.active_slacks
     c = Transcription(d).constraint_values(sol.X, sol.U, np.zeros((20, 1)))
     # softened rows: c <= 0.5 + s holds per interval, with s the smallest such slack
@@ -81,24 +82,33 @@ def test_infeasible_soft_constraint_reports_active_slacks():
 
 def test_warm_start_and_guess():
     d = van_der_pol()
-    s = IpoptSolver(d, tol=1e-10)
+    s = IpoptSolver(d, hessian="exact", tol=1e-10)
     x0, P = np.array([1.5, 0.5]), np.array([1.0])
     cold = s.solve(x0, P)
     x1 = cold.X[1]
-    warm = s.solve(x1, P)  # shifted primal-dual warm start for the next MPC problem
-    ref = IpoptSolver(d, tol=1e-10).solve(x1, P)
+    junk = (np.full((21, 2), 5.0), np.zeros((20, 1)))
+    warm = s.solve(x1, P, guess=junk)  # the shifted warm start wins over a guess
+    ref = IpoptSolver(d, hessian="exact", tol=1e-10).solve(x1, P)
     assert warm.stats.extra["warm_started"]
     np.testing.assert_allclose(warm.U, ref.U, atol=1e-6)
     assert warm.stats.iterations < ref.stats.iterations
+    s.reset()
     g = s.solve(x0, P, guess=(cold.X, cold.U))
-    # a primal guess starts Ipopt cold (duals unknown) but at the optimum: same answer
+    # after reset the guess is used: Ipopt starts cold (duals unknown) but at the optimum
     assert not g.stats.extra["warm_started"] and g.stats.iterations <= cold.stats.iterations
     np.testing.assert_allclose(g.U, cold.U, atol=1e-6)
 
 
+def test_default_hessian_is_the_controllers():
+    from hneuro.io.scenario import ControllerSettings
+
+    s = IpoptSolver(double_integrator())
+    assert s.hessian == "gauss-newton" == ControllerSettings().hessian
+
+
 def test_non_finite_result_is_a_failure(monkeypatch):
     d = double_integrator()
-    s = IpoptSolver(d)
+    s = IpoptSolver(d, hessian="exact")
     real = s._cold
 
     def bad(**kw):

@@ -24,7 +24,7 @@ def _fixed_iterations(rti, n):
 @pytest.mark.parametrize("backend", ["sparse", "condensed"])
 def test_rti_fixed_problem_reaches_ipopt_optimum(backend):
     d = van_der_pol()  # input bound active on several intervals
-    ref = IpoptSolver(d, tol=1e-12).solve(X0, P)
+    ref = IpoptSolver(d, hessian="exact", tol=1e-12).solve(X0, P)
     sol = _fixed_iterations(RtiSolver(d, backend=backend, qp_eps_abs=1e-10), 15)
     assert np.isclose(np.abs(ref.U).max(), 0.75)
     np.testing.assert_allclose(sol.X, ref.X, atol=1e-5)
@@ -35,8 +35,8 @@ def test_rti_fixed_problem_reaches_ipopt_optimum(backend):
 
 def test_rti_condensed_with_soft_path_constraint_reaches_ipopt_optimum():
     d = van_der_pol(x2_min=-0.6)
-    ref = IpoptSolver(d, tol=1e-12).solve(X0, P)
-    free = IpoptSolver(van_der_pol()).solve(X0, P)
+    ref = IpoptSolver(d, hessian="exact", tol=1e-12).solve(X0, P)
+    free = IpoptSolver(van_der_pol(), hessian="exact").solve(X0, P)
     assert free.X[:, 1].min() < -0.8 and ref.X[:, 1].min() > -0.6 - 1e-6  # constraint matters
     sol = _fixed_iterations(RtiSolver(d, backend="condensed", qp_eps_abs=1e-10), 15)
     np.testing.assert_allclose(sol.X, ref.X, atol=1e-5)
@@ -110,8 +110,9 @@ def test_shift_guard_in_rti(monkeypatch):
 
 def test_rti_rejects_bad_usage():
     rti = RtiSolver(van_der_pol())
-    with pytest.raises(RuntimeError, match="initialize"):
-        rti.prepare(P)
+    assert rti.prepare(P) == 0.0  # no plan yet: nothing to prepare ...
+    with pytest.raises(RuntimeError, match="prepare"):  # ... so there is nothing to feed back
+        rti.feedback(X0)
     with pytest.raises(ValueError, match="backend"):
         RtiSolver(van_der_pol(), backend="dense")
 
