@@ -85,9 +85,9 @@ def place_obstacle(scenario: Scenario, reference: Reference) -> tuple[np.ndarray
     obs = scenario.obstacle
     if obs.center_m is not None:
         return np.array(obs.center_m, float), obs.radius_m
-    t = obs.path_fraction * reference.duration
+    t = obs.along_swing * reference.duration
     z = reference.sample([t]).z[0]
-    return z - np.array([0.0, obs.depth_fraction * obs.radius_m]), obs.radius_m
+    return z - np.array([0.0, obs.below_path_m]), obs.radius_m
 
 
 class MpcController:
