@@ -48,6 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hneuro.io.bundled import resolve_campaign, resolve_scenario, resolve_subject
 from hneuro.io.names import SEGMENTS
 from hneuro.io.scenario import Disturbance, load_scenario
 from hneuro.io.settings import CAMPAIGN
@@ -136,25 +137,20 @@ def _range(tab: Table, name: str) -> Range | None:
     return None if low_high is None else Range(*low_high)
 
 
-def _resolve(base: Path, name: str) -> Path:
-    p = Path(name).expanduser()
-    return p if p.is_absolute() else (base.parent / p).resolve()
-
-
 def load_campaign(path: str | Path) -> CampaignSpec:
     """Read and validate a campaign file; every subject and scenario it names is loaded once
     here, so a broken one is reported before any trial runs."""
-    path = Path(path)
+    path = resolve_campaign(path)
     root = Table(read_toml(path), path, schema=CAMPAIGN)
     trials = root.get("trials")
     seed = root.get("seed")
     scenario_file = None
     if root.has("scenario"):
-        scenario_file = _resolve(path, root.get("scenario"))
+        scenario_file = resolve_scenario(root.get("scenario"), path.parent)
         load_scenario(scenario_file)
 
     t = root.sub("subjects")
-    subject_files = tuple(_resolve(path, f) for f in t.get("files"))
+    subject_files = tuple(resolve_subject(f, path.parent) for f in t.get("files"))
     height = _range(t, "height_m")
     mass = _range(t, "mass_kg")
     t.done()

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hneuro.io.bundled import resolve_scenario
 from hneuro.io.names import ACTUATORS, ANKLE_MUSCLES, FES_MUSCLES
 from hneuro.io.settings import SCENARIO
 from hneuro.io.tables import Table, read_toml
@@ -153,10 +154,10 @@ def _per_muscle(tab: Table, muscles: tuple[str, ...]) -> dict[str, float]:
 
 
 def load_scenario(path: str | Path | None) -> Scenario:
-    """Read and validate a scenario file (None: all defaults)."""
+    """Read and validate a scenario file, by path or bundled name (None: all defaults)."""
     if path is None:
         return Scenario()
-    path = Path(path)
+    path = resolve_scenario(path)
     root = Table(read_toml(path), path, schema=SCENARIO)
 
     t = root.sub("obstacle")
