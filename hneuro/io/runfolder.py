@@ -114,10 +114,12 @@ class TrajectoryStep:
     solve_time_s: float | None = _columns(
         Column("solve_time_s", "s", "controller time for the step (wall clock)", False))
     preparation_time_s: float | None = _columns(
-        Column("preparation_time_s", "s", "RTI preparation phase of the step (wall clock)",
+        Column("preparation_time_s", "s", "preparation phase of the step, before the state is "
+           "measured (wall clock; 0 for Ipopt)",
                False))
     feedback_time_s: float | None = _columns(
-        Column("feedback_time_s", "s", "RTI feedback phase of the step (wall clock)", False))
+        Column("feedback_time_s", "s", "feedback phase of the step, from the measured state "
+               "(wall clock)", False))
     iterations: float | None = _columns(
         Column("iterations", "1", "solver iterations of the step", False))
     fallback: float | None = _columns(
@@ -351,7 +353,8 @@ class RunSummary(_Record):
     ankle muscle; ``min_clearance_m`` is min ‖z_toe − z_c‖ − R over the plant samples [m];
     ``omega_inf`` the largest modelling error ‖ω‖ (see :mod:`hneuro.sim.theorems`) and
     ``omega_parts_inf`` that of each of its parts. ``preparation_time_s`` and
-    ``feedback_time_s`` exist for the RTI solver only.
+    ``feedback_time_s`` split ``solve_time_s`` into its phases (absent in folders written before
+    every solver reported both).
     """
 
     status: str  # "ok" or "diverged" (the plant's state became non-finite)

@@ -244,7 +244,6 @@ class ClosedLoop:
             robust_obstacle=ctl.safety == "robust",
             robust_fatigue=ctl.safety == "robust" and ctl.fatigue_cbf,
             exact=n_slack == 0 and n_fail == 0))
-        rti = ctl.solver_name == "rti"
         summary = RunSummary(
             status="ok" if error is None else "diverged",
             error=error,
@@ -279,9 +278,9 @@ class ClosedLoop:
             omega_parts_inf=dict(self.omega.part_max),
             # a verdict key theorems.py adds but the schema lacks fails here, not in a reader
             theorems=Theorems(**{name: TheoremVerdict(**v) for name, v in verdicts.items()}),
-            preparation_time_s=(Stats.of([d.preparation_time_s for d in decisions]) if rti
-                                else None),
-            feedback_time_s=Stats.of([d.feedback_time_s for d in decisions]) if rti else None,
+            # every solver reports both phases (Ipopt: no preparation, all of it feedback)
+            preparation_time_s=Stats.of([d.preparation_time_s for d in decisions]),
+            feedback_time_s=Stats.of([d.feedback_time_s for d in decisions]),
         )
         return RunResult(summary, cols, np.array(sample_t), toe, predicted, urdf=leg.urdf,
                          subject_file=self.subject.file, scenario_file=sc.file)
