@@ -4,6 +4,7 @@ exit status 2, no traceback."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -265,6 +266,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"hneuro: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `hneuro schema | head`: the reader left; say nothing more
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, as a shell reports a process killed by it
     except OSError as exc:  # an output folder that cannot be written, a file that vanished
         where = exc.filename or "<output>"
         print(f"hneuro: error: {where}: {exc.strerror or exc}", file=sys.stderr)
