@@ -44,8 +44,9 @@ def _cmd_run(args) -> int:
 
     subject = load_subject(args.subject)
     scenario = load_scenario(args.scenario)
+    plant = load_subject(args.plant_subject) if args.plant_subject else None
     loop = ClosedLoop(subject, scenario, solver=args.solver, safety=args.safety,
-                      fatigue_cbf=not args.no_fatigue_cbf)
+                      fatigue_cbf=not args.no_fatigue_cbf, plant_subject=plant)
     on_step = None
     if args.view:
         from hneuro.viz.live import LiveView  # viz depends on hneuro, never the other way round
@@ -60,7 +61,8 @@ def _cmd_run(args) -> int:
         print(f"hneuro: error: {s['error']}; the partial trajectory is in {out}",
               file=sys.stderr)
         return 1
-    print(f"{subject.name} {s['safety']}/{s['solver']}: collided={s['collided']} "
+    on = "" if s["plant_subject"] == subject.name else f" on {s['plant_subject']}"
+    print(f"{subject.name}{on} {s['safety']}/{s['solver']}: collided={s['collided']} "
           f"min_clearance={1000 * s['min_clearance_m']:+.1f} mm reached={s['reached_target']} "
           f"final_error={1000 * s['final_error_m']:.1f} mm min_mu_df={s['min_mu']['df']:.5f} "
           f"solve median={1000 * s['solve_time_s']['median']:.1f} ms "
@@ -207,6 +209,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="one closed-loop swing; writes summary.json, trajectory.csv")
     p.add_argument("subject", help=_SUBJECT_HELP)
     p.add_argument("--scenario", type=Path, default=None, help="scenario TOML file")
+    p.add_argument("--plant-subject", default=None, metavar="TRUE",
+                   help="the person the plant simulates (a subject file or bundled name; "
+                        "default SUBJECT, the controller's model); a scenario [mismatch] "
+                        "applies to it")
     p.add_argument("--safety", choices=SAFETY_FORMS, default="robust")
     p.add_argument("--no-fatigue-cbf", action="store_true", help="drop the fatigue ZCBFs")
     p.add_argument("--solver", choices=SOLVERS, default="ipopt")

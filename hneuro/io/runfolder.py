@@ -8,6 +8,9 @@ A run folder (written by ``RunResult.save``, read by :func:`read_run`) holds
 - ``toe_samples.csv``: the true toe at every plant sample (:data:`TOE_SAMPLES`);
 - ``prediction.csv``: the MPC's predicted toe path at every step (:data:`PREDICTION`);
 - ``leg.urdf``: the leg the run used, and copies of ``subject.toml`` / ``scenario.toml``.
+- ``plant.urdf``: the plant's leg (another person's when the plant is not the controller's
+  subject: ``summary.json``'s ``plant_subject`` and ``mismatch``); ``leg.urdf`` stays the
+  controller's model.
 
 SI units throughout (s, m, rad); numbers are written as ``%.10g`` in the CSV files and exactly
 (``repr``) in the JSON. The format is the one the closed loop wrote before this module existed,
@@ -34,6 +37,7 @@ import numpy as np
 
 from hneuro.io.atomic import atomic_path, write_text_atomic
 from hneuro.io.errors import ConfigError
+from hneuro.io.mismatch import MISMATCH_KEYS
 from hneuro.io.names import ACTUATORS, ANKLE_MUSCLES, FES_MUSCLES, JOINTS, MOTORS
 
 SUMMARY_FILE = "summary.json"
@@ -41,6 +45,7 @@ TRAJECTORY_FILE = "trajectory.csv"
 TOE_SAMPLES_FILE = "toe_samples.csv"
 PREDICTION_FILE = "prediction.csv"
 URDF_FILE = "leg.urdf"
+PLANT_URDF_FILE = "plant.urdf"
 SUBJECT_COPY = "subject.toml"
 SCENARIO_COPY = "scenario.toml"
 
@@ -360,6 +365,12 @@ class RunSummary(_Record):
     status: str  # "ok" or "diverged" (the plant's state became non-finite)
     error: str | None  # what diverged, and when
     subject: str
+    # The plant's subject (the controller's name when the plant is its model) and the
+    # [mismatch] factors applied to it, every key (hneuro.io.mismatch.MISMATCH_KEYS), 1
+    # included. Absent in folders written before the plant could be another person.
+    plant_subject: str | None = field(default=None, metadata=_OMIT_IF_NONE)
+    mismatch: dict[str, float] | None = field(default=None,
+                                              metadata={**_OMIT_IF_NONE, "keys": MISMATCH_KEYS})
     safety: str  # robust | nominal | euclidean
     fatigue_cbf: bool
     solver: str  # ipopt | rti
@@ -455,15 +466,16 @@ def write_run(out_dir: str | Path, *, summary: RunSummary, columns: Mapping[str,
               samples_t: np.ndarray, samples_toe: np.ndarray,
               predicted_toe: Sequence[np.ndarray | None] = (), urdf: str = "",
               subject_file: str | Path | None = None,
-              scenario_file: str | Path | None = None) -> Path:
+              scenario_file: str | Path | None = None, plant_urdf: str = "") -> Path:
     """Write a run folder; returns its path.
 
     ``columns``: exactly :data:`TRAJECTORY_COLUMNS`, each (n,); ``samples_t`` (m,) [s] and
     ``samples_toe`` (m, 2) [m]: the true toe at every plant sample; ``predicted_toe[k]``: the
     predicted toe path (N+1, 2) [m] at step k, or None where the solver gave none (no
     ``prediction.csv`` if there is none at all). The subject and scenario files are copied if
-    given and present. Each file is replaced atomically, so a killed run leaves old or new
-    files, never half of one.
+    given and present; ``urdf`` is written as ``leg.urdf`` (the controller's model) and
+    ``plant_urdf`` as ``plant.urdf`` (the plant's leg), each if given. Each file is replaced
+    atomically, so a killed run leaves old or new files, never half of one.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -487,6 +499,8 @@ def write_run(out_dir: str | Path, *, summary: RunSummary, columns: Mapping[str,
         _write_numeric(out / PREDICTION_FILE, PREDICTION, np.vstack(pred))
     if urdf:
         write_text_atomic(out / URDF_FILE, urdf)
+    if plant_urdf:
+        write_text_atomic(out / PLANT_URDF_FILE, plant_urdf)
     for src, name in ((subject_file, SUBJECT_COPY), (scenario_file, SCENARIO_COPY)):
         if src is not None and Path(src).is_file():
             write_text_atomic(out / name, Path(src).read_text())

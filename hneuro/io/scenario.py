@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from hneuro.io.bundled import resolve_scenario
+from hneuro.io.mismatch import Mismatch, read_mismatch
 from hneuro.io.names import ACTUATORS, ANKLE_MUSCLES, FES_MUSCLES
 from hneuro.io.settings import SCENARIO
 from hneuro.io.tables import Table, read_toml
@@ -140,6 +141,8 @@ class Scenario:
     controller: ControllerSettings = field(default_factory=ControllerSettings)
     disturbance: Disturbance = field(default_factory=Disturbance)
     plant_dt_s: float = SCENARIO.default("plant.dt_int_s")
+    # the plant as another person (hneuro.io.mismatch); all ones: the plant is the subject
+    mismatch: Mismatch = field(default_factory=Mismatch)
     file: Path | None = None
 
     @property
@@ -213,6 +216,8 @@ def load_scenario(path: str | Path | None) -> Scenario:
     t = root.sub("plant")
     plant_dt = t.get("dt_int_s")
     t.done()
+    mismatch = read_mismatch(root.sub("mismatch"))
     root.done()
     return Scenario(obstacle=obstacle, swing=swing, time_limit_s=time_limit, fatigue=fatigue,
-                    controller=ctl, disturbance=dist, plant_dt_s=plant_dt, file=path)
+                    controller=ctl, disturbance=dist, plant_dt_s=plant_dt, mismatch=mismatch,
+                    file=path)

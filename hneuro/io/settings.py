@@ -244,6 +244,7 @@ class Schema:
 _WINTER_LENGTH = PerName({s: f"{anth.WINTER[s][1]:g} × height_m" for s in SEGMENTS})
 _WINTER_MASS = PerName({s: f"{anth.WINTER[s][0]:g} × mass_kg" for s in SEGMENTS})
 _MODEL_ONLY = "required in [model]"
+_FACTOR = Bounds(0.0, 10.0, open_lo=True)  # a scale factor: positive, at most tenfold
 
 
 def _per_muscle(kf: float, ke: float, pf: float, df: float) -> PerName:
@@ -309,6 +310,9 @@ SUBJECT = Schema("subject", "Subject file", (
             NONNEG),
     Setting("passive.ankle_damping_Nms", "number", "N·m·s/rad", "ankle viscous damping", 0.3,
             NONNEG),
+    # 1: the published means; a mismatched plant ([mismatch] passive_scale) sets it
+    Setting("passive.scale", "number", "1",
+            "factor on the elastic moments and the damping together", 1.0, _FACTOR),
     Setting("model.urdf", "path", "-",
             "an existing URDF instead of the template (relative to this file)",
             required=True, note=_MODEL_ONLY, rule="no [segments] with it"),
@@ -328,6 +332,20 @@ SUBJECT = Schema("subject", "Subject file", (
 ))
 
 # ================================================================================ scenario
+# [mismatch]: the plant's value of each quantity divided by the controller's model's
+_MISMATCH = (
+    ("mass_scale", "body segment masses (not the exoskeleton's parts: the device is known)"),
+    ("inertia_scale", "body segments' inertias about their COM, beyond what mass and length give"),
+    ("length_scale", "body segment lengths (thigh, shank, foot, ankle height)"),
+    ("tau_max_scale", "peak FES torques τ_max of every muscle"),
+    ("T_f_scale", "fatigue time constants T_f (< 1: fatigues faster)"),
+    ("T_r_scale", "recovery time constants T_r"),
+    ("T_act_scale", "FES activation time constants T_act"),
+    ("passive_scale", "passive elastic moments and damping"),
+    ("motor_scale", "peak motor torques κ_h, κ_k"),
+)
+_MUSCLE_FACTORS = ("tau_max_scale", "T_f_scale", "T_r_scale", "T_act_scale")
+
 SCENARIO = Schema("scenario", "Scenario file", (
     Setting("obstacle.center_m", "vector", "m", "disc centre (forward, up) in the hip frame",
             length=2, note="on the path"),
@@ -412,6 +430,14 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("disturbance.seed", "integer", "1", "seed of the random phases", 0, NONNEG),
     Setting("plant.dt_int_s", "number", "s", "plant integration step", 1e-3,
             Bounds(1e-5, 1e-3)),
+    # The plant as another person: factors turning the controller's subject into the plant's
+    # (hneuro.io.mismatch; literature ranges in the README, "A plant that is another person").
+    *(Setting(f"mismatch.{name}", "number", "1", meaning, 1.0,
+              Bounds(0.5, 2.0) if name == "length_scale" else _FACTOR)
+      for name, meaning in _MISMATCH),
+    *(Setting(f"mismatch.muscles.<muscle>.{name}", "number", "1",
+              f"this muscle's factor, times the table-wide {name}", 1.0, _FACTOR)
+      for name, _ in _MISMATCH if name in _MUSCLE_FACTORS),
 ), renamed=(
     Renamed(Setting("obstacle.path_fraction", "number", "1", "old name of along_swing", 0.5,
                     Bounds(0.0, 1.0)), "obstacle.along_swing", "the same fraction"),

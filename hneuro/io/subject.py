@@ -55,10 +55,16 @@ DEFAULT_MUSCLES: dict[str, MuscleParams] = {
 
 @dataclass(frozen=True)
 class Segment:
-    """A body segment: length [m] (joint to joint; heel to toe for the foot) and mass [kg]."""
+    """A body segment: length [m] (joint to joint; heel to toe for the foot) and mass [kg].
+
+    ``inertia_scale`` multiplies its rotational inertia about its COM, Winter's m (ρ L)² with ρ
+    the radius-of-gyration fraction: 1 for a subject file, another value for a mismatched plant
+    (:func:`hneuro.io.mismatch.mismatched_subject`) whose inertia errs beyond its mass and length.
+    """
 
     length_m: float
     mass_kg: float
+    inertia_scale: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -85,13 +91,15 @@ class Exoskeleton:
 class Passive:
     """Passive joint torques: Riener & Edrich 1999 elastic moments plus viscous damping.
 
-    Damping [N·m·s/rad]: hip 1.0, knee 0.5, ankle 0.3 for the leg alone (estimate).
+    Damping [N·m·s/rad]: hip 1.0, knee 0.5, ankle 0.3 for the leg alone (estimate). ``scale``
+    multiplies the whole passive torque F, elastic and viscous (1: these means).
     """
 
     enabled: bool = _PAS["enabled"]
     hip_damping_Nms: float = _PAS["hip_damping_Nms"]
     knee_damping_Nms: float = _PAS["knee_damping_Nms"]
     ankle_damping_Nms: float = _PAS["ankle_damping_Nms"]
+    scale: float = _PAS["scale"]
 
     @property
     def damping(self) -> tuple[float, float, float]:
@@ -100,7 +108,11 @@ class Passive:
 
 @dataclass(frozen=True)
 class UrdfSource:
-    """An existing URDF used instead of the template (``[model]``)."""
+    """An existing URDF used instead of the template (``[model]``).
+
+    ``mass_scale``, ``inertia_scale`` and ``length_scale`` (1 for a subject file) rescale its leg
+    links for a mismatched plant: see :func:`hneuro.model.urdfgen.prepare_urdf`.
+    """
 
     urdf: Path
     joints: tuple[str, str, str]
@@ -109,6 +121,9 @@ class UrdfSource:
     forward_axis: str = _MODEL["forward_axis"]
     up_axis: str = _MODEL["up_axis"]
     joint_signs: tuple[float, float, float] = _MODEL["joint_signs"]
+    mass_scale: float = 1.0
+    inertia_scale: float = 1.0
+    length_scale: float = 1.0
 
 
 @dataclass(frozen=True)

@@ -70,7 +70,10 @@ def riener_passive_moment(q):
 
 
 def passive_torque(q, v, p: Passive):
-    """F(q, q̇) [N·m] on the left side of (1): −(elastic moment) + damping·q̇; zero if disabled."""
+    """F(q, q̇) [N·m] on the left side of (1): (−(elastic moment) + damping·q̇) × ``p.scale``;
+    zero if disabled."""
     if not p.enabled:
         return cs.SX.zeros(3) if isinstance(q, cs.SX) else cs.DM.zeros(3)
-    return -riener_passive_moment(q) + cs.diag(cs.DM(p.damping)) @ v
+    F = -riener_passive_moment(q) + cs.diag(cs.DM(p.damping)) @ v
+    # An unscaled F stays the very same expression, so compiled derivatives keep their cache key.
+    return F if p.scale == 1.0 else p.scale * F

@@ -69,7 +69,7 @@ def _segment_parts(subject: Subject, seg: str) -> list[tuple[float, np.ndarray, 
     """Segment and exoskeleton part as rigid bodies in the segment's link frame."""
     s = subject.segments[seg]
     rho = anth.gyration_fraction(seg) * s.length_m
-    i_main = s.mass_kg * rho**2
+    i_main = s.mass_kg * rho**2 * s.inertia_scale  # the body's, not the exoskeleton part's
     exo_mass = subject.exoskeleton.mass_of(seg)
     if seg == "foot":
         g = foot_geometry(subject)
@@ -136,6 +136,9 @@ def prepare_urdf(
     exo_masses_kg: tuple[float, float, float] = (0.0, 0.0, 0.0),
     file_for_errors: str | Path | None = None,
     joint_signs: tuple[float, float, float] = (1.0, 1.0, 1.0),
+    mass_scale: float = 1.0,
+    inertia_scale: float = 1.0,
+    length_scale: float = 1.0,
 ) -> str:
     """A user's URDF with an ``hneuro_endpoint`` link at the toe point and exoskeleton masses.
 
@@ -144,6 +147,10 @@ def prepare_urdf(
     of the child link of the hip, knee and ankle joint respectively. ``joint_signs`` (±1 each)
     flips joint axes so that the model follows hneuro's convention (hip flexion, knee flexion,
     ankle plantar flexion positive), which the muscle and passive-moment models assume.
+
+    ``mass_scale``, ``inertia_scale``, ``length_scale`` make a mismatched plant of the URDF's
+    person (:func:`hneuro.io.mismatch.mismatched_subject`): see :func:`_scale_leg`. They apply
+    to the URDF's own links, before the exoskeleton masses (the device) are added.
     """
     where = file_for_errors or urdf_path
     try:
@@ -166,6 +173,9 @@ def prepare_urdf(
     for name, sign in zip(joints, joint_signs, strict=True):
         if sign < 0:
             jmap[name].axis = -np.asarray(jmap[name].axis, float)
+    if (mass_scale, inertia_scale, length_scale) != (1.0, 1.0, 1.0):
+        _scale_leg(urdf, joints[0], mass_scale, inertia_scale, length_scale)
+        endpoint_offset_m = length_scale * np.asarray(endpoint_offset_m, float)
     for name, extra in zip(joints, exo_masses_kg, strict=True):
         if extra <= 0:
             continue
@@ -184,6 +194,61 @@ def prepare_urdf(
     return _xml(urdf)
 
 
+def _scale_leg(urdf: yourdfpy.URDF, hip_joint: str, mass_scale: float, inertia_scale: float,
+               length_scale: float) -> None:
+    """Rescale, in place, every link the hip joint moves (the leg below the hip).
+
+    A similarity transform about the hip joint's frame, which stays where it is: every
+    translation below it (joint origins, COM offsets, visual and collision placements and sizes)
+    × length_scale; masses × mass_scale; inertias about the COM × mass_scale · length_scale² (a
+    uniformly scaled body of the same density profile) × inertia_scale. This is exactly what the
+    template's segment lengths, masses and inertia factors do to its links, applied to a chain
+    whose links hneuro cannot name: a foreign leg's intermediate fixed links, offset axes and
+    meshes scale with it, so its shape is kept. Joint axes and rotations are unchanged.
+    """
+    leg = {urdf.joint_map[hip_joint].child}
+    grew = True
+    while grew:  # the links below the hip, however the URDF orders its joints
+        below = {j.child for j in urdf.robot.joints if j.parent in leg}
+        grew = not below <= leg
+        leg |= below
+    for joint in urdf.robot.joints:
+        if joint.parent in leg and joint.origin is not None:
+            joint.origin = joint.origin.copy()
+            joint.origin[:3, 3] *= length_scale
+    k_inertia = mass_scale * length_scale**2 * inertia_scale
+    for name in leg:
+        link = urdf.link_map[name]
+        if link.inertial is not None:
+            origin = np.array(link.inertial.origin if link.inertial.origin is not None
+                              else np.eye(4), float)
+            origin[:3, 3] *= length_scale
+            link.inertial = yourdfpy.Inertial(
+                origin=origin, mass=float(link.inertial.mass) * mass_scale,
+                inertia=np.asarray(link.inertial.inertia, float) * k_inertia)
+        for shape in (*link.visuals, *link.collisions):
+            if shape.origin is not None:
+                shape.origin = shape.origin.copy()
+                shape.origin[:3, 3] *= length_scale
+            _scale_geometry(shape.geometry, length_scale)
+
+
+def _scale_geometry(geo: yourdfpy.Geometry | None, k: float) -> None:
+    """A visual or collision shape's size × k (meshes through their scale attribute)."""
+    if geo is None:
+        return
+    if geo.box is not None:
+        geo.box.size = np.asarray(geo.box.size, float) * k
+    if geo.cylinder is not None:
+        geo.cylinder.radius *= k
+        geo.cylinder.length *= k
+    if geo.sphere is not None:
+        geo.sphere.radius *= k
+    if geo.mesh is not None:
+        geo.mesh.scale = k * (np.ones(3) if geo.mesh.scale is None
+                              else np.broadcast_to(np.asarray(geo.mesh.scale, float), (3,)))
+
+
 def subject_urdf(subject: Subject) -> str:
     """The URDF text a subject's leg is built from (template or own URDF)."""
     if subject.model is None:
@@ -191,7 +256,9 @@ def subject_urdf(subject: Subject) -> str:
     m = subject.model
     exo = tuple(subject.exoskeleton.mass_of(s) for s in SEGMENTS)
     return prepare_urdf(m.urdf, m.joints, m.endpoint_frame, m.endpoint_offset_m, exo,
-                        file_for_errors=subject.file, joint_signs=m.joint_signs)
+                        file_for_errors=subject.file, joint_signs=m.joint_signs,
+                        mass_scale=m.mass_scale, inertia_scale=m.inertia_scale,
+                        length_scale=m.length_scale)
 
 
 def _slug(name: str) -> str:

@@ -20,6 +20,7 @@ from tqdm import tqdm
 from hneuro.control.controller import Decision, MpcController, place_obstacle
 from hneuro.control.reference import Reference, ReferenceSamples
 from hneuro.io.errors import ConfigError
+from hneuro.io.mismatch import mismatched_subject
 from hneuro.io.names import ANKLE_MUSCLES, FES_MUSCLES
 from hneuro.io.runfolder import (
     Gammas,
@@ -54,7 +55,8 @@ class RunResult:
     samples_t: np.ndarray = field(repr=False)  # plant samples [s]
     samples_toe: np.ndarray = field(repr=False)  # (n, 2) true toe at every plant sample [m]
     predicted_toe: list[np.ndarray] = field(default_factory=list, repr=False)
-    urdf: str = field(default="", repr=False)  # the leg the run used (for replay)
+    urdf: str = field(default="", repr=False)  # the controller's leg (for replay)
+    plant_urdf: str = field(default="", repr=False)  # the plant's leg (another person's?)
     subject_file: Path | None = None
     scenario_file: Path | None = None
 
@@ -72,7 +74,8 @@ class RunResult:
         return write_run(out_dir, summary=self.run_summary, columns=self.columns,
                          samples_t=self.samples_t, samples_toe=self.samples_toe,
                          predicted_toe=self.predicted_toe, urdf=self.urdf,
-                         subject_file=self.subject_file, scenario_file=self.scenario_file)
+                         subject_file=self.subject_file, scenario_file=self.scenario_file,
+                         plant_urdf=self.plant_urdf)
 
 
 class ClosedLoop:
@@ -80,15 +83,26 @@ class ClosedLoop:
 
     Build once and call :meth:`run` for several variants: the controller (and its solver) is
     reused, only parameters change.
+
+    The plant is another person when ``plant_subject`` is given or the scenario has a
+    ``[mismatch]``: :attr:`plant_subject` is ``mismatched_subject(plant_subject or subject,
+    scenario.mismatch)`` (the factors apply to the given plant subject), simulated on its own
+    :attr:`plant_system` (its URDF, segments, muscles, passive moments and motors, its own
+    Pinocchio model), built here once. The controller keeps ``subject``'s model; the true toe
+    (clearance, collision, ``x_toe``/``z_toe``, ``toe_samples.csv``) is the plant leg's. A plant
+    equal to ``subject`` reuses the controller's system: the run is then today's, bit for bit.
     """
 
     def __init__(self, subject: Subject, scenario: Scenario | None = None, *,
                  solver: str = "ipopt", safety: str = "robust", fatigue_cbf: bool = True,
                  system: Neuroprosthesis | None = None, rti_backend: str | None = None,
-                 compiled: bool = True):
+                 compiled: bool = True, plant_subject: Subject | None = None):
         self.subject = subject
         self.scenario = scenario or Scenario()
         self.system = system or Neuroprosthesis(subject)
+        self.plant_subject = mismatched_subject(plant_subject or subject, self.scenario.mismatch)
+        self.plant_system = (self.system if self.plant_subject == subject
+                             else Neuroprosthesis(self.plant_subject))
         sc = self.scenario
         # Errors about the swing name the scenario file, or the subject's with the defaults.
         self.file = sc.file or subject.file
@@ -101,7 +115,7 @@ class ClosedLoop:
                                         rti_backend=rti_backend, compiled=compiled)
         desc = self.controller.problem.description
         self.omega = OmegaMeter(self.system.leg, rk4_step(desc), desc.n_sub,
-                                self.scenario.controller.alpha)
+                                self.scenario.controller.alpha, true_leg=self.plant_system.leg)
 
     def set_obstacle(self, center, radius: float) -> None:
         """Move the obstacle disc (center (2,) [m], radius [m]); nothing is rebuilt."""
@@ -164,9 +178,10 @@ class ClosedLoop:
             dist = replace(dist, seed=seed, random_phase=True)
         dist = replace(dist, accel_amplitude_rad_s2=dist.accel_amplitude_rad_s2 * accel_scale,
                        activation_amplitude=dist.activation_amplitude * accel_scale)
-        plant = Plant(sys, dist if disturbed else NO_DISTURBANCE, dt_int=sc.plant_dt_s)
+        plant = Plant(self.plant_system, dist if disturbed else NO_DISTURBANCE,
+                      dt_int=sc.plant_dt_s)
         plant.reset(self.initial_state())
-        leg, zc, R = sys.leg, *self.obstacle
+        leg, zc, R = self.plant_system.leg, *self.obstacle
         landing = self.reference.landing_point
         n_max = int(np.ceil(sc.time_limit / ctl.dt))
         rec: list[tuple[float, ...]] = []  # TrajectoryStep.values(), one per control step
@@ -181,7 +196,7 @@ class ClosedLoop:
                    unit="step", disable=(None if progress is None else not progress),
                    leave=False)
         u_ok = True
-        fk_fun_map = leg.casadi()["fk"].map(ctl.N + 1)
+        fk_fun_map = self.system.leg.casadi()["fk"].map(ctl.N + 1)
         k = 0
         for k in range(n_max):
             s = plant.state.copy()
@@ -248,6 +263,8 @@ class ClosedLoop:
             status="ok" if error is None else "diverged",
             error=error,
             subject=self.subject.name,
+            plant_subject=self.plant_subject.name,
+            mismatch=sc.mismatch.flat(),
             safety=ctl.safety,
             fatigue_cbf=ctl.fatigue_cbf,
             solver=ctl.solver_name,
@@ -282,7 +299,8 @@ class ClosedLoop:
             preparation_time_s=Stats.of([d.preparation_time_s for d in decisions]),
             feedback_time_s=Stats.of([d.feedback_time_s for d in decisions]),
         )
-        return RunResult(summary, cols, np.array(sample_t), toe, predicted, urdf=leg.urdf,
+        return RunResult(summary, cols, np.array(sample_t), toe, predicted,
+                         urdf=self.system.leg.urdf, plant_urdf=self.plant_system.leg.urdf,
                          subject_file=self.subject.file, scenario_file=sc.file)
 
     def _barriers(self, z: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -310,7 +328,10 @@ class ClosedLoop:
 
 def run(subject: Subject, scenario: Scenario | None = None, *, safety: str = "robust",
         solver: str = "ipopt", fatigue_cbf: bool = True, disturbance: bool = True,
-        seed: int | None = None, progress: bool | None = None, on_step=None) -> RunResult:
-    """One closed-loop swing (builds plant and controller; see :class:`ClosedLoop`)."""
-    loop = ClosedLoop(subject, scenario, solver=solver, safety=safety, fatigue_cbf=fatigue_cbf)
+        seed: int | None = None, progress: bool | None = None, on_step=None,
+        plant_subject: Subject | None = None) -> RunResult:
+    """One closed-loop swing (builds plant and controller; see :class:`ClosedLoop`, also for
+    ``plant_subject``)."""
+    loop = ClosedLoop(subject, scenario, solver=solver, safety=safety, fatigue_cbf=fatigue_cbf,
+                      plant_subject=plant_subject)
     return loop.run(disturbance=disturbance, seed=seed, progress=progress, on_step=on_step)

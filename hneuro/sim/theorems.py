@@ -42,20 +42,28 @@ OMEGA_PARTS = ("epsilon", "delta", "chi", "epsilon_mu")
 
 
 class OmegaMeter:
-    """Accumulates ‖ω‖∞ over a swing, one control step at a time (built once, :meth:`reset`)."""
+    """Accumulates ‖ω‖∞ over a swing, one control step at a time (built once, :meth:`reset`).
 
-    def __init__(self, leg: Leg, interval: cs.Function, n_sub: int, alpha: float):
+    ``leg`` is the controller's model (the nominal toe z̄), ``true_leg`` the plant's (the true
+    toe z; default the same leg): when the plant is another person, ε includes its other
+    kinematics.
+    """
+
+    def __init__(self, leg: Leg, interval: cs.Function, n_sub: int, alpha: float,
+                 true_leg: Leg | None = None):
         self.leg, self.F, self.n_sub, self.alpha = leg, interval, n_sub, float(alpha)
+        self.true_leg = true_leg or leg
         self.reset()
 
     def reset(self) -> None:
         self.norm_max = 0.0
         self.part_max = dict.fromkeys(OMEGA_PARTS, 0.0)
 
-    def _toe(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Toe positions and velocities (k, 2) of states (k, 16)."""
-        z = np.array([self.leg.fk(x[Q]) for x in states])
-        dz = np.array([self.leg.J(x[Q]) @ x[V] for x in states])
+    @staticmethod
+    def _toe(leg: Leg, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Toe positions and velocities (k, 2) of states (k, 16) on ``leg``."""
+        z = np.array([leg.fk(x[Q]) for x in states])
+        dz = np.array([leg.J(x[Q]) @ x[V] for x in states])
         return z, dz
 
     def update(self, s0: np.ndarray, u: np.ndarray, p: np.ndarray, samples: np.ndarray) -> float:
@@ -68,7 +76,7 @@ class OmegaMeter:
             true = samples[(n // self.n_sub) * np.arange(1, self.n_sub + 1)]
         else:
             nominal, true = nominal[-1:], samples[-1:]
-        (zn, dzn), (zt, dzt) = self._toe(nominal), self._toe(true)
+        (zn, dzn), (zt, dzt) = self._toe(self.leg, nominal), self._toe(self.true_leg, true)
         eps = zn - zt
         parts = {"epsilon": eps, "delta": (dzn - dzt) + self.alpha * eps,
                  "chi": nominal[:, A] - true[:, A],
