@@ -1,5 +1,7 @@
 """Figures of a campaign's ``trials.csv``: clearance distributions, clearance against the
-disturbance amplitude, solve times, and the measured ‖ω‖∞ against Theorem 1's bound."""
+disturbance amplitude, solve times, the measured ‖ω‖∞ against Theorem 1's bound, and — when the
+plant is another person — clearance against the size of the model error and against the factor
+that goes with it most (:func:`hneuro.campaign.report.mismatch_stats`)."""
 
 from __future__ import annotations
 
@@ -7,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hneuro.campaign.report import effective_factors, mismatch_magnitude, mismatch_stats
 from hneuro.viz.plots import _figure, _save
 
 MM = 1e3
@@ -71,4 +74,27 @@ def campaign_figures(rows: list[dict], variants: list[str], out_dir: str | Path)
           title="‖ω‖∞ against Theorem 1's bound (below the line: held)")
     a.legend(fontsize=8)
     paths.append(_save(fig, out / "omega_vs_bound.png"))
+
+    mismatch = mismatch_stats(rows, shown)
+    if mismatch is not None:
+        strongest = mismatch.strongest
+        fig, ax = _figure(1, 2 if strongest else 1, size=(11.0, 4.2), sharey=True)
+        for v in shown:
+            ok = _ok(rows, v)
+            c = [r["min_clearance_m"] * MM for r in ok]
+            ax[0, 0].scatter([mismatch_magnitude(r) for r in ok], c, s=10, alpha=0.6, label=v)
+            if strongest:
+                ax[0, 1].scatter([effective_factors(r)[strongest] for r in ok], c, s=10,
+                                 alpha=0.6, label=v)
+        ax[0, 0].set(xlabel="mismatch magnitude ‖ln(plant ÷ model)‖₂",
+                     ylabel="min clearance [mm] (symlog)",
+                     title="Clearance against the model error")
+        if strongest:
+            ax[0, 1].set(xlabel=f"{strongest} (plant ÷ model)",
+                         title=f"… against {strongest}, the factor of largest |ρ|")
+        for a in ax[0]:
+            a.axhline(0.0, color="k", lw=0.8)
+            a.set_yscale("symlog", linthresh=1.0)  # as clearance_vs_disturbance
+            a.legend(fontsize=8)
+        paths.append(_save(fig, out / "clearance_vs_mismatch.png"))
     return paths

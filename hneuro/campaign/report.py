@@ -4,19 +4,34 @@ Only ``ok`` rows enter the statistics; errors are counted beside them. A statist
 behind it is printed as "—", never as a number. Rates carry exact (Clopper–Pearson) 95 %
 intervals: with 0 collisions in n trials the upper end is ≈ 3.7/n, which is what "never
 collided" can honestly claim.
+
+When the plant is another person (``mismatch_*`` columns other than 1) the report adds the
+collision rate and clearance against the size of the model error, ``‖ln(plant ÷ model)‖₂``
+over the quantities the mismatch changes (:func:`mismatch_magnitude`; bins are its quartiles
+over the trials, the same for every variant since variants are paired), the rank correlation of
+each drawn factor with the clearance, and the rates by quartile of the factor that correlates
+most. The fatigue table counts trials where the true μ fell below μ₀ while the controller's
+estimate μ̂ did not (the fatigue ZCBFs act on μ̂, so such a trial left C unnoticed).
+
+Variants are compared trial by trial too (:func:`paired_stats`): the trials where exactly one of
+two variants collided, with the exact McNemar p-value, and the per-trial clearance difference.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import binomtest
+from scipy.stats import binomtest, spearmanr
 
 from hneuro.campaign.spec import base_subject_name
+from hneuro.campaign.table import MISMATCH_COLUMNS
 from hneuro.io.atomic import write_text_atomic
+from hneuro.io.mismatch import MUSCLE_FACTORS
+from hneuro.io.names import ANKLE_MUSCLES, FES_MUSCLES
 
 DASH = "—"
 
@@ -61,6 +76,11 @@ class VariantStats:
     omega_inf: dict[str, float]  # median, max
     theorem1: dict[str, int]  # hypothesis, conclusion_given_hypothesis, findings, bound_held
     theorem2: dict[str, int]
+    # of the trials with an estimate μ̂ (older tables have none): the true μ fell below μ₀
+    # and μ̂ did not (missed), or μ̂ did and the true μ did not (false alarm), for pf or df
+    estimate_missed: Rate = Rate(0, 0)
+    estimate_false_alarm: Rate = Rate(0, 0)
+    min_mu_df_estimated: float | None = None
 
 
 def _pct(x, q) -> float:
@@ -84,6 +104,19 @@ def _theorem_counts(rows: list[dict], prefixes: tuple[str, ...]) -> dict[str, in
         out |= {f"bound_held{suffix}": bound, f"hypothesis_held{suffix}": hyp,
                 f"conclusion_held{suffix}": concl, f"findings{suffix}": find}
     return out
+
+
+def _estimate_counts(ok: list[dict]) -> tuple[Rate, Rate, float | None]:
+    """(missed, false alarm, worst μ̂_df) over the rows that carry the estimate."""
+    est = [r for r in ok if r.get("min_mu_estimated_df") is not None]
+    missed = alarm = 0
+    for r in est:
+        true_below = [r[f"min_mu_{m}"] < r[f"mu0_{m}"] for m in ANKLE_MUSCLES]
+        est_below = [r[f"min_mu_estimated_{m}"] < r[f"mu0_{m}"] for m in ANKLE_MUSCLES]
+        missed += any(t and not e for t, e in zip(true_below, est_below, strict=True))
+        alarm += any(e and not t for t, e in zip(true_below, est_below, strict=True))
+    worst = min((r["min_mu_estimated_df"] for r in est), default=None)
+    return Rate(missed, len(est)), Rate(alarm, len(est)), worst
 
 
 def variant_stats(name: str, rows: list[dict]) -> VariantStats:
@@ -123,7 +156,136 @@ def variant_stats(name: str, rows: list[dict]) -> VariantStats:
         omega_inf=({"median": _pct(omega, 50), "max": float(omega.max())} if n else {}),
         theorem1=_theorem_counts(ok, ("thm1",)),
         theorem2=_theorem_counts(ok, ("thm2_pf", "thm2_df")),
+        **dict(zip(("estimate_missed", "estimate_false_alarm", "min_mu_df_estimated"),
+                   _estimate_counts(ok), strict=True)),
     )
+
+
+# ----------------------------------------------------------------------------- mismatch
+_BODY_FACTORS = ("mass_scale", "inertia_scale", "length_scale", "passive_scale", "motor_scale")
+
+
+def effective_factors(row: dict) -> dict[str, float] | None:
+    """Plant ÷ model of every quantity a mismatch changes, as :func:`mismatched_subject`
+    applies them: the body and device factors, and each muscle's factor times the table-wide
+    one (``df.tau_max_scale``, …); None for a row of an older table (no mismatch columns)."""
+    if row.get(MISMATCH_COLUMNS["mass_scale"]) is None:
+        return None
+    out = {k: row[MISMATCH_COLUMNS[k]] for k in _BODY_FACTORS}
+    for name in MUSCLE_FACTORS:
+        for g in FES_MUSCLES:
+            out[f"{g}.{name}"] = (row[MISMATCH_COLUMNS[name]]
+                                  * row[MISMATCH_COLUMNS[f"muscles.{g}.{name}"]])
+    return out
+
+
+def mismatch_magnitude(row: dict) -> float | None:
+    """The size of the model error, ‖ln(plant ÷ model)‖₂ over :func:`effective_factors`
+    (dimensionless; 0: the plant is the model; 0.1 ≈ one factor 10 % off)."""
+    f = effective_factors(row)
+    return None if f is None else float(np.linalg.norm(np.log(list(f.values()))))
+
+
+@dataclass
+class BinStats:
+    """One variant's trials whose scalar lies in [low, high] (high inclusive for the last)."""
+
+    low: float
+    high: float
+    collided: Rate
+    clearance_mm: dict[str, float]  # worst, median
+
+
+@dataclass
+class MismatchStats:
+    """Collision and clearance against the model error (see the module text)."""
+
+    by_magnitude: dict[str, list[BinStats]]  # variant → quartile bins of mismatch_magnitude
+    rho: dict[str, dict[str, float | None]]  # drawn factor → variant → Spearman ρ(ln f, clearance)
+    strongest: str | None  # the factor of largest mean |ρ| over the variants
+    by_strongest: dict[str, list[BinStats]]  # variant → quartile bins of that factor
+
+
+def _quartile_edges(values: list[float]) -> list[float]:
+    return [float(e) for e in np.unique(np.quantile(values, [0.0, 0.25, 0.5, 0.75, 1.0]))]
+
+
+def _binned(ok: list[dict], key, edges: list[float]) -> list[BinStats]:
+    out = []
+    pairs = [(edges[0], edges[0])] if len(edges) == 1 else list(itertools.pairwise(edges))
+    for i, (lo, hi) in enumerate(pairs):
+        last = i == len(pairs) - 1
+        sel = [r for r in ok if lo <= key(r) and (key(r) <= hi if last else key(r) < hi)]
+        c = np.array([r["min_clearance_m"] for r in sel]) * 1e3
+        out.append(BinStats(lo, hi, Rate(sum(bool(r["collided"]) for r in sel), len(sel)),
+                            {"worst": float(c.min()), "median": _pct(c, 50)} if c.size else {}))
+    return out
+
+
+def mismatch_stats(rows: list[dict], variants: list[str]) -> MismatchStats | None:
+    """None when no ok row's plant differs from the model (nothing to report)."""
+    ok = [r for r in rows if r["status"] == "ok" and effective_factors(r) is not None]
+    if not ok or max(mismatch_magnitude(r) for r in ok) == 0.0:
+        return None
+    by = {v: [r for r in ok if r["variant"] == v] for v in variants}
+    # one value per trial: paired variants share their draws
+    per_trial = {r["trial"]: r for r in ok}
+    mags = [mismatch_magnitude(r) for r in per_trial.values()]
+    edges = _quartile_edges(mags)
+    factors = {k: [effective_factors(r)[k] for r in per_trial.values()]
+               for k in effective_factors(ok[0])}
+    drawn = [k for k, vals in factors.items() if np.ptp(vals) > 0]
+    rho: dict[str, dict[str, float | None]] = {}
+    for k in drawn:
+        rho[k] = {}
+        for v in variants:
+            x = [np.log(effective_factors(r)[k]) for r in by[v]]
+            y = [r["min_clearance_m"] for r in by[v]]
+            ok_n = len(x) > 2 and np.ptp(x) > 0 and np.ptp(y) > 0
+            rho[k][v] = float(spearmanr(x, y).statistic) if ok_n else None
+    strongest = max(drawn, default=None, key=lambda k: np.mean(
+        [abs(x) for x in rho[k].values() if x is not None] or [0.0]))
+    by_strongest: dict[str, list[BinStats]] = {}
+    if strongest is not None:
+        s_edges = _quartile_edges(factors[strongest])
+        by_strongest = {v: _binned(by[v], lambda r: effective_factors(r)[strongest], s_edges)
+                        for v in variants}
+    return MismatchStats(
+        by_magnitude={v: _binned(by[v], mismatch_magnitude, edges) for v in variants},
+        rho=dict(sorted(rho.items(), key=lambda kv: -np.mean(
+            [abs(x) for x in kv[1].values() if x is not None] or [0.0]))),
+        strongest=strongest, by_strongest=by_strongest)
+
+
+def _bin_lines(title: str, what: str, fmt: str, bins: dict[str, list[BinStats]]) -> list[str]:
+    L = ["", title, "", f"| variant | {what} | collided | worst [mm] | median [mm] |",
+         "|---|---|---|---|---|"]
+    for v, bs in bins.items():
+        for b in bs:
+            c = b.clearance_mm
+            L.append(f"| {v} | [{b.low:{fmt}}, {b.high:{fmt}}] | {b.collided.text()} | "
+                     f"{_f(c.get('worst'), '+.2f')} | {_f(c.get('median'), '+.2f')} |")
+    return L
+
+
+def _mismatch_lines(m: MismatchStats, variants: list[str]) -> list[str]:
+    L = ["", "## Model mismatch: the plant is another person", "",
+         "Magnitude = ‖ln(plant ÷ model)‖₂ over the body and device factors and each "
+         "muscle's τ_max, T_f, T_r, T_act factor (0: the plant is the model). Bins are its "
+         "quartiles over the trials (the same trials for every variant)."]
+    L += _bin_lines("### Collision rate by mismatch magnitude", "magnitude", ".3f",
+                    m.by_magnitude)
+    L += ["", "### Which drawn factor goes with the clearance", "",
+          "Spearman rank correlation of ln(factor) with the min clearance (> 0: a larger "
+          "factor, more clearance), per variant; muscle factors are the muscle's own times "
+          "the table-wide one.", "",
+          "| factor | " + " | ".join(variants) + " |", "|---" * (len(variants) + 1) + "|"]
+    for k, per in m.rho.items():
+        L.append(f"| {k} | " + " | ".join(_f(per[v], '+.2f') for v in variants) + " |")
+    if m.strongest is not None:
+        L += _bin_lines(f"### Collision rate by quartile of {m.strongest} (the factor of "
+                        "largest mean |ρ|)", m.strongest, ".3f", m.by_strongest)
+    return L
 
 
 def findings(rows: list[dict]) -> list[dict]:
@@ -139,6 +301,38 @@ def findings(rows: list[dict]) -> list[dict]:
                             "omega_inf": r["omega_inf"], "bound_sq": r[f"{p}_bound_sq"],
                             "min_h": r[f"{p}_min_h"], "phi": r[f"{p}_phi"],
                             "min_clearance_m": r["min_clearance_m"]})
+    return out
+
+
+@dataclass
+class PairedStats:
+    """Two variants on the same trials: where their collision outcomes differ."""
+
+    a: str
+    b: str
+    trials: int  # ok in both
+    only_a: int  # a collided, b did not
+    only_b: int
+    p_value: float | None  # exact two-sided McNemar (binomial on the discordant trials)
+    clearance_diff_mm: dict[str, float]  # a − b: median, p5, p95
+
+
+def paired_stats(rows: list[dict], variants: list[str]) -> list[PairedStats]:
+    """Every pair of variants, compared trial by trial (the variants of a trial share every
+    draw, so a difference is the controller's)."""
+    ok = {(r["trial"], r["variant"]): r for r in rows if r["status"] == "ok"}
+    out = []
+    for a, b in itertools.combinations(variants, 2):
+        both = sorted(t for t, v in ok if v == a and (t, b) in ok)
+        ra, rb = [ok[(t, a)] for t in both], [ok[(t, b)] for t in both]
+        only_a = sum(x["collided"] and not y["collided"] for x, y in zip(ra, rb, strict=True))
+        only_b = sum(y["collided"] and not x["collided"] for x, y in zip(ra, rb, strict=True))
+        d = 1e3 * np.array([x["min_clearance_m"] - y["min_clearance_m"]
+                            for x, y in zip(ra, rb, strict=True)])
+        p = (float(binomtest(only_a, only_a + only_b).pvalue) if only_a + only_b else None)
+        out.append(PairedStats(a, b, len(both), only_a, only_b, p,
+                               {"median": _pct(d, 50), "p5": _pct(d, 5), "p95": _pct(d, 95)}
+                               if d.size else {}))
     return out
 
 
@@ -175,7 +369,20 @@ def report_markdown(rows: list[dict], variants: list[str], *, title: str = "Camp
         L.append(f"| {s.variant} | {s.ok} | {s.errors} | {s.collided.text()} | "
                  f"{s.reached.text()} | {_f(c.get('worst'), '+.2f')} | {_f(c.get('p5'), '+.2f')}"
                  f" | {_f(c.get('median'), '+.2f')} |")
-    L += ["", "Clearance is the minimum over 1 ms plant samples of ‖z_toe − z_c‖ − R.", "",
+    L += ["", "Clearance is the minimum over 1 ms plant samples of ‖z_toe − z_c‖ − R."]
+    pairs = paired_stats(rows, variants)
+    if pairs:
+        L += ["", "## Paired: variant against variant on the same trials", "",
+              "Trials where exactly one of the two collided, the exact two-sided McNemar "
+              "p-value on them, and the clearance difference a − b per trial.", "",
+              "| a | b | trials | only a collided | only b collided | p | clearance a − b: "
+              "median / p5 / p95 [mm] |", "|---|---|---|---|---|---|---|"]
+        for ps in pairs:
+            c = ps.clearance_diff_mm
+            L.append(f"| {ps.a} | {ps.b} | {ps.trials} | {ps.only_a} | {ps.only_b} | "
+                     f"{_f(ps.p_value, '.2g')} | {_f(c.get('median'), '+.2f')} / "
+                     f"{_f(c.get('p5'), '+.2f')} / {_f(c.get('p95'), '+.2f')} |")
+    L += ["",
           "## Largest disturbance survived", "",
           "A_q is the sampled joint-acceleration amplitude. *Envelope*: every trial at or below "
           "it was collision-free.", "",
@@ -185,12 +392,23 @@ def report_markdown(rows: list[dict], variants: list[str], *, title: str = "Camp
         L.append(f"| {s.variant} | {_f(s.largest_survived_deg_s2, '.1f')} | "
                  f"{_f(s.envelope_deg_s2, '.1f')} | {_f(s.smallest_collided_deg_s2, '.1f')} |")
     L += ["", "## Fatigue", "",
-          "C: μ ≥ μ₀ for pf and df at every plant sample. C′: h + φ(‖ω‖∞) ≥ 0 with "
-          "φ = ζ‖ω‖²/γ (Theorem 2).", "",
-          "| variant | worst min μ_df | left C | left C′ |", "|---|---|---|---|"]
+          "C: μ ≥ μ₀ for pf and df at every plant sample (the true μ). C′: h + φ(‖ω‖∞) ≥ 0 "
+          "with φ = ζ‖ω‖²/γ (Theorem 2). μ̂ is the controller's estimate (its own model of (2) "
+          "run on the inputs it sent; measured in a full-state loop), on which its fatigue "
+          "ZCBFs act: *missed* counts trials where the true μ fell below μ₀ and μ̂ did not "
+          "(for pf or df), *false alarm* the reverse.", "",
+          "| variant | worst min μ_df | worst min μ̂_df | left C (true μ < μ₀) | … and μ̂ not "
+          "(missed) | μ̂ < μ₀, true not | left C′ |", "|---|---|---|---|---|---|---|"]
     for s in stats:
-        L.append(f"| {s.variant} | {_f(s.min_mu_df, '.5f')} | {s.left_C.text()} | "
-                 f"{s.left_C_prime.text()} |")
+        missed = s.estimate_missed.text()
+        if s.estimate_missed.n == s.left_C.n > 0:  # every row has an estimate
+            missed += f"; {s.estimate_missed.k} of the {s.left_C.k} below"
+        L.append(f"| {s.variant} | {_f(s.min_mu_df, '.5f')} | "
+                 f"{_f(s.min_mu_df_estimated, '.5f')} | {s.left_C.text()} | {missed} | "
+                 f"{s.estimate_false_alarm.text()} | {s.left_C_prime.text()} |")
+    mismatch = mismatch_stats(rows, variants)
+    if mismatch is not None:
+        L += _mismatch_lines(mismatch, variants)
     subjects = sorted({base_subject_name(r["subject"]) for r in rows if r["status"] == "ok"})
     if len(subjects) > 1:
         L += ["", "## By subject", "", "| variant | subject | ok | collided | worst clearance "
@@ -262,6 +480,11 @@ def report_markdown(rows: list[dict], variants: list[str], *, title: str = "Camp
     return "\n".join(L) + "\n"
 
 
+def _rate_json(d: dict) -> dict:
+    r = Rate(**d)
+    return {"k": r.k, "n": r.n, "rate": r.value, "ci95": r.interval()}
+
+
 def write_report(out_dir: str | Path, rows: list[dict], variants: list[str], **kw) -> Path:
     """``report.md`` and ``report.json`` (the per-variant statistics and the findings)."""
     out = Path(out_dir)
@@ -270,9 +493,18 @@ def write_report(out_dir: str | Path, rows: list[dict], variants: list[str], **k
                              report_markdown(rows, variants, stats=per_variant, **kw))
     stats = {s.variant: asdict(s) for s in per_variant}
     for s in stats.values():
-        for key in ("collided", "reached", "left_C", "left_C_prime"):
-            r = Rate(**s[key])
-            s[key] = {"k": r.k, "n": r.n, "rate": r.value, "ci95": r.interval()}
+        for key in ("collided", "reached", "left_C", "left_C_prime", "estimate_missed",
+                    "estimate_false_alarm"):
+            s[key] = _rate_json(s[key])
+    mismatch = mismatch_stats(rows, variants)
+    mjson = None
+    if mismatch is not None:
+        mjson = asdict(mismatch)
+        for group in ("by_magnitude", "by_strongest"):
+            for bins in mjson[group].values():
+                for b in bins:
+                    b["collided"] = _rate_json(b["collided"])
     write_text_atomic(out / "report.json", json.dumps(
-        {"variants": stats, "findings": findings(rows)}, indent=2) + "\n")
+        {"variants": stats, "findings": findings(rows), "mismatch": mjson,
+         "paired": [asdict(p) for p in paired_stats(rows, variants)]}, indent=2) + "\n")
     return path

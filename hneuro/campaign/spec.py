@@ -22,16 +22,35 @@ number (fixed)::
     activation_amplitude = [0.0, 0.025]
     frequency_hz = [1.0, 3.0]
     phase_deg = [0.0, 360.0]      # read as radians (TrialSetting, trials.csv: phase_rad)
+    [mismatch]                    # optional: the plant is another person (plant ÷ model)
+    mass_scale = [0.8, 1.2]       # any factor of a scenario's [mismatch], drawn log-uniformly
+    [mismatch.muscles.df]
+    tau_max_scale = [0.5, 1.2]    # one muscle's own factor, times the table-wide one
+    [plant]
+    fes_delay_s = [0.0, 0.05]     # optional: FES electromechanical delay [s]
+    [sensing]                     # optional: measurement noise [rad, rad/s] and delay [s]
+    q_noise_rad = [0.0, 0.001]
     [variants]                    # every combination is a variant
     safety = ["robust", "nominal", "euclidean"]
     fatigue_cbf = [true]
     solver = ["rti"]
+    full_state = [false]          # true: the idealized loop (a, μ measured), for comparison
 
 A trial is a pure function of (spec, variant, trial index): its random draws come from the
 generator seeded with ``(seed, index)`` and do not depend on the variant, so all variants of one
 trial face the same subject, obstacle and disturbance (paired comparisons), and a worker that
 reuses a built controller resets everything a swing could leave behind. Running a trial is
 :mod:`hneuro.campaign.trial`; this module only reads the spec and draws the trials.
+
+``[mismatch]``, ``[plant] fes_delay_s`` and ``[sensing]`` default to the scenario file's values
+(fixed); a key given here replaces the scenario's. They are drawn after every older key, in the
+schema's order, and a fixed value draws nothing from the generator, so a spec that gives none
+of them draws exactly the trials it drew before they existed. Factors are ratios and drawn
+uniformly in their logarithm; delays and noise levels uniformly. The measurement noise of trial
+i is seeded from (seed, i) too (a child of the trial's seed sequence, so it does not depend on
+which keys are drawn), the same for every variant; the scenario's ``sensing.seed`` is unused.
+``full_state`` is a variant, not a draw: the idealized and the device's loop are two
+controllers run on the same trials.
 
 The old spelling ``phase_rad`` (radians; ``[0.0, 6.2832]`` was the full circle) still reads, with
 a notice, and gives the very same ranges and draws as before.
@@ -43,14 +62,15 @@ import hashlib
 import itertools
 import json
 import re
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
 
 from hneuro.io.bundled import resolve_campaign, resolve_scenario, resolve_subject
-from hneuro.io.names import SEGMENTS
-from hneuro.io.scenario import Disturbance, load_scenario
+from hneuro.io.mismatch import MISMATCH_KEYS, MUSCLE_FACTORS, NO_MISMATCH, Mismatch, MuscleMismatch
+from hneuro.io.names import FES_MUSCLES, SEGMENTS
+from hneuro.io.scenario import Disturbance, SensingSpec, load_scenario
 from hneuro.io.settings import CAMPAIGN
 from hneuro.io.subject import Segment, Subject, load_subject
 from hneuro.io.tables import Table, read_toml
@@ -66,6 +86,16 @@ class Range:
     def draw(self, rng: np.random.Generator) -> float:
         return self.low if self.low == self.high else float(rng.uniform(self.low, self.high))
 
+    def draw_log(self, rng: np.random.Generator) -> float:
+        """Uniform in the logarithm (for factors, 0 < low): ratios r and 1/r equally likely."""
+        if self.low == self.high:
+            return self.low
+        return float(np.exp(rng.uniform(np.log(self.low), np.log(self.high))))
+
+    @classmethod
+    def fixed(cls, value: float) -> Range:
+        return cls(float(value), float(value))
+
 
 @dataclass(frozen=True)
 class Variant:
@@ -74,10 +104,13 @@ class Variant:
     safety: str
     fatigue_cbf: bool
     solver: str
+    full_state: bool = False  # the idealized loop: a and μ measured instead of estimated
 
     @property
     def name(self) -> str:
-        return f"{self.safety}/{'fcbf' if self.fatigue_cbf else 'no-fcbf'}/{self.solver}"
+        # the device's loop keeps the names variants had before it existed
+        base = f"{self.safety}/{'fcbf' if self.fatigue_cbf else 'no-fcbf'}/{self.solver}"
+        return f"{base}/full-state" if self.full_state else base
 
 
 @dataclass(frozen=True)
@@ -97,6 +130,14 @@ class CampaignSpec:
     variants: tuple[Variant, ...]
     scenario_file: Path | None = None
     file: Path | None = None
+    # flat mismatch key (hneuro.io.mismatch.MISMATCH_KEYS, in that order) → its range; fixed
+    # at the scenario's factor where the spec gives none
+    mismatch: dict[str, Range] = field(
+        default_factory=lambda: {k: Range.fixed(v) for k, v in NO_MISMATCH.flat().items()})
+    fes_delay_s: Range = Range.fixed(0.0)
+    q_noise_rad: Range = Range.fixed(0.0)
+    dq_noise_rad_s: Range = Range.fixed(0.0)
+    sensing_delay_s: Range = Range.fixed(0.0)
 
     def fingerprint(self) -> str:
         """SHA-256 of the spec and the contents of every file it names: a resumed campaign
@@ -123,12 +164,37 @@ class TrialSetting:
     activation_amplitude: float
     frequency_hz: float
     phase_rad: float
+    # the plant as another person: every factor under its flat key (1 where none applies)
+    mismatch: dict[str, float] = field(default_factory=NO_MISMATCH.flat)
+    fes_delay_s: float = 0.0  # [s]
+    q_noise_rad: float = 0.0  # [rad], standard deviation
+    dq_noise_rad_s: float = 0.0  # [rad/s], standard deviation
+    sensing_delay_s: float = 0.0  # [s]
+    sensing_seed: int = 0  # of the measurement noise, from (seed, index)
 
     def disturbance(self) -> Disturbance:
         return Disturbance(enabled=True,
                            accel_amplitude_rad_s2=float(np.deg2rad(self.accel_amplitude_deg_s2)),
                            activation_amplitude=self.activation_amplitude,
                            frequency_hz=self.frequency_hz, phase_rad=self.phase_rad)
+
+    def plant_mismatch(self) -> Mismatch:
+        """The drawn factors as the closed loop takes them."""
+        return mismatch_from_flat(self.mismatch)
+
+    def sensing(self, full_state: bool) -> SensingSpec:
+        """What the device measures in this trial (``full_state``: the variant's loop)."""
+        return SensingSpec(full_state=full_state, q_noise_rad=self.q_noise_rad,
+                           dq_noise_rad_s=self.dq_noise_rad_s, delay_s=self.sensing_delay_s,
+                           seed=self.sensing_seed)
+
+
+def mismatch_from_flat(flat: dict[str, float]) -> Mismatch:
+    """A :class:`Mismatch` from its flat form (:meth:`Mismatch.flat`; every key required)."""
+    top = {f.name: flat[f.name] for f in fields(Mismatch) if f.name != "muscles"}
+    muscles = {g: MuscleMismatch(**{n: flat[f"muscles.{g}.{n}"] for n in MUSCLE_FACTORS})
+               for g in FES_MUSCLES}
+    return Mismatch(**top, muscles=muscles)
 
 
 # ----------------------------------------------------------------------------- reading a spec
@@ -147,7 +213,7 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     scenario_file = None
     if root.has("scenario"):
         scenario_file = resolve_scenario(root.get("scenario"), path.parent)
-        load_scenario(scenario_file)
+    scenario = load_scenario(scenario_file)  # the defaults of what the spec does not draw
 
     t = root.sub("subjects")
     subject_files = tuple(resolve_subject(f, path.parent) for f in t.get("files"))
@@ -176,32 +242,74 @@ def load_campaign(path: str | Path) -> CampaignSpec:
                                                   float(np.deg2rad(high)))
     t.done()
 
+    mismatch = _mismatch_ranges(root.sub("mismatch"), scenario.mismatch.flat())
+
+    t = root.sub("plant")
+    fes_delay = _range(t, "fes_delay_s") or Range.fixed(scenario.fes_delay_s)
+    t.done()
+
+    t = root.sub("sensing")
+    sens = scenario.sensing
+    q_noise = _range(t, "q_noise_rad") or Range.fixed(sens.q_noise_rad)
+    dq_noise = _range(t, "dq_noise_rad_s") or Range.fixed(sens.dq_noise_rad_s)
+    sensing_delay = _range(t, "delay_s") or Range.fixed(sens.delay_s)
+    t.done()
+
     t = root.sub("variants")
-    safety, fatigue, solver = (t.get(k) for k in ("safety", "fatigue_cbf", "solver"))
+    safety, fatigue, solver, full = (t.get(k) for k in ("safety", "fatigue_cbf", "solver",
+                                                        "full_state"))
     t.done()
     root.done()
-    variants = tuple(Variant(*v) for v in itertools.product(safety, fatigue, solver))
+    full = full or (sens.full_state,)
+    variants = tuple(Variant(*v) for v in itertools.product(safety, fatigue, solver, full))
     return CampaignSpec(trials=trials, seed=seed, subject_files=subject_files, height_m=height,
                         mass_kg=mass, along_swing=along, below_path_m=below, radius_m=radius,
                         accel_amplitude_deg_s2=accel, activation_amplitude=act,
                         frequency_hz=freq, phase_rad=phase, variants=variants,
-                        scenario_file=scenario_file, file=path)
+                        scenario_file=scenario_file, file=path, mismatch=mismatch,
+                        fes_delay_s=fes_delay, q_noise_rad=q_noise, dq_noise_rad_s=dq_noise,
+                        sensing_delay_s=sensing_delay)
+
+
+def _mismatch_ranges(tab: Table, base: dict[str, float]) -> dict[str, Range]:
+    """The ``[mismatch]`` table's ranges under their flat keys, in :data:`MISMATCH_KEYS` order;
+    a factor the spec does not give is fixed at ``base`` (the scenario's). An unknown factor or
+    muscle is an unknown key (:meth:`Table.done`)."""
+    given: dict[str, Range | None] = {k: _range(tab, k) for k in MISMATCH_KEYS if "." not in k}
+    muscles = tab.sub("muscles")
+    for g in FES_MUSCLES:
+        t = muscles.sub(g)
+        given |= {f"muscles.{g}.{n}": _range(t, n) for n in MUSCLE_FACTORS}
+        t.done()
+    muscles.done()
+    tab.done()
+    return {k: given[k] or Range.fixed(base[k]) for k in MISMATCH_KEYS}
 
 
 # ----------------------------------------------------------------------------- one trial
 def sample_trial(spec: CampaignSpec, index: int) -> TrialSetting:
     """The draws of trial ``index``: a function of (seed, index) only, in a fixed order."""
-    rng = np.random.default_rng([spec.seed, index])
+    seq = np.random.SeedSequence([spec.seed, index])
+    rng = np.random.default_rng(seq)  # the same stream as default_rng([seed, index])
     f = spec.subject_files[int(rng.integers(len(spec.subject_files)))]
     height = spec.height_m.draw(rng) if spec.height_m else None
     mass = spec.mass_kg.draw(rng) if spec.mass_kg else None
-    return TrialSetting(
-        index=index, subject_file=f, height_m=height, mass_kg=mass,
+    # Keyword arguments are evaluated left to right: this is the draw order, do not reorder.
+    old = dict(
         along_swing=spec.along_swing.draw(rng), below_path_m=spec.below_path_m.draw(rng),
         radius_m=spec.radius_m.draw(rng),
         accel_amplitude_deg_s2=spec.accel_amplitude_deg_s2.draw(rng),
         activation_amplitude=spec.activation_amplitude.draw(rng),
         frequency_hz=spec.frequency_hz.draw(rng), phase_rad=spec.phase_rad.draw(rng))
+    # Drawn after all of the above (fixed values draw nothing), so older specs are unchanged.
+    mismatch = {k: r.draw_log(rng) for k, r in spec.mismatch.items()}
+    new = dict(fes_delay_s=spec.fes_delay_s.draw(rng), q_noise_rad=spec.q_noise_rad.draw(rng),
+               dq_noise_rad_s=spec.dq_noise_rad_s.draw(rng),
+               sensing_delay_s=spec.sensing_delay_s.draw(rng))
+    # A child stream: the noise of trial i does not change when another key becomes a range.
+    noise_seed = int(seq.spawn(1)[0].generate_state(1)[0])
+    return TrialSetting(index=index, subject_file=f, height_m=height, mass_kg=mass, **old,
+                        mismatch=mismatch, **new, sensing_seed=noise_seed)
 
 
 def rescaled_subject(subject: Subject, height_m: float | None, mass_kg: float | None) -> Subject:

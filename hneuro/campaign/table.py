@@ -13,6 +13,12 @@ memory lies, which differs between processes. Where a swing passes a switching p
 opening, a QP failing) that difference can grow: between a 1- and a 2-worker run of the
 600-swing default campaign, 531 rows agreed to 1e-9, the worst to 1.4e-3, and one row's
 ``slack_steps`` differed by one. Timings (:data:`TIMING_COLUMNS`) differ, of course.
+
+The columns since the plant became another person (:data:`PLANT_COLUMNS`: the variant's
+``full_state``, the drawn FES delay and sensing, one ``mismatch_<key>`` per factor — every
+factor, drawn or fixed, so the header does not depend on the spec — and the run's
+``min_mu_estimated_pf/df``) come last. :func:`read_trials` reads an older table too (those
+columns then hold None); resuming one is refused, since its rows came from the older loop.
 """
 
 from __future__ import annotations
@@ -26,7 +32,14 @@ from typing import Any
 
 from hneuro.io.atomic import atomic_path
 from hneuro.io.errors import ConfigError
+from hneuro.io.mismatch import MISMATCH_KEYS
 from hneuro.io.runfolder import RunSummary, SummaryPath, summary_field_type, summary_value
+
+
+def mismatch_column(key: str) -> str:
+    """The column of a flat mismatch key: ``muscles.df.tau_max_scale`` →
+    ``mismatch_muscles_df_tau_max_scale``."""
+    return "mismatch_" + key.replace(".", "_")
 
 
 def _setting(name: str, kind: type) -> tuple[str, type, None]:
@@ -71,12 +84,22 @@ _DECLARED: tuple[tuple[str, type, SummaryPath | None], ...] = (
     _summary("solve_time_p95_s", "solve_time_s", "p95"),
     _summary("solve_time_max_s", "solve_time_s", "max"),
     _summary("wall_time_s"),
+    # the plant as another person, what the device sensed and what it estimated; after the
+    # older columns, so an older table's header is a prefix of this one
+    _setting("full_state", bool), _setting("fes_delay_s", float),
+    _setting("sensing_delay_s", float), _setting("q_noise_rad", float),
+    _setting("dq_noise_rad_s", float), _setting("sensing_seed", int),
+    *(_setting(mismatch_column(k), float) for k in MISMATCH_KEYS),
+    _summary("min_mu_estimated_pf", "min_mu_estimated", "pf"),
+    _summary("min_mu_estimated_df", "min_mu_estimated", "df"),
 )
 COLUMNS: tuple[tuple[str, type], ...] = tuple((n, kind) for n, kind, _ in _DECLARED)
 FROM_SUMMARY: dict[str, SummaryPath] = {n: p for n, _, p in _DECLARED if p is not None}
 NAMES = tuple(n for n, _ in COLUMNS)
 TYPES = dict(COLUMNS)
 TIMING_COLUMNS = ("solve_time_median_s", "solve_time_p95_s", "solve_time_max_s", "wall_time_s")
+PLANT_COLUMNS = NAMES[NAMES.index("full_state"):]
+MISMATCH_COLUMNS = {k: mismatch_column(k) for k in MISMATCH_KEYS}  # flat key → column
 MAX_ERROR_CHARS = 400
 
 Key = tuple[int, str]
@@ -93,6 +116,10 @@ def setting_columns(variant, setting, attempts: int) -> dict:
         "accel_amplitude_deg_s2": setting.accel_amplitude_deg_s2,
         "activation_amplitude": setting.activation_amplitude,
         "frequency_hz": setting.frequency_hz, "phase_rad": setting.phase_rad,
+        "full_state": variant.full_state, "fes_delay_s": setting.fes_delay_s,
+        "sensing_delay_s": setting.sensing_delay_s, "q_noise_rad": setting.q_noise_rad,
+        "dq_noise_rad_s": setting.dq_noise_rad_s, "sensing_seed": setting.sensing_seed,
+        **{c: setting.mismatch[k] for k, c in MISMATCH_COLUMNS.items()},
     }
 
 
@@ -145,8 +172,11 @@ def format_line(row: dict) -> str:
 class TrialStore:
     """``trials.csv`` of one campaign folder: read back (tolerantly), appended to, finalized."""
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, *, older_ok: bool = False):
         self.path = Path(path)
+        # older_ok: a table written before PLANT_COLUMNS existed reads (they hold None); only
+        # for reading, since appending would mix rows of two versions of the loop
+        self.older_ok = older_ok
         self.rows: dict[Key, dict] = {}
         self.dropped = 0  # lines that did not parse (torn by a kill) or repeated a key
         self._fh = None
@@ -160,8 +190,9 @@ class TrialStore:
         lines = text.split("\n")
         if not lines or not lines[0]:
             return self.rows
-        header = next(csv.reader([lines[0]]))
-        if tuple(header) != NAMES:
+        header = tuple(next(csv.reader([lines[0]])))
+        older = self.older_ok and header == NAMES[:len(NAMES) - len(PLANT_COLUMNS)]
+        if header != NAMES and not older:
             raise ConfigError(self.path, None, "its columns are not this version's campaign "
                               "table; resume it with the hneuro that wrote it, or start anew")
         body, tail = lines[1:-1], lines[-1]
@@ -169,9 +200,10 @@ class TrialStore:
         for line in body:
             try:
                 fields = next(csv.reader([line]))
-                if len(fields) != len(NAMES):
+                if len(fields) != len(header):
                     raise ValueError("wrong number of fields")
-                row = {n: _parse(v, TYPES[n]) for n, v in zip(NAMES, fields, strict=True)}
+                row = dict.fromkeys(NAMES)
+                row |= {n: _parse(v, TYPES[n]) for n, v in zip(header, fields, strict=True)}
                 if row["status"] not in ("ok", "error"):
                     raise ValueError("bad status")
             except (ValueError, StopIteration, csv.Error):
@@ -217,8 +249,9 @@ class TrialStore:
 
 
 def read_trials(path: str | Path) -> list[dict]:
-    """The rows of a ``trials.csv`` (for reports and tests), in file order."""
-    store = TrialStore(path)
+    """The rows of a ``trials.csv`` (for reports and tests), in file order; a table of the
+    version before :data:`PLANT_COLUMNS` reads with those columns None."""
+    store = TrialStore(path, older_ok=True)
     if not store.path.is_file():
         raise ConfigError(path, None, "file not found")
     return list(store.load().values())

@@ -14,6 +14,7 @@ import pytest
 from hneuro.campaign.table import (
     FROM_SUMMARY,
     NAMES,
+    PLANT_COLUMNS,
     TYPES,
     TrialStore,
     format_line,
@@ -22,9 +23,10 @@ from hneuro.campaign.table import (
     setting_columns,
 )
 from hneuro.io.errors import ConfigError
+from hneuro.io.mismatch import MISMATCH_KEYS
 from hneuro.io.runfolder import RunSummary, summary_field_type, summary_value
 
-# trials.csv's header as written before the summary had a schema (existing files must read)
+# trials.csv's header as written before the plant could be another person (such files read)
 HEADER = (
     "trial,variant,safety,fatigue_cbf,solver,status,error,attempts,subject,height_m,mass_kg,"
     "obstacle_along_swing,obstacle_below_path_m,obstacle_radius_m,obstacle_x_m,obstacle_z_m,"
@@ -96,8 +98,29 @@ def test_foreign_table_is_refused(tmp_path):
         TrialStore(path).load()
 
 
-def test_the_header_is_unchanged():
-    assert ",".join(NAMES) == HEADER
+def test_the_header_only_grew_at_its_end():
+    assert ",".join(NAMES[:len(NAMES) - len(PLANT_COLUMNS)]) == HEADER
+    assert PLANT_COLUMNS[:6] == ("full_state", "fes_delay_s", "sensing_delay_s", "q_noise_rad",
+                                 "dq_noise_rad_s", "sensing_seed")
+    assert "mismatch_muscles_df_tau_max_scale" in PLANT_COLUMNS
+    assert PLANT_COLUMNS[-2:] == ("min_mu_estimated_pf", "min_mu_estimated_df")
+
+
+def test_an_older_table_reads_but_does_not_resume(tmp_path):
+    path = tmp_path / "trials.csv"
+    old = [n for n in NAMES if n not in PLANT_COLUMNS]
+    line = format_line(_row(0))
+    fields = line.rstrip("\n").split(",")[:len(old)]
+    path.write_text(HEADER + "\n" + ",".join(fields) + "\n")
+    (row,) = read_trials(path)
+    assert row["min_clearance_m"] == _row(0)["min_clearance_m"] and set(row) == set(NAMES)
+    assert all(row[c] is None for c in PLANT_COLUMNS)
+    with pytest.raises(ConfigError, match="columns are not this version"):
+        TrialStore(path).load()  # what a resumed campaign reads: two loops in one table, no
+    # a header cut anywhere else is no older version
+    path.write_text(",".join(old[:-1]) + "\n")
+    with pytest.raises(ConfigError, match="columns are not this version"):
+        read_trials(path)
 
 
 def _distinct(tp, counter, meta=None):
@@ -105,7 +128,7 @@ def _distinct(tp, counter, meta=None):
     origin, args = typing.get_origin(tp), typing.get_args(tp)
     if origin in (typing.Union, types.UnionType):  # X | None
         (tp,) = [a for a in args if a is not type(None)]
-        return _distinct(tp, counter)
+        return _distinct(tp, counter, meta)
     if dataclasses.is_dataclass(tp):
         hints = typing.get_type_hints(tp)
         return tp(**{f.name: _distinct(hints[f.name], counter, f.metadata)
@@ -123,12 +146,14 @@ def test_every_summary_column_is_a_declared_summary_field():
     carries that field's value; every other column is set by the campaign."""
     summary = _distinct(RunSummary, itertools.count())
     variant = SimpleNamespace(name="robust/fcbf/rti", safety="robust", fatigue_cbf=True,
-                              solver="rti")
+                              solver="rti", full_state=False)
     setting = SimpleNamespace(index=3, subject_file="subjects/tall.toml", height_m=1.9,
                               mass_kg=80.0, along_swing=0.5, below_path_m=0.02, radius_m=0.04,
                               accel_amplitude_deg_s2=100.0, activation_amplitude=0.1,
-                              frequency_hz=2.0, phase_rad=0.3)
-    assert len(FROM_SUMMARY) == 43 and set(FROM_SUMMARY) < set(NAMES)
+                              frequency_hz=2.0, phase_rad=0.3, fes_delay_s=0.01,
+                              sensing_delay_s=0.0, q_noise_rad=1e-3, dq_noise_rad_s=0.0,
+                              sensing_seed=7, mismatch=dict.fromkeys(MISMATCH_KEYS, 1.1))
+    assert len(FROM_SUMMARY) == 45 and set(FROM_SUMMARY) < set(NAMES)
     for json_form in (False, True):
         row = result_row(variant, setting, summary.to_dict() if json_form else summary, 1)
         assert set(row) == set(NAMES)
@@ -141,6 +166,8 @@ def test_every_summary_column_is_a_declared_summary_field():
     # spot checks against the summary's attributes: the paths point where the names say
     assert row["obstacle_z_m"] == summary.obstacle.center_m[1]
     assert row["min_mu_df"] == summary.min_mu["df"]
+    assert row["min_mu_estimated_pf"] == summary.min_mu_estimated["pf"]
+    assert row["mismatch_muscles_pf_T_r_scale"] == 1.1
     assert row["thm2_pf_bound_sq_proof"] == summary.theorems.theorem2_pf.omega_bound_sq_proof
     assert row["thm1_conclusion_held"] == summary.theorems.theorem1.conclusion_held
     assert row["solve_time_p95_s"] == summary.solve_time_s.p95
