@@ -86,6 +86,11 @@ class Reference:
         moving = ((t >= 0.0) & (t <= self.duration))[:, None]
         return (self._spline(tc), self._spline(tc, 1) * moving, self._spline(tc, 2) * moving)
 
+    def peak_acceleration(self) -> float:
+        """The swing's largest |q̈_d| over time and joints [rad/s²]: the cubic spline's q̈ is
+        piecewise linear, so its extremes lie on the knots (the keyframe times)."""
+        return float(np.abs(self.joint(self._spline.x)[2]).max())
+
     def _allocate(self, B: np.ndarray, tau: np.ndarray) -> np.ndarray:
         W = self._w * (B * self.mu_d)
         H = W.T @ W + self._lam * np.eye(6)

@@ -133,6 +133,16 @@ class TrajectoryStep:
     slack_active: float | None = _columns(
         Column("slack_active", "1", "1 if a ZCBF slack was active in the solution, else 0",
                False))
+    # What the controller believed (absent in folders written before it estimated a and μ).
+    toe_model: Sequence[float] = _columns(
+        Column("x_toe_model", "m", "toe x the controller believes: its own forward kinematics "
+               "of the measured q", False),
+        Column("z_toe_model", "m", "toe z the controller believes", False))
+    mu_hat: Sequence[float] = _columns(*(Column(f"mu_hat_{m}", "1", f"the controller's "
+                                                f"estimate of μ_{m}", False)
+                                         for m in FES_MUSCLES))
+    a_hat: Sequence[float] = _columns(*(Column(f"a_hat_{n}", "1", f"the controller's estimate "
+                                               f"of a_{n}", False) for n in ACTUATORS))
 
     def values(self) -> tuple[float, ...]:
         """The row's numbers in :data:`TRAJECTORY_COLUMNS` order, as Python floats.
@@ -402,6 +412,14 @@ class RunSummary(_Record):
     theorems: Theorems
     preparation_time_s: Stats | None = field(default=None, metadata=_OMIT_IF_NONE)
     feedback_time_s: Stats | None = field(default=None, metadata=_OMIT_IF_NONE)
+    # What the device measured and estimated (absent in folders written before it estimated).
+    full_state: bool | None = field(default=None, metadata=_OMIT_IF_NONE)  # a, μ measured
+    min_mu_estimated: dict[str, float] | None = field(
+        default=None, metadata={**_OMIT_IF_NONE, "keys": ANKLE_MUSCLES})
+    accel_amplitude_deg_s2: float | None = field(default=None, metadata=_OMIT_IF_NONE)  # used
+    accel_fraction: float | None = field(default=None, metadata=_OMIT_IF_NONE)  # of peak |q̈_d|
+    fes_delay_s: float | None = field(default=None, metadata=_OMIT_IF_NONE)
+    sensing_delay_s: float | None = field(default=None, metadata=_OMIT_IF_NONE)
 
     def to_json(self) -> str:
         """The text of ``summary.json`` (indented, one trailing newline)."""

@@ -61,6 +61,9 @@ class Disturbance:
     phase_rad: float = float(np.deg2rad(_DIST["phase_deg"]))
     random_phase: bool = _DIST["random_phase"]
     seed: int = _DIST["seed"]
+    # None: accel_amplitude_rad_s2 as given; else that fraction of the reference's peak |q̈_d|
+    # (resolved by the closed loop, which knows the reference).
+    accel_fraction: float | None = None
 
     def phases(self) -> tuple[np.ndarray, np.ndarray]:
         """Phases [rad] of the 3 joint channels and the 6 activation channels."""
@@ -71,6 +74,19 @@ class Disturbance:
 
 
 NO_DISTURBANCE = Disturbance(enabled=False)
+
+
+@dataclass(frozen=True)
+class SensingSpec:
+    """What the controller measures: q and q̇ with Gaussian noise (standard deviations
+    ``q_noise_rad`` [rad], ``dq_noise_rad_s`` [rad/s], seeded by ``seed``), ``delay_s`` [s] late;
+    a and μ only with ``full_state`` (else it estimates them)."""
+
+    full_state: bool = SCENARIO.default("sensing.full_state")
+    q_noise_rad: float = SCENARIO.default("sensing.q_noise_rad")
+    dq_noise_rad_s: float = SCENARIO.default("sensing.dq_noise_rad_s")
+    delay_s: float = SCENARIO.default("sensing.delay_s")
+    seed: int = SCENARIO.default("sensing.seed")
 
 
 @dataclass(frozen=True)
@@ -141,6 +157,8 @@ class Scenario:
     controller: ControllerSettings = field(default_factory=ControllerSettings)
     disturbance: Disturbance = field(default_factory=Disturbance)
     plant_dt_s: float = SCENARIO.default("plant.dt_int_s")
+    fes_delay_s: float = SCENARIO.default("plant.fes_delay_s")
+    sensing: SensingSpec = field(default_factory=SensingSpec)
     # the plant as another person (hneuro.io.mismatch); all ones: the plant is the subject
     mismatch: Mismatch = field(default_factory=Mismatch)
     file: Path | None = None
@@ -202,7 +220,10 @@ def load_scenario(path: str | Path | None) -> Scenario:
     t.done()
 
     t = root.sub("disturbance")
+    if t.has("accel_fraction") and t.has("accel_amplitude_deg_s2"):
+        raise t.error("accel_fraction", "give accel_fraction or accel_amplitude_deg_s2, not both")
     dist = Disturbance(
+        accel_fraction=t.get("accel_fraction"),
         enabled=t.get("enabled"),
         accel_amplitude_rad_s2=float(np.deg2rad(t.get("accel_amplitude_deg_s2"))),
         activation_amplitude=t.get("activation_amplitude"),
@@ -214,10 +235,15 @@ def load_scenario(path: str | Path | None) -> Scenario:
     t.done()
 
     t = root.sub("plant")
-    plant_dt = t.get("dt_int_s")
+    plant_dt, fes_delay = t.get("dt_int_s"), t.get("fes_delay_s")
+    t.done()
+
+    t = root.sub("sensing")
+    sensing = SensingSpec(**{f.name: t.get(f.name) for f in fields(SensingSpec)})
     t.done()
     mismatch = read_mismatch(root.sub("mismatch"))
     root.done()
     return Scenario(obstacle=obstacle, swing=swing, time_limit_s=time_limit, fatigue=fatigue,
-                    controller=ctl, disturbance=dist, plant_dt_s=plant_dt, mismatch=mismatch,
+                    controller=ctl, disturbance=dist, plant_dt_s=plant_dt, fes_delay_s=fes_delay,
+                    sensing=sensing, mismatch=mismatch,
                     file=path)

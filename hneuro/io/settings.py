@@ -428,8 +428,30 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("disturbance.random_phase", "boolean", "-",
             "draw each channel's phase from seed instead", False),
     Setting("disturbance.seed", "integer", "1", "seed of the random phases", 0, NONNEG),
+    # The paper sets its 48.3 °/s² as 15 % of the largest expected angular acceleration; our
+    # 0.7 s swing peaks at ~3100 °/s², so the same number is a ten times weaker disturbance.
+    Setting("disturbance.accel_fraction", "number", "1",
+            "joint-acceleration amplitude as a fraction of the reference swing's peak |q̈_d| "
+            "(the paper's reading: 0.15); excludes accel_amplitude_deg_s2",
+            bounds=Bounds(0.0, 10.0), note="none: accel_amplitude_deg_s2"),
     Setting("plant.dt_int_s", "number", "s", "plant integration step", 1e-3,
             Bounds(1e-5, 1e-3)),
+    Setting("plant.fes_delay_s", "number", "s",
+            "electromechanical delay: FES commands reach the muscles this late (motors do not "
+            "wait); resolved to the plant step", 0.0, Bounds(0.0, 0.2)),
+    # What the device measures (hneuro.sim.sensing) and what it estimates instead
+    # (hneuro.control.estimator).
+    Setting("sensing.full_state", "boolean", "-",
+            "the idealized loop: a and μ measured too; else estimated from the inputs sent",
+            False),
+    Setting("sensing.q_noise_rad", "number", "rad",
+            "standard deviation of the joint-angle measurement noise", 0.0, NONNEG),
+    Setting("sensing.dq_noise_rad_s", "number", "rad/s",
+            "standard deviation of the joint-rate measurement noise", 0.0, NONNEG),
+    Setting("sensing.delay_s", "number", "s",
+            "measurement delay of q and q̇ (resolved to the plant step)", 0.0, Bounds(0.0, 0.1)),
+    Setting("sensing.seed", "integer", "1", "seed of the measurement noise (reset per swing)",
+            0, NONNEG),
     # The plant as another person: factors turning the controller's subject into the plant's
     # (hneuro.io.mismatch; literature ranges in the README, "A plant that is another person").
     *(Setting(f"mismatch.{name}", "number", "1", meaning, 1.0,
@@ -483,11 +505,34 @@ CAMPAIGN = Schema("campaign", "Campaign file", (
             _fixed(SCENARIO.default("disturbance.frequency_hz")), POSITIVE),
     Setting("disturbance.phase_deg", "range", "deg",
             "phase of every channel (one draw per trial)", (0.0, 360.0)),
+    # The plant as another person, drawn per trial after every key above (so a spec without
+    # these keys draws exactly what it drew before they existed). A factor is a ratio, so it
+    # is drawn uniformly in its logarithm: [0.5, 2] is as likely below 1 as above.
+    *(Setting(f"mismatch.{name}", "range", "1", f"{meaning}; log-uniform",
+              bounds=SCENARIO[f"mismatch.{name}"].bounds, note="the scenario's")
+      for name, meaning in _MISMATCH),
+    *(Setting(f"mismatch.muscles.<muscle>.{name}", "range", "1",
+              f"this muscle's own factor, times the table-wide {name}; log-uniform",
+              bounds=SCENARIO[f"mismatch.muscles.<muscle>.{name}"].bounds,
+              note="the scenario's")
+      for name in _MUSCLE_FACTORS),
+    Setting("plant.fes_delay_s", "range", "s",
+            "FES electromechanical delay (resolved to the plant step)",
+            bounds=SCENARIO["plant.fes_delay_s"].bounds, note="the scenario's"),
+    Setting("sensing.q_noise_rad", "range", "rad", "joint-angle noise standard deviation",
+            bounds=SCENARIO["sensing.q_noise_rad"].bounds, note="the scenario's"),
+    Setting("sensing.dq_noise_rad_s", "range", "rad/s", "joint-rate noise standard deviation",
+            bounds=SCENARIO["sensing.dq_noise_rad_s"].bounds, note="the scenario's"),
+    Setting("sensing.delay_s", "range", "s", "measurement delay of q and q̇",
+            bounds=SCENARIO["sensing.delay_s"].bounds, note="the scenario's"),
     Setting("variants.safety", "subset", "-", "safety forms to run", ("robust",),
             choices=SAFETY_FORMS),
     Setting("variants.fatigue_cbf", "subset", "-", "with and/or without the fatigue ZCBFs",
             (True,), choices=(True, False)),
     Setting("variants.solver", "subset", "-", "solvers to run", ("rti",), choices=SOLVERS),
+    Setting("variants.full_state", "subset", "-",
+            "the idealized loop (a, μ measured: true) and/or the device's (estimated: false)",
+            choices=(True, False), note="the scenario's"),
 ), renamed=(
     Renamed(Setting("disturbance.phase_rad", "range", "rad", "old: phase_deg in radians",
                     (0.0, 6.283185307179586)),

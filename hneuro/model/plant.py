@@ -8,6 +8,7 @@ bounds and μ within [μ_min, 1] after every sub-step, as physics does.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,12 +42,18 @@ class Plant:
     """Integrates the true hybrid-neuroprosthesis dynamics; reuses one Pinocchio Data."""
 
     def __init__(self, system: Neuroprosthesis, disturbance: Disturbance = NO_DISTURBANCE,
-                 dt_int: float = 1e-3):
+                 dt_int: float = 1e-3, fes_delay_s: float = 0.0):
         if not dt_int > 0:
             raise ValueError(f"dt_int must be positive, got {dt_int}")
+        if not fes_delay_s >= 0:
+            raise ValueError(f"fes_delay_s must be non-negative, got {fes_delay_s}")
         self.system = system
         self.leg = system.leg
         self.dt_int = dt_int
+        # Electromechanical delay: an FES command reaches the muscle this many integration
+        # steps late (the motors act at once). The queue holds the commands in flight.
+        self.fes_lag = int(round(fes_delay_s / dt_int))
+        self._in_flight: deque[np.ndarray] = deque()
         self.disturbance = DisturbanceSampler(disturbance)
         self._rates = system.function("rates")
         self.state = np.zeros(NS)
@@ -58,6 +65,8 @@ class Plant:
             raise ValueError(f"plant state must be {NS} finite numbers")
         self.state = self.system.clip_state(s)
         self.t = float(t0)
+        # Before t0 the muscles were driven at their initial activation (a steady start).
+        self._in_flight = deque([self.state[A][FES_INDEX].copy()] * self.fes_lag)
 
     def derivative(self, t: float, s: np.ndarray, u: np.ndarray) -> np.ndarray:
         """ṡ of the true plant at time t [s] (disturbance included)."""
@@ -90,11 +99,16 @@ class Plant:
         samples = np.empty((n + 1, NS))
         samples[0] = s
         f = self.derivative
+        u_now = u_sat
         for i in range(n):
-            k1 = f(t, s, u_sat)
-            k2 = f(t + 0.5 * h, s + 0.5 * h * k1, u_sat)
-            k3 = f(t + 0.5 * h, s + 0.5 * h * k2, u_sat)
-            k4 = f(t + h, s + h * k3, u_sat)
+            if self.fes_lag:
+                self._in_flight.append(u_sat[FES_INDEX])
+                u_now = u_sat.copy()
+                u_now[FES_INDEX] = self._in_flight.popleft()
+            k1 = f(t, s, u_now)
+            k2 = f(t + 0.5 * h, s + 0.5 * h * k1, u_now)
+            k3 = f(t + 0.5 * h, s + 0.5 * h * k2, u_now)
+            k4 = f(t + h, s + h * k3, u_now)
             s_new = sys.clip_state(s + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4))
             t = times[i + 1]
             if not np.all(np.isfinite(s_new)):  # stop here: the last finite state is kept

@@ -18,9 +18,10 @@ import numpy as np
 from tqdm import tqdm
 
 from hneuro.control.controller import Decision, MpcController, place_obstacle
+from hneuro.control.estimator import ActivationFatigueEstimator
 from hneuro.control.reference import Reference, ReferenceSamples
 from hneuro.io.errors import ConfigError
-from hneuro.io.mismatch import mismatched_subject
+from hneuro.io.mismatch import Mismatch, mismatched_subject
 from hneuro.io.names import ANKLE_MUSCLES, FES_MUSCLES
 from hneuro.io.runfolder import (
     Gammas,
@@ -33,11 +34,12 @@ from hneuro.io.runfolder import (
     trajectory_columns,
     write_run,
 )
-from hneuro.io.scenario import NO_DISTURBANCE, Disturbance, Scenario
+from hneuro.io.scenario import NO_DISTURBANCE, Disturbance, Scenario, SensingSpec
 from hneuro.io.subject import Subject
 from hneuro.model.layout import MU, MUSCLE, A, Q, V, fatigue_of, pack_state
 from hneuro.model.plant import Plant, PlantDiverged
 from hneuro.model.system import Neuroprosthesis
+from hneuro.sim.sensing import Sensor
 from hneuro.sim.theorems import OmegaMeter, TheoremInputs, theorem_check
 from hneuro.solvers.description import rk4_step
 
@@ -114,8 +116,31 @@ class ClosedLoop:
                                         solver=solver, safety=safety, fatigue_cbf=fatigue_cbf,
                                         rti_backend=rti_backend, compiled=compiled)
         desc = self.controller.problem.description
+        # What the device measures (q, q̇, late and noisy) and what it estimates instead of
+        # measuring (a, μ, from the inputs it sent): built once, reset per swing.
+        self.sensor = Sensor(sc.sensing, sc.plant_dt_s)
+        self.estimator = ActivationFatigueEstimator(self.system, desc.n_sub)
         self.omega = OmegaMeter(self.system.leg, rk4_step(desc), desc.n_sub,
                                 self.scenario.controller.alpha, true_leg=self.plant_system.leg)
+
+    def set_plant(self, mismatch: Mismatch, *, system: Neuroprosthesis | None = None,
+                  fes_delay_s: float | None = None, sensing: SensingSpec | None = None) -> None:
+        """The plant of the next swings, without rebuilding the controller: the controller's
+        subject changed by ``mismatch`` (as the scenario's ``[mismatch]`` would), simulated on
+        ``system`` if given (a built :class:`Neuroprosthesis` of exactly that subject, e.g.
+        cached by a campaign worker; else built here), with FES delay ``fes_delay_s`` [s] and
+        ``sensing`` (None: unchanged). The summary then records these as the scenario's."""
+        plant = mismatched_subject(self.subject, mismatch)
+        if system is not None and system.subject != plant:
+            raise ValueError("system is not the mismatched subject's")
+        sc = self.scenario
+        self.scenario = replace(sc, mismatch=mismatch, sensing=sensing or sc.sensing,
+                                fes_delay_s=sc.fes_delay_s if fes_delay_s is None else fes_delay_s)
+        self.plant_subject = plant
+        self.plant_system = system or (self.system if plant == self.subject
+                                       else Neuroprosthesis(plant))
+        self.omega.true_leg = self.plant_system.leg
+        self.sensor = Sensor(self.scenario.sensing, self.scenario.plant_dt_s)
 
     def set_obstacle(self, center, radius: float) -> None:
         """Move the obstacle disc (center (2,) [m], radius [m]); nothing is rebuilt."""
@@ -176,12 +201,21 @@ class ClosedLoop:
         disturbed = bool(disturbance is not False and dist.enabled)
         if seed is not None:
             dist = replace(dist, seed=seed, random_phase=True)
+        peak_qdd = self.reference.peak_acceleration()
+        if dist.accel_fraction is not None:  # the paper's reading: a fraction of the peak |q̈_d|
+            dist = replace(dist, accel_amplitude_rad_s2=dist.accel_fraction * peak_qdd)
         dist = replace(dist, accel_amplitude_rad_s2=dist.accel_amplitude_rad_s2 * accel_scale,
                        activation_amplitude=dist.activation_amplitude * accel_scale)
-        plant = Plant(self.plant_system, dist if disturbed else NO_DISTURBANCE,
-                      dt_int=sc.plant_dt_s)
-        plant.reset(self.initial_state())
-        leg, zc, R = self.plant_system.leg, *self.obstacle
+        plant_dist = dist if disturbed else NO_DISTURBANCE
+        plant = Plant(self.plant_system, plant_dist, dt_int=sc.plant_dt_s,
+                      fes_delay_s=sc.fes_delay_s)
+        s_start = self.initial_state()
+        plant.reset(s_start)
+        self.sensor.reset(s_start)
+        self.estimator.reset(s_start[A], s_start[MU])
+        mu_hat_min = s_start[MU].copy()
+        leg, zc, R = self.plant_system.leg, *self.obstacle  # the true toe: the plant's kinematics
+        ctl_leg = self.system.leg  # the believed toe: the controller's
         landing = self.reference.landing_point
         n_max = int(np.ceil(sc.time_limit / ctl.dt))
         rec: list[tuple[float, ...]] = []  # TrajectoryStep.values(), one per control step
@@ -199,18 +233,20 @@ class ClosedLoop:
         fk_fun_map = self.system.leg.casadi()["fk"].map(ctl.N + 1)
         k = 0
         for k in range(n_max):
-            s = plant.state.copy()
+            s = plant.state.copy()  # the truth
+            s_ctl = self._belief()  # what the controller knows of it
             t = k * ctl.dt
-            d = ctl.step(k, s)
+            d = ctl.step(k, s_ctl)
             u_ok &= bool(np.all(np.isfinite(d.u)) and np.all(d.u >= sys.u_min)
                          and np.all(d.u <= sys.u_max))
             z = leg.fk(s[Q])
+            z_model = ctl_leg.fk(s_ctl[Q])
             X = d.solution.X if d.solution is not None else None
             toe_pred = np.asarray(fk_fun_map(X[:, Q].T)).T if X is not None else None
             predicted.append(toe_pred)
             g = ctl.grid
             rec.append(self._record(t, s, z, g.z[k], d, self._barriers(z, s),
-                                    np.linalg.norm(z - zc) - R).values())
+                                    np.linalg.norm(z - zc) - R, s_ctl, z_model).values())
             decisions.append(d)
             if on_step is not None:
                 on_step(k, s, d, toe_pred)
@@ -219,8 +255,12 @@ class ClosedLoop:
             except PlantDiverged as exc:
                 error = f"{exc} at control step {k}; the run stopped there"
                 break
+            self.sensor.record(step.samples)
+            self.estimator.advance(d.u, ctl.dt)
+            np.minimum(mu_hat_min, self.estimator.mu, out=mu_hat_min)
             ctl.prepare(k + 1)  # RTI: the next linearization while the plant moves
-            self.omega.update(s, d.u, ctl.parameters(k)[0], step.samples)
+            # ω: the controller's nominal model run from what it believed at the step's start
+            self.omega.update(s_ctl, d.u, ctl.parameters(k)[0], step.samples)
             for ts, ss in zip(step.times[1:], step.samples[1:], strict=True):
                 sample_t.append(ts)
                 sample_toe.append(leg.fk(ss[Q]))
@@ -235,11 +275,13 @@ class ClosedLoop:
         wall = time.perf_counter() - wall0
         # final row: the state after the last step
         s = plant.state.copy()
+        s_ctl = self._belief()
         k_end = len(rec)
         z = leg.fk(s[Q])
         rec.append(self._record(k_end * ctl.dt, s, z,
                                 ctl.grid.z[min(k_end, len(ctl.grid.z) - 1)], None,
-                                self._barriers(z, s), np.linalg.norm(z - zc) - R).values())
+                                self._barriers(z, s), np.linalg.norm(z - zc) - R, s_ctl,
+                                ctl_leg.fk(s_ctl[Q])).values())
         toe = np.array(sample_toe)
         clearance = np.linalg.norm(toe - zc, axis=1) - R
         cols = trajectory_columns(rec)
@@ -298,10 +340,24 @@ class ClosedLoop:
             # every solver reports both phases (Ipopt: no preparation, all of it feedback)
             preparation_time_s=Stats.of([d.preparation_time_s for d in decisions]),
             feedback_time_s=Stats.of([d.feedback_time_s for d in decisions]),
+            full_state=sc.sensing.full_state,
+            min_mu_estimated={m: float(mu_hat_min[MUSCLE[m]]) for m in ANKLE_MUSCLES},
+            accel_amplitude_deg_s2=float(np.rad2deg(plant_dist.accel_amplitude_rad_s2)),
+            accel_fraction=float(plant_dist.accel_amplitude_rad_s2 / peak_qdd),
+            fes_delay_s=sc.fes_delay_s,
+            sensing_delay_s=sc.sensing.delay_s,
         )
         return RunResult(summary, cols, np.array(sample_t), toe, predicted,
                          urdf=self.system.leg.urdf, plant_urdf=self.plant_system.leg.urdf,
                          subject_file=self.subject.file, scenario_file=sc.file)
+
+    def _belief(self) -> np.ndarray:
+        """The state the controller works from: the measured q, q̇ (late, noisy) and its
+        estimates of a and μ — or, with ``[sensing] full_state``, the measured a and μ."""
+        q, dq, late = self.sensor.measure()
+        if self.scenario.sensing.full_state:
+            return pack_state(q, dq, late[A], late[MU])
+        return pack_state(q, dq, self.estimator.a, self.estimator.mu)
 
     def _barriers(self, z: np.ndarray, s: np.ndarray) -> np.ndarray:
         """True h₁ = ‖z − z_c‖² − R² [m²], h₂ = μ_pf − μ₀, h₃ = μ_df − μ₀ (no OCP margin)."""
@@ -312,10 +368,13 @@ class ClosedLoop:
 
     @staticmethod
     def _record(t: float, s: np.ndarray, z: np.ndarray, zd: np.ndarray, d: Decision | None,
-                h: np.ndarray, clearance: float) -> TrajectoryStep:
-        """One row of ``trajectory.csv``: the measured state s at time t [s], toe z and its
-        reference zd [m], barriers h, clearance [m]; d None: the final state, no decision."""
+                h: np.ndarray, clearance: float, s_ctl: np.ndarray,
+                z_model: np.ndarray) -> TrajectoryStep:
+        """One row of ``trajectory.csv``: the true state s at time t [s], the true toe z and its
+        reference zd [m], barriers h, clearance [m], and what the controller believed: s_ctl,
+        toe z_model [m]; d None: the final state, no decision."""
         return TrajectoryStep(
+            toe_model=z_model, mu_hat=s_ctl[MU], a_hat=s_ctl[A],
             t=t, q=s[Q], dq=s[V], toe=z, toe_desired=zd, mu=s[MU], a=s[A], h=h,
             clearance_m=clearance, u=None if d is None else d.u,
             solve_time_s=None if d is None else d.solve_time_s,

@@ -15,7 +15,7 @@ variants.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +31,7 @@ GAMMAS = (30.0, 100.0, 300.0, 1000.0, 1500.0, 3000.0)
 CAMPAIGN_SEEDS = tuple(range(5))
 CAMPAIGN_SCALE = 4.0  # the largest scale at which every form still cleared at the paper's phase
 DISTURBANCE_SCALES = (0.0, 1.0, 4.0, 16.0, 32.0)
+PAPER_ACCEL_FRACTION = 0.15  # Section V: "15 % of the maximum expected angular acceleration"
 
 
 @dataclass
@@ -79,6 +80,23 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
     res.groups[f"fig2_{subject.name}"].insert(0, "fig1_robust")
     log(_line(f"fig2_{subject.name}_no_fatigue_cbf", r.summary))
 
+    # The paper reads its 48.3 °/s² as 15 % of the largest expected angular acceleration; on
+    # this swing the same number is ~1.5 % of the peak |q̈_d|. Fig. 1 at the paper's reading:
+    relative = replace(scenario.disturbance, accel_fraction=PAPER_ACCEL_FRACTION)
+    for form in SAFETY_FORMS:
+        r = loop.run(safety=form, fatigue_cbf=True, disturbance=relative, progress=progress)
+        _save(res, f"relative_{form}", r, "paper_relative_disturbance")
+        log(_line(f"relative_{form}", r.summary))
+    # Fig. 1 in the idealized loop (a and μ measured) beside the realistic one above.
+    ideal = replace(scenario, sensing=replace(scenario.sensing, full_state=True))
+    if not scenario.sensing.full_state:
+        log(f"building the idealized loop for {subject.name} (a and μ measured) …")
+        iloop = ClosedLoop(subject, ideal, solver=solver)
+        for form in SAFETY_FORMS:
+            r = iloop.run(safety=form, fatigue_cbf=True, progress=progress)
+            _save(res, f"ideal_{form}", r, "idealized_loop")
+            log(_line(f"ideal_{form}", r.summary))
+
     for form in SAFETY_FORMS:
         res.gamma_sweep[form] = []
         for g in gammas:
@@ -118,6 +136,13 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
         name = f"fig2_{fatigue_subject.name}_{'fatigue_cbf' if on else 'no_fatigue_cbf'}"
         _save(res, name, r, f"fig2_{fatigue_subject.name}")
         log(_line(name, r.summary))
+    if not scenario.sensing.full_state:  # where estimating μ matters most: a tiring muscle
+        ifloop = ClosedLoop(fatigue_subject, ideal, solver=solver)
+        for on in (True, False):
+            r = ifloop.run(safety="robust", fatigue_cbf=on, progress=progress)
+            name = f"ideal_fig2_{fatigue_subject.name}_{'fatigue_cbf' if on else 'no_fatigue_cbf'}"
+            _save(res, name, r, "idealized_loop")
+            log(_line(name, r.summary))
 
     write_text_atomic(out / "results.json", json.dumps({
         "runs": res.runs, "gamma_sweep": {"gamma": list(gammas), **res.gamma_sweep},
@@ -146,6 +171,19 @@ def results_markdown(res: PaperResults) -> str:
                   f"γ = {first['gamma']['obstacle']:g} unless swept, μ₀ = {first['mu0']['df']}, "
                   f"the paper's disturbance unless swept (γ sweep: {list(res.gammas)}; "
                   f"disturbance scales: {list(res.scales)}).", ""]
+        if "accel_fraction" in first:
+            lines += [f"The disturbance: {first['accel_amplitude_deg_s2']:.1f} °/s² is "
+                      f"{100 * first['accel_fraction']:.2f} % of this swing's peak |q̈_d| "
+                      f"({first['accel_amplitude_deg_s2'] / first['accel_fraction']:.0f} °/s²); "
+                      f"the paper's reading, {100 * PAPER_ACCEL_FRACTION:g} % of the peak, is the "
+                      "group paper_relative_disturbance.", ""]
+        if "full_state" in first:
+            lines += ["The loop: " + ("the controller measures the full state (idealized)."
+                                      if first["full_state"] else
+                                      "the controller measures q and q̇ and estimates a and μ "
+                                      "from the inputs it sent (the realistic default); the "
+                                      "group idealized_loop repeats Fig. 1 and the "
+                                      "fatigue-prone Fig. 2 with a and μ measured."), ""]
     head = ("| run | safety | fatigue ZCBF | collided | min clearance [mm] | reached | "
             "min μ_pf | min μ_df | solve median [ms] | solve p95 [ms] | iters median | "
             "failures |")

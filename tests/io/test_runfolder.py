@@ -201,7 +201,7 @@ def record() -> dict:
     rng = np.random.default_rng(7)
     n = 13
     cols = {name: rng.normal(scale=10.0 ** rng.integers(-9, 2), size=n)
-            for name in OLD_TRAJECTORY_COLUMNS}
+            for name in TRAJECTORY_COLUMNS}
     cols["t"] = 0.02 * np.arange(n)
     for name in [f"u_{a}" for a in ACTUATORS] + list(DECISION_COLUMNS):
         cols[name][-1] = np.nan  # the final state: nothing was decided
@@ -220,7 +220,7 @@ def _write_new(out: Path, rec: dict) -> Path:
 
 
 def _assert_read_back(run: RunFolder, rec: dict) -> None:
-    assert list(run.columns) == list(TRAJECTORY_COLUMNS)
+    assert list(run.columns) == list(rec["columns"])
     for name, v in rec["columns"].items():
         np.testing.assert_allclose(run[name], v, rtol=CSV_RTOL, atol=0, equal_nan=True,
                                    err_msg=name)
@@ -234,10 +234,15 @@ def _assert_read_back(run: RunFolder, rec: dict) -> None:
 
 
 def test_trajectory_columns_are_the_schema_in_order():
-    """The declared columns are today's header, built from the name tuples, each explained."""
-    assert list(TRAJECTORY_COLUMNS) == OLD_TRAJECTORY_COLUMNS
+    """The declared columns are the former header followed by what the controller believed,
+    built from the name tuples, each explained."""
+    n_old = len(OLD_TRAJECTORY_COLUMNS)
+    assert list(TRAJECTORY_COLUMNS[:n_old]) == OLD_TRAJECTORY_COLUMNS
+    assert list(TRAJECTORY_COLUMNS[n_old:]) == ["x_toe_model", "z_toe_model"] + [
+        f"mu_hat_{m}" for m in FES_MUSCLES] + [f"a_hat_{a}" for a in ACTUATORS]
+    assert not set(TRAJECTORY_COLUMNS[n_old:]) & set(REQUIRED_COLUMNS)  # old folders read
     assert [c for c in TRAJECTORY_COLUMNS if c.startswith("q_")] == [f"q_{j}" for j in JOINTS]
-    assert [c for c in TRAJECTORY_COLUMNS if c.startswith("mu_")] == \
+    assert [c for c in TRAJECTORY_COLUMNS if c.startswith("mu_") and "hat" not in c] == \
         [f"mu_{m}" for m in FES_MUSCLES]
     assert [c for c in TRAJECTORY_COLUMNS if c.startswith("u_")] == [f"u_{a}" for a in ACTUATORS]
     assert len(TRAJECTORY_COLUMNS) == len(set(TRAJECTORY_COLUMNS))
@@ -257,13 +262,15 @@ def test_a_step_fills_its_columns():
         t=0.5, q=[1.0, 2.0, 3.0], dq=[4.0, 5.0, 6.0], toe=[7.0, 8.0], toe_desired=[9.0, 10.0],
         mu=[0.1, 0.2, 0.3, 0.4], a=np.arange(6) / 10, u=np.arange(6) / 100, h=[-1.0, -2.0, -3.0],
         clearance_m=0.01, solve_time_s=0.02, preparation_time_s=0.015, feedback_time_s=0.005,
-        iterations=3, fallback=0.0, slack_active=1.0)
+        iterations=3, fallback=0.0, slack_active=1.0, toe_model=[7.5, 8.5],
+        mu_hat=[0.15, 0.25, 0.35, 0.45], a_hat=np.arange(6) / 20)
     v = step.values()
     assert len(v) == len(TRAJECTORY_COLUMNS) and all(type(x) is float for x in v)
     assert (v[i("t")], v[i("q_ankle")], v[i("dq_hip")], v[i("z_toe")], v[i("x_d")]) == \
         (0.5, 3.0, 4.0, 8.0, 9.0)
     assert (v[i("mu_pf")], v[i("a_km")], v[i("u_df")], v[i("h3")], v[i("iterations")]) == \
         (0.3, 0.3, 0.05, -3.0, 3.0)
+    assert (v[i("z_toe_model")], v[i("mu_hat_pf")], v[i("a_hat_km")]) == (8.5, 0.35, 0.15)
     final = dataclasses.replace(step, u=None, solve_time_s=None, iterations=None)
     w = final.values()
     assert np.isnan(w[i("u_hm")]) and np.isnan(w[i("iterations")]) and w[i("a_hm")] == 0.0
@@ -294,9 +301,12 @@ def test_the_format_is_the_old_one_byte_for_byte(tmp_path, record):
 
 
 def test_a_folder_written_before_the_schema_reads(tmp_path, record):
-    old = _old_save(tmp_path / "old", record["summary"], record["columns"],
+    former = {n: record["columns"][n] for n in OLD_TRAJECTORY_COLUMNS}  # no belief columns
+    old = _old_save(tmp_path / "old", record["summary"], former,
                     record["samples_t"], record["samples_toe"], record["predicted"], URDF)
-    _assert_read_back(read_run(old), record)
+    run = read_run(old)
+    assert list(run.columns) == list(OLD_TRAJECTORY_COLUMNS)
+    _assert_read_back(run, {**record, "columns": former})
     s = load_summary(old)
     assert s.theorems.theorem2_df.omega_bound_sq_proof == pytest.approx(67052.01444043321)
     assert s.preparation_time_s.p95 == record["summary"]["preparation_time_s"]["p95"]

@@ -143,3 +143,17 @@ def test_default_obstacle_centre_is_bit_identical_to_the_old_fractions():
     old = ref.sample([0.5 * ref.duration]).z[0] - np.array([0.0, 0.5 * 0.04])
     assert radius == 0.04 and sc.obstacle.below_path_m == 0.02
     assert np.array_equal(center, old)  # to the bit, not approximately
+
+
+def test_both_readings_of_the_disturbance_amplitude_is_an_error(tmp_path, capsys):
+    path = tmp_path / "both.toml"
+    path.write_text("[disturbance]\naccel_fraction = 0.15\naccel_amplitude_deg_s2 = 48.3\n")
+    with pytest.raises(ConfigError, match="not both") as err:
+        load_scenario(path)
+    assert err.value.key == "disturbance.accel_fraction" and err.value.file == str(path)
+    path.write_text("[disturbance]\naccel_fraction = 0.15\n[sensing]\ndelay_s = 0.01\n"
+                    "q_noise_rad = 0.002\n[plant]\nfes_delay_s = 0.05\n")
+    sc = load_scenario(path)
+    assert sc.disturbance.accel_fraction == 0.15 and sc.sensing.delay_s == 0.01
+    assert sc.sensing.q_noise_rad == 0.002 and sc.fes_delay_s == 0.05
+    assert not sc.sensing.full_state  # the realistic loop is the default

@@ -100,7 +100,7 @@ def _valid(s: Setting, tmp_path: Path):
     if k == "range":
         return _range(s)
     if k == "subset":
-        return [c for c in s.choices if c not in s.default]
+        return [c for c in s.choices if c not in (s.default or ())]
     if k == "paths":
         return [str(subject_path("example"))]
     raise AssertionError(k)  # "path": the caller writes the file it names
@@ -146,6 +146,7 @@ LANDS = {  # key -> (loaded object -> the value in the file's units)
         lambda sc: float(np.rad2deg(sc.disturbance.accel_amplitude_rad_s2)),
     "disturbance.phase_deg": lambda sc: float(np.rad2deg(sc.disturbance.phase_rad)),
     "plant.dt_int_s": lambda sc: sc.plant_dt_s,
+    "plant.fes_delay_s": lambda sc: sc.fes_delay_s,
     "scenario": lambda c: c.scenario_file.name,
     "subjects.files": lambda c: [str(f) for f in c.subject_files],
     "variants.safety": lambda c: sorted({v.safety for v in c.variants}),
@@ -153,12 +154,21 @@ LANDS = {  # key -> (loaded object -> the value in the file's units)
     "variants.solver": lambda c: sorted({v.solver for v in c.variants}),
 }
 CAMPAIGN_PHASE = "disturbance.phase_deg"
+CAMPAIGN_LANDS = {  # campaign keys whose CampaignSpec field is named otherwise
+    "plant.fes_delay_s": lambda c: c.fes_delay_s,
+    "sensing.delay_s": lambda c: c.sensing_delay_s,
+    "variants.full_state": lambda c: sorted({v.full_state for v in c.variants}),
+}
 
 
 def _landed(schema, loaded, key):
     if schema is CAMPAIGN and key == CAMPAIGN_PHASE:
         r = loaded.phase_rad
         return [float(np.rad2deg(r.low)), float(np.rad2deg(r.high))]
+    if schema is CAMPAIGN and (key in CAMPAIGN_LANDS or key.startswith("mismatch.")):
+        r = (CAMPAIGN_LANDS[key](loaded) if key in CAMPAIGN_LANDS
+             else loaded.mismatch[key.removeprefix("mismatch.")])  # by its flat key
+        return [r.low, r.high] if schema[key].kind == "range" else r
     if key in LANDS and not (schema is CAMPAIGN and key.startswith("disturbance.")):
         return LANDS[key](loaded)
     if schema is CAMPAIGN:  # CampaignSpec fields are named like the keys; ranges are Range
@@ -185,9 +195,11 @@ def test_the_landing_map_names_declared_keys_only():
 @pytest.mark.parametrize("schema, loader, keys", [
     (SUBJECT, load_subject, lambda k: not k.startswith("model.")),
     (SUBJECT, load_subject, lambda k: not k.startswith("segments.")),  # [model] instead
-    (SCENARIO, load_scenario, lambda k: True),
+    # the two readings of the disturbance amplitude exclude each other
+    (SCENARIO, load_scenario, lambda k: k != "disturbance.accel_fraction"),
+    (SCENARIO, load_scenario, lambda k: k != "disturbance.accel_amplitude_deg_s2"),
     (CAMPAIGN, load_campaign, lambda k: True),
-], ids=["subject-template", "subject-model", "scenario", "campaign"])
+], ids=["subject-template", "subject-model", "scenario", "scenario-accel-fraction", "campaign"])
 def test_every_declared_key_is_accepted_and_arrives(tmp_path, schema, loader, keys):
     chosen = {s.key for s in schema.settings if keys(s.key)}
     values = _everything(schema, tmp_path, chosen)

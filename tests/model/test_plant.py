@@ -111,3 +111,25 @@ def test_muscle_torque_shape(example_system):
 def test_passive_knee_moment_matches_riener(example_system):
     F = example_system.passive([0.0, np.deg2rad(60.0), 0.0], np.zeros(3))
     assert abs(-F[1] - (-4.45)) < 0.05  # Riener & Edrich: M_K(60°) ≈ -4.5 N·m
+
+
+def test_fes_delay_zero_is_no_delay_and_a_delay_shifts_the_muscles_only(example_system):
+    s0 = pack_state([-0.17, 0.7, 0.35], [0.0, 0.0, 0.0], [0.1, 0.1, 0.1, 0.1, 0.1, 0.1],
+                    [1.0, 1.0, 0.7, 0.7])
+    u = np.array([0.5, 0.8, 0.0, 0.5, 0.6, 0.9])
+
+    def activations(delay):
+        plant = hneuro.Plant(example_system, fes_delay_s=delay)
+        plant.reset(s0)
+        return np.array([plant.step(u, 0.01).state[A] for _ in range(6)])
+
+    plain = hneuro.Plant(example_system)
+    plain.reset(s0)
+    np.testing.assert_array_equal(activations(0.0),
+                                  np.array([plain.step(u, 0.01).state[A] for _ in range(6)]))
+    late = activations(0.03)
+    # before the delay has passed the muscles hold their initial activation; the motors do not wait
+    np.testing.assert_allclose(late[:3][:, [1, 2, 4, 5]], 0.1, atol=1e-12)
+    assert np.all(late[0][[0, 3]] > 0.1 + 0.1)
+    # after it, a muscle follows the command as the undelayed one did 30 ms earlier
+    np.testing.assert_allclose(late[5][[1, 4, 5]], activations(0.0)[2][[1, 4, 5]], rtol=1e-9)
