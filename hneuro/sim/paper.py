@@ -71,10 +71,14 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
 
     log(f"building the controller for {subject.name} ({solver}) …")
     loop = ClosedLoop(subject, scenario, solver=solver)
-    for form in SAFETY_FORMS:
-        r = loop.run(safety=form, fatigue_cbf=True, progress=progress)
-        _save(res, f"fig1_{form}", r, "fig1")
-        log(_line(f"fig1_{form}", r.summary))
+
+    def every_form(on: ClosedLoop, name: str, group: str, **run) -> None:
+        for form in SAFETY_FORMS:
+            r = on.run(safety=form, fatigue_cbf=True, progress=progress, **run)
+            _save(res, f"{name}_{form}", r, group)
+            log(_line(f"{name}_{form}", r.summary))
+
+    every_form(loop, "fig1", "fig1")
     r = loop.run(safety="robust", fatigue_cbf=False, progress=progress)
     _save(res, f"fig2_{subject.name}_no_fatigue_cbf", r, f"fig2_{subject.name}")
     res.groups[f"fig2_{subject.name}"].insert(0, "fig1_robust")
@@ -83,19 +87,12 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
     # The paper reads its 48.3 °/s² as 15 % of the largest expected angular acceleration; on
     # this swing the same number is ~1.5 % of the peak |q̈_d|. Fig. 1 at the paper's reading:
     relative = replace(scenario.disturbance, accel_fraction=PAPER_ACCEL_FRACTION)
-    for form in SAFETY_FORMS:
-        r = loop.run(safety=form, fatigue_cbf=True, disturbance=relative, progress=progress)
-        _save(res, f"relative_{form}", r, "paper_relative_disturbance")
-        log(_line(f"relative_{form}", r.summary))
+    every_form(loop, "relative", "paper_relative_disturbance", disturbance=relative)
     # Fig. 1 in the idealized loop (a and μ measured) beside the realistic one above.
     ideal = replace(scenario, sensing=replace(scenario.sensing, full_state=True))
     if not scenario.sensing.full_state:
         log(f"building the idealized loop for {subject.name} (a and μ measured) …")
-        iloop = ClosedLoop(subject, ideal, solver=solver)
-        for form in SAFETY_FORMS:
-            r = iloop.run(safety=form, fatigue_cbf=True, progress=progress)
-            _save(res, f"ideal_{form}", r, "idealized_loop")
-            log(_line(f"ideal_{form}", r.summary))
+        every_form(ClosedLoop(subject, ideal, solver=solver), "ideal", "idealized_loop")
 
     for form in SAFETY_FORMS:
         res.gamma_sweep[form] = []
