@@ -137,16 +137,17 @@ class MpcController:
     def sampling_margin(self, radius: float) -> float:
         """Inflation δ [m] of the disc in the OCP covering the gap between checked sub-steps.
 
-        The barrier rows hold at the sub-step states, every h = Δt/n_sub; between two samples
-        on the boundary an arc of the toe path can cut into the disc by up to the sagitta
-        (v h)² / (8 R) (v: toe speed, 1.2 × the reference's peak). Without it every form grazed
-        the disc by 0.2 mm even with no disturbance, which says nothing about robustness.
+        The barrier rows hold at the sub-step states, every h = Δt/n_sub (or at the nodes only,
+        h = Δt, with ``enforce = "nodes"``); between two samples on the boundary an arc of the
+        toe path can cut into the disc by up to the sagitta (v h)² / (8 R) (v: toe speed, 1.2 ×
+        the reference's peak). Without it every form grazed the disc by 0.2 mm even with no
+        disturbance, which says nothing about robustness.
         """
         c = self.settings
         if c.sampling_margin_m is not None:
             return c.sampling_margin_m
         v = 1.2 * float(np.max(np.linalg.norm(self.grid.dz, axis=1)))
-        h = c.dt_s / c.substeps
+        h = c.dt_s if c.enforce == "nodes" else c.dt_s / c.substeps
         return (v * h) ** 2 / (8.0 * radius)
 
     def set_obstacle(self, center: np.ndarray, radius: float) -> None:

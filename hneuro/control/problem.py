@@ -144,7 +144,10 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
         xi = fatigue_robust_term(mu_m, a_m, fat.T_f[i], fat.T_r[i], fat.mu_min[i])
         g = FATIGUE_ROW_SCALE * barrier_row(h, h_dot, xi, P["gamma23"], P["beta"], P["rho"])
         rows.append(P["fatigue_on"] * g + (1.0 - P["fatigue_on"]))
-    path = cs.Function("path_constraint", [s, u, p, frac], [cs.vertcat(*rows)],
+    rows = cs.vertcat(*rows)
+    if c.enforce == "nodes":  # a sub-step row becomes 1 ≥ 0: always met, no gradient
+        rows = cs.if_else(frac >= 1.0 - 1e-9, rows, cs.DM.ones(rows.numel()))
+    path = cs.Function("path_constraint", [s, u, p, frac], [rows],
                        ["x", "u", "p", "s"], ["c"])
     lc, uc = np.zeros(3), np.full(3, np.inf)
 

@@ -420,6 +420,8 @@ class RunSummary(_Record):
     accel_fraction: float | None = field(default=None, metadata=_OMIT_IF_NONE)  # of peak |q̈_d|
     fes_delay_s: float | None = field(default=None, metadata=_OMIT_IF_NONE)
     sensing_delay_s: float | None = field(default=None, metadata=_OMIT_IF_NONE)
+    # the longest run of consecutive solver failures (each applied the plan's next input)
+    max_consecutive_failures: int | None = field(default=None, metadata=_OMIT_IF_NONE)
 
     def to_json(self) -> str:
         """The text of ``summary.json`` (indented, one trailing newline)."""

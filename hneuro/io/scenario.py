@@ -144,6 +144,7 @@ class ControllerSettings:
     max_cpu_time_s: float = _CTL["max_cpu_time_s"]
     hessian: str = _CTL["hessian"]
     sampling_margin_m: float | None = None  # None: the inter-sample sagitta (controller.py)
+    enforce: str = _CTL["enforce"]  # "substeps" | "nodes": where the barrier rows hold
 
 
 @dataclass(frozen=True)

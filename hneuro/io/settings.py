@@ -413,8 +413,12 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("controller.hessian", "choice", "-", "Ipopt Hessian", "gauss-newton",
             choices=("gauss-newton", "exact")),
     Setting("controller.sampling_margin_m", "number", "m",
-            "disc inflation covering the gap between checked sub-steps", bounds=NONNEG,
+            "disc inflation covering the gap between checked samples (0 allowed)", bounds=NONNEG,
             note="sagitta (v h)²/(8R)"),
+    # The paper does not say where its barriers hold; "nodes" is its likely set-up.
+    Setting("controller.enforce", "choice", "-",
+            "where the barrier rows hold: every RK4 sub-step, or the shooting nodes only",
+            "substeps", choices=("substeps", "nodes")),
     # Section V of the paper
     Setting("disturbance.enabled", "boolean", "-", "the Section V sinusoidal disturbance",
             True),

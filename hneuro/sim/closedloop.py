@@ -322,6 +322,7 @@ class ClosedLoop:
             n_steps=len(decisions),
             slack_steps=n_slack,
             solver_failures=n_fail,
+            max_consecutive_failures=_longest_run([d.fallback for d in decisions]),
             gamma=Gammas(obstacle=ctl.gamma_obstacle, fatigue=ctl.gamma_fatigue),
             obstacle=Obstacle(center_m=(float(zc[0]), float(zc[1])), radius_m=float(R)),
             sampling_margin_m=float(ctl.margin),
@@ -383,6 +384,15 @@ class ClosedLoop:
             iterations=None if d is None else d.iterations,
             fallback=None if d is None else float(d.fallback),
             slack_active=None if d is None else float(d.slack_active))
+
+
+def _longest_run(flags: list[bool]) -> int:
+    """The length of the longest run of True in ``flags``."""
+    best = run = 0
+    for f in flags:
+        run = run + 1 if f else 0
+        best = max(best, run)
+    return best
 
 
 def run(subject: Subject, scenario: Scenario | None = None, *, safety: str = "robust",

@@ -159,3 +159,33 @@ def test_terminal_cost_is_V_of_section_IV(example_system, problem):
         V = 0.5 * (e @ e + r @ M_z @ r + e_x @ e_x + mu_tilde @ mu_tilde)
         rN = np.asarray(term(s, p)).ravel()
         assert 0.5 * rN @ rN == pytest.approx(V, rel=1e-9)
+
+
+def test_node_only_enforcement_keeps_the_rows_at_the_nodes_only(example_system, problem):
+    """enforce = "nodes": sub-step rows are 1 (always met), node rows are the sub-step ones."""
+    nodes = build_problem(example_system, replace(SETTINGS, enforce="nodes"), MU_D)
+    x = pack_state([-0.17, 0.7, 0.35], [0.5, -1.0, 0.2], [0.2, 0.1, 0.05, 0.1, 0.1, 0.2],
+                   [1.0, 1.0, 0.7, 0.7])
+    u, p = _inputs(1)[0], _params(1, zc=(0.15, -0.85))[0]
+    every = problem.description.path_constraint
+    only = nodes.description.path_constraint
+    for frac in (0.25, 0.5, 0.75):
+        np.testing.assert_array_equal(np.asarray(only(x, u, p, frac)).ravel(), np.ones(3))
+    at_node = np.asarray(every(x, u, p, 1.0)).ravel()
+    assert not np.allclose(at_node, 1.0)  # the check below compares real rows
+    np.testing.assert_allclose(np.asarray(only(x, u, p, 1.0)).ravel(), at_node, rtol=1e-12)
+
+
+def test_the_node_only_setup_runs_with_no_margin(example_subject, tmp_path):
+    """The paper's likely set-up: rows at the nodes only, no sampling margin."""
+    from hneuro.io.scenario import load_scenario
+    from hneuro.sim.closedloop import ClosedLoop
+
+    path = tmp_path / "nodes.toml"
+    path.write_text('[controller]\nenforce = "nodes"\nsampling_margin_m = 0.0\nhorizon = 5\n')
+    sc = load_scenario(path)
+    assert sc.controller.enforce == "nodes" and sc.controller.sampling_margin_m == 0.0
+    loop = ClosedLoop(example_subject, sc, solver="rti", compiled=False)
+    s = loop.run(progress=False).summary
+    assert s["sampling_margin_m"] == 0.0 and s["reached_target"]
+    assert s["max_consecutive_failures"] <= s["solver_failures"]

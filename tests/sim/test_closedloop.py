@@ -226,3 +226,34 @@ def test_a_failed_qp_restarts_rti_instead_of_cascading(rti_loop):
     fallback = r["fallback"][:-1]
     assert list(np.flatnonzero(fallback)) == [3]  # one failure, and the restart at 4 solved
     assert r.summary["reached_target"] and not r.summary["collided"]
+
+
+def test_a_run_of_failures_applies_the_last_plan_in_order(rti_loop, monkeypatch):
+    """After k consecutive failed solves the k-th input of the last successful plan is applied
+    (not the same next input again); past its horizon the last one is held."""
+    ctl = rti_loop.controller
+    real = ctl.solver.solve
+    calls = {"k": -1}
+    failing = range(6, 6 + ctl.N + 3)  # longer than the horizon: the plan runs out
+    plans: dict[int, np.ndarray] = {}
+
+    def solve(x0, P, guess=None):
+        calls["k"] += 1
+        sol = real(x0, P, guess)
+        plans[calls["k"]] = sol.U.copy()
+        if calls["k"] in failing:
+            sol.stats.success = False
+        return sol
+
+    monkeypatch.setattr(ctl.solver, "solve", solve)
+    r = rti_loop.run(safety="robust", disturbance=False, progress=False)
+    u = np.column_stack([r[f"u_{a}"] for a in ("hm", "kf", "ke", "km", "pf", "df")])
+    last_ok = plans[failing.start - 1]
+    lo, hi = rti_loop.system.u_min, rti_loop.system.u_max
+    for j, k in enumerate(failing, start=1):
+        if k >= len(u) - 1:
+            break
+        expected = np.clip(last_ok[min(j, len(last_ok) - 1)], lo, hi)
+        np.testing.assert_array_equal(u[k], expected, err_msg=f"step {k}")
+    assert r.summary["max_consecutive_failures"] == min(len(failing), len(u) - 1 - failing.start)
+    assert r["fallback"][failing.start - 1] == 0 and r["fallback"][failing.start] == 1
