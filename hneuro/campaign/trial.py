@@ -6,9 +6,8 @@ swing could leave behind.
 
 The controller is always the drawn subject's (built and compiled once per worker); the plant is
 ``mismatched_subject(subject, trial's mismatch)``, set on the reused loop before every swing
-(:meth:`ClosedLoop.set_plant`) with the trial's FES delay and sensing. Building a plant system
-costs ~65 ms (its casadi rate function; a swing ~0.5-1 s), so the last few are kept per worker
-for the other variants of the same trial that land on it.
+(:meth:`ClosedLoop.set_plant`, which keeps the last few plant systems, ~65 ms each to build,
+for the other variants of the same trial) with the trial's FES delay and sensing.
 """
 
 from __future__ import annotations
@@ -20,10 +19,8 @@ import numpy as np
 
 from hneuro.campaign.spec import CampaignSpec, TrialSetting, Variant, rescaled_subject, sample_trial
 from hneuro.campaign.table import result_row
-from hneuro.io.mismatch import mismatched_subject
 from hneuro.io.scenario import Scenario, load_scenario
 from hneuro.io.subject import load_subject
-from hneuro.model.system import Neuroprosthesis
 from hneuro.sim.closedloop import ClosedLoop
 
 FAULT_ENV = "HNEURO_CAMPAIGN_FAULT"  # test hook, see :func:`_inject_fault`
@@ -32,9 +29,6 @@ FAULT_ENV = "HNEURO_CAMPAIGN_FAULT"  # test hook, see :func:`_inject_fault`
 # reused by every trial that draws it.
 _LOOPS: OrderedDict[tuple, ClosedLoop] = OrderedDict()
 _LOOP_CACHE_SIZE = 4
-# Plant systems of mismatched subjects, per worker: all variants of a trial share one plant.
-_PLANTS: OrderedDict[tuple, Neuroprosthesis] = OrderedDict()
-_PLANT_CACHE_SIZE = 4
 
 
 def _closed_loop(spec: CampaignSpec, setting: TrialSetting, solver: str):
@@ -55,24 +49,6 @@ def _closed_loop(spec: CampaignSpec, setting: TrialSetting, solver: str):
         while len(_LOOPS) > _LOOP_CACHE_SIZE:
             _LOOPS.popitem(last=False)
     return loop
-
-
-def _plant_system(loop: ClosedLoop, setting: TrialSetting) -> Neuroprosthesis | None:
-    """The plant system of this trial (None: the plant is the controller's own model)."""
-    mismatch = setting.plant_mismatch()
-    if mismatch.is_identity:
-        return None
-    # the subject the loop was built from is a function of these (file, rescaling)
-    key = (str(setting.subject_file), setting.height_m, setting.mass_kg,
-           tuple(setting.mismatch.items()))
-    if key in _PLANTS:
-        _PLANTS.move_to_end(key)
-        return _PLANTS[key]
-    system = Neuroprosthesis(mismatched_subject(loop.subject, mismatch))
-    _PLANTS[key] = system
-    while len(_PLANTS) > _PLANT_CACHE_SIZE:
-        _PLANTS.popitem(last=False)
-    return system
 
 
 def _inject_fault(index: int, attempt: int) -> None:
@@ -97,8 +73,8 @@ def run_trial(spec: CampaignSpec, variant: Variant, index: int, attempt: int = 1
     _inject_fault(index, attempt)
     setting = sample_trial(spec, index)
     loop = _closed_loop(spec, setting, variant.solver)
-    loop.set_plant(setting.plant_mismatch(), system=_plant_system(loop, setting),
-                   fes_delay_s=setting.fes_delay_s, sensing=setting.sensing(variant.full_state))
+    loop.set_plant(setting.plant_mismatch(), fes_delay_s=setting.fes_delay_s,
+                   sensing=setting.sensing(variant.full_state))
     ref = loop.reference
     z = ref.sample([setting.along_swing * ref.duration]).z[0]
     loop.set_obstacle(z - np.array([0.0, setting.below_path_m]), setting.radius_m)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from hneuro.model.activation import activation_step
+from hneuro.model.fatigue import fatigue_rate
 from hneuro.model.layout import FES_INDEX
 from hneuro.model.system import Neuroprosthesis
 
@@ -44,7 +45,7 @@ class ActivationFatigueEstimator:
         self.mu = np.clip(np.asarray(mu0, float), self.mu_min, 1.0)
 
     def _mu_rate(self, mu: np.ndarray, a_fes: np.ndarray) -> np.ndarray:
-        return (self.mu_min - mu) * a_fes / self.T_f + (1.0 - mu) * (1.0 - a_fes) / self.T_r
+        return fatigue_rate(mu, a_fes, self.T_f, self.T_r, self.mu_min)
 
     def advance(self, u: np.ndarray, dt: float) -> None:
         """Hold the sent input u (6,) for dt [s]."""

@@ -57,6 +57,7 @@ class Reference:
         if spec.landing_point_m is not None:
             q_frames[-1] = self._landing_posture(q_frames[-1], np.asarray(spec.landing_point_m))
         self._spline = CubicSpline(times, q_frames, bc_type="clamped")
+        self._peak_qdd = float(np.abs(self._spline(times, 2)).max())
         self.duration = spec.duration_s
         self.landing_point = system.leg.fk(q_frames[-1])
         self._lam = activation_penalty
@@ -89,7 +90,7 @@ class Reference:
     def peak_acceleration(self) -> float:
         """The swing's largest |q̈_d| over time and joints [rad/s²]: the cubic spline's q̈ is
         piecewise linear, so its extremes lie on the knots (the keyframe times)."""
-        return float(np.abs(self.joint(self._spline.x)[2]).max())
+        return self._peak_qdd
 
     def _allocate(self, B: np.ndarray, tau: np.ndarray) -> np.ndarray:
         W = self._w * (B * self.mu_d)

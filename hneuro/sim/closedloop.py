@@ -11,6 +11,7 @@ checked on every plant sample (the plant integrates at 1 ms or finer), not only 
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -43,6 +44,7 @@ from hneuro.sim.sensing import Sensor
 from hneuro.sim.theorems import OmegaMeter, TheoremInputs, theorem_check
 from hneuro.solvers.description import rk4_step
 
+PLANT_CACHE_SIZE = 4  # plant systems kept by set_plant
 STOP_TOLERANCE_M2 = 1e-4  # the paper's stopping rule ‖z − z_d‖² ≤ 1e-4, at the landing point
 
 
@@ -102,9 +104,11 @@ class ClosedLoop:
         self.subject = subject
         self.scenario = scenario or Scenario()
         self.system = system or Neuroprosthesis(subject)
+        # Plant systems of mismatched subjects (set_plant), by mismatch: a campaign worker's
+        # variants of one trial share one, and a few trials back are kept.
+        self._plants: OrderedDict[tuple, Neuroprosthesis] = OrderedDict()
         self.plant_subject = mismatched_subject(plant_subject or subject, self.scenario.mismatch)
-        self.plant_system = (self.system if self.plant_subject == subject
-                             else Neuroprosthesis(self.plant_subject))
+        self.plant_system = self._system_of(self.plant_subject)
         sc = self.scenario
         # Errors about the swing name the scenario file, or the subject's with the defaults.
         self.file = sc.file or subject.file
@@ -116,6 +120,7 @@ class ClosedLoop:
                                         solver=solver, safety=safety, fatigue_cbf=fatigue_cbf,
                                         rti_backend=rti_backend, compiled=compiled)
         desc = self.controller.problem.description
+        self._fk_nodes = self.system.leg.casadi()["fk"].map(desc.N + 1)  # predicted toe paths
         # What the device measures (q, q̇, late and noisy) and what it estimates instead of
         # measuring (a, μ, from the inputs it sent): built once, reset per swing.
         self.sensor = Sensor(sc.sensing, sc.plant_dt_s)
@@ -123,24 +128,36 @@ class ClosedLoop:
         self.omega = OmegaMeter(self.system.leg, rk4_step(desc), desc.n_sub,
                                 self.scenario.controller.alpha, true_leg=self.plant_system.leg)
 
-    def set_plant(self, mismatch: Mismatch, *, system: Neuroprosthesis | None = None,
-                  fes_delay_s: float | None = None, sensing: SensingSpec | None = None) -> None:
+    def set_plant(self, mismatch: Mismatch, *, fes_delay_s: float | None = None,
+                  sensing: SensingSpec | None = None) -> None:
         """The plant of the next swings, without rebuilding the controller: the controller's
-        subject changed by ``mismatch`` (as the scenario's ``[mismatch]`` would), simulated on
-        ``system`` if given (a built :class:`Neuroprosthesis` of exactly that subject, e.g.
-        cached by a campaign worker; else built here), with FES delay ``fes_delay_s`` [s] and
-        ``sensing`` (None: unchanged). The summary then records these as the scenario's."""
-        plant = mismatched_subject(self.subject, mismatch)
-        if system is not None and system.subject != plant:
-            raise ValueError("system is not the mismatched subject's")
+        subject changed by ``mismatch`` (as the scenario's ``[mismatch]`` would), with FES delay
+        ``fes_delay_s`` [s] and ``sensing`` (None: unchanged). The summary then records these as
+        the scenario's. The plant's system (~65 ms to build) is kept for the last few
+        mismatches, so the variants of one campaign trial share it."""
         sc = self.scenario
         self.scenario = replace(sc, mismatch=mismatch, sensing=sensing or sc.sensing,
                                 fes_delay_s=sc.fes_delay_s if fes_delay_s is None else fes_delay_s)
-        self.plant_subject = plant
-        self.plant_system = system or (self.system if plant == self.subject
-                                       else Neuroprosthesis(plant))
+        self.plant_subject = mismatched_subject(self.subject, mismatch)
+        self.plant_system = self._system_of(self.plant_subject, key=tuple(mismatch.flat().items()))
         self.omega.true_leg = self.plant_system.leg
-        self.sensor = Sensor(self.scenario.sensing, self.scenario.plant_dt_s)
+        if sensing is not None:
+            self.sensor = Sensor(sensing, sc.plant_dt_s)
+
+    def _system_of(self, plant: Subject, key: tuple | None = None) -> Neuroprosthesis:
+        """The plant's system: the controller's own when the plant is its subject (the run is
+        then today's, bit for bit), else its own (kept by ``key`` if given)."""
+        if plant == self.subject:
+            return self.system
+        if key is None:
+            return Neuroprosthesis(plant)
+        if key in self._plants:
+            self._plants.move_to_end(key)
+        else:
+            self._plants[key] = Neuroprosthesis(plant)
+            while len(self._plants) > PLANT_CACHE_SIZE:
+                self._plants.popitem(last=False)
+        return self._plants[key]
 
     def set_obstacle(self, center, radius: float) -> None:
         """Move the obstacle disc (center (2,) [m], radius [m]); nothing is rebuilt."""
@@ -213,7 +230,6 @@ class ClosedLoop:
         plant.reset(s_start)
         self.sensor.reset(s_start)
         self.estimator.reset(s_start[A], s_start[MU])
-        mu_hat_min = s_start[MU].copy()
         leg, zc, R = self.plant_system.leg, *self.obstacle  # the true toe: the plant's kinematics
         ctl_leg = self.system.leg  # the believed toe: the controller's
         landing = self.reference.landing_point
@@ -230,7 +246,6 @@ class ClosedLoop:
                    unit="step", disable=(None if progress is None else not progress),
                    leave=False)
         u_ok = True
-        fk_fun_map = self.system.leg.casadi()["fk"].map(ctl.N + 1)
         k = 0
         for k in range(n_max):
             s = plant.state.copy()  # the truth
@@ -242,7 +257,7 @@ class ClosedLoop:
             z = leg.fk(s[Q])
             z_model = ctl_leg.fk(s_ctl[Q])
             X = d.solution.X if d.solution is not None else None
-            toe_pred = np.asarray(fk_fun_map(X[:, Q].T)).T if X is not None else None
+            toe_pred = np.asarray(self._fk_nodes(X[:, Q].T)).T if X is not None else None
             predicted.append(toe_pred)
             g = ctl.grid
             rec.append(self._record(t, s, z, g.z[k], d, self._barriers(z, s),
@@ -257,7 +272,6 @@ class ClosedLoop:
                 break
             self.sensor.record(step.samples)
             self.estimator.advance(d.u, ctl.dt)
-            np.minimum(mu_hat_min, self.estimator.mu, out=mu_hat_min)
             ctl.prepare(k + 1)  # RTI: the next linearization while the plant moves
             # ω: the controller's nominal model run from what it believed at the step's start
             self.omega.update(s_ctl, d.u, ctl.parameters(k)[0], step.samples)
@@ -342,7 +356,8 @@ class ClosedLoop:
             preparation_time_s=Stats.of([d.preparation_time_s for d in decisions]),
             feedback_time_s=Stats.of([d.feedback_time_s for d in decisions]),
             full_state=sc.sensing.full_state,
-            min_mu_estimated={m: float(mu_hat_min[MUSCLE[m]]) for m in ANKLE_MUSCLES},
+            # what the controller worked from: its estimate, or the measured μ with full_state
+            min_mu_estimated={m: float(cols[f"mu_hat_{m}"].min()) for m in ANKLE_MUSCLES},
             accel_amplitude_deg_s2=float(np.rad2deg(plant_dist.accel_amplitude_rad_s2)),
             accel_fraction=float(plant_dist.accel_amplitude_rad_s2 / peak_qdd),
             fes_delay_s=sc.fes_delay_s,

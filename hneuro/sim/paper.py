@@ -127,18 +127,16 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
             f"{sum(x < 0 for x in c)} collided, worst {1e3 * min(c):+.2f} mm")
 
     log(f"building the controller for {fatigue_subject.name} …")
-    floop = ClosedLoop(fatigue_subject, scenario, solver=solver)
-    for on in (True, False):
-        r = floop.run(safety="robust", fatigue_cbf=on, progress=progress)
-        name = f"fig2_{fatigue_subject.name}_{'fatigue_cbf' if on else 'no_fatigue_cbf'}"
-        _save(res, name, r, f"fig2_{fatigue_subject.name}")
-        log(_line(name, r.summary))
+    fig2 = [(scenario, "", f"fig2_{fatigue_subject.name}")]
     if not scenario.sensing.full_state:  # where estimating μ matters most: a tiring muscle
-        ifloop = ClosedLoop(fatigue_subject, ideal, solver=solver)
+        fig2.append((ideal, "ideal_", "idealized_loop"))
+    for sc, prefix, group in fig2:
+        floop = ClosedLoop(fatigue_subject, sc, solver=solver)
         for on in (True, False):
-            r = ifloop.run(safety="robust", fatigue_cbf=on, progress=progress)
-            name = f"ideal_fig2_{fatigue_subject.name}_{'fatigue_cbf' if on else 'no_fatigue_cbf'}"
-            _save(res, name, r, "idealized_loop")
+            r = floop.run(safety="robust", fatigue_cbf=on, progress=progress)
+            name = (f"{prefix}fig2_{fatigue_subject.name}_"
+                    f"{'fatigue_cbf' if on else 'no_fatigue_cbf'}")
+            _save(res, name, r, group)
             log(_line(name, r.summary))
 
     write_text_atomic(out / "results.json", json.dumps({

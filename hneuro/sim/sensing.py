@@ -34,7 +34,7 @@ class Sensor:
 
     def record(self, samples: np.ndarray) -> None:
         """The plant's samples (n+1, 16) of one control step, the first being the last seen."""
-        for s in samples[1:]:
+        for s in samples[1:][-self.lag - 1:]:  # older ones would fall out of the window
             self._history.append(np.array(s, float))
 
     def measure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

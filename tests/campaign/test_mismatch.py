@@ -189,10 +189,9 @@ def test_tiny_mismatch_campaign_runs_and_records_the_draws(tiny, tmp_path):
 def test_the_plant_is_the_drawn_person_and_the_reused_loop_forgets_it(tiny):
     v = tiny.variants[0]
     campaign._LOOPS.clear()
-    campaign._PLANTS.clear()
     first = run_trial(tiny, v, 0)
-    (plant,) = campaign._PLANTS.values()
     loop = next(iter(campaign._LOOPS.values()))
+    (plant,) = loop._plants.values()
     s = sample_trial(tiny, 0)
     model, true = loop.subject, plant.subject
     assert loop.plant_system is plant and loop.system is not plant  # the controller kept its own
@@ -204,4 +203,4 @@ def test_the_plant_is_the_drawn_person_and_the_reused_loop_forgets_it(tiny):
     run_trial(tiny, v, 1)  # another person, delay and noise in between
     again = run_trial(tiny, v, 0)
     assert_same_rows(first, again, rtol=0.0)  # the same solver objects: to the bit
-    assert len(campaign._PLANTS) == 2
+    assert len(loop._plants) == 2
