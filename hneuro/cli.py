@@ -213,7 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the person the plant simulates (a subject file or bundled name; "
                         "default SUBJECT, the controller's model); a scenario [mismatch] "
                         "applies to it")
-    p.add_argument("--safety", choices=SAFETY_FORMS, default="robust")
+    p.add_argument("--safety", choices=SAFETY_FORMS, default=None,
+                   help="safety form (default: the scenario's [controller] safety)")
     p.add_argument("--no-fatigue-cbf", action="store_true", help="drop the fatigue ZCBFs")
     p.add_argument("--solver", choices=SOLVERS, default="ipopt")
     p.add_argument("--no-disturbance", action="store_true")

@@ -11,7 +11,7 @@ interval's parameters, ``P[N-1]`` (no separate terminal parameter vector).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TypeAlias
+from typing import Any, TypeAlias
 
 import casadi as cs
 import numpy as np
@@ -67,9 +67,12 @@ class OcpDescription:
     stage_residual(x, u, p, x_end) -> r[nr]; stage cost 0.5*||r||^2, x_end = F(x, u, p) is the
     integrated end state of the interval (so stage k depends on (x_k, u_k, p_k) only).
     terminal_residual(x, p) -> rN[nrN]; terminal cost 0.5*||rN||^2 with p = P[N-1].
-    path_constraint(x, u, p, s) -> c[nc], lc <= c <= uc at every RK4 sub-step state
-    s = j/n_sub, j = 1..n_sub (node 0 is never constrained). Rows with ``soft[i]`` get one
-    nonnegative L1 slack per interval, cost ``slack_weight`` per unit.
+    path_constraint(x, u, p, s[, x_prev]) -> c[nc], lc <= c <= uc at every RK4 sub-step state
+    s = j/n_sub, j = 1..n_sub (node 0 is never constrained). The optional fifth input is the
+    state one sub-step earlier (the interval's start node for j = 1), for conditions between
+    consecutive samples such as discrete-time barrier functions. Rows with ``soft[i]`` get one
+    nonnegative L1 slack per interval, cost ``slack_weight`` per unit (one number, or one per
+    soft row, in the order of the rows).
     """
 
     ode: cs.Function
@@ -85,7 +88,7 @@ class OcpDescription:
     lc: FloatArray | None = None
     uc: FloatArray | None = None
     soft: BoolArray | None = None
-    slack_weight: float = 1e6
+    slack_weight: float | FloatArray = 1e6
     # Derived sizes, filled by __post_init__.
     nx: int = field(init=False)
     nu: int = field(init=False)
@@ -126,11 +129,10 @@ class OcpDescription:
         lc, uc = np.zeros(0), np.zeros(0)
         soft = np.zeros(0, bool)
         if self.path_constraint is not None:
-            nc = _check_function(
-                "path_constraint",
-                self.path_constraint,
-                [("x", nx), ("u", nu), ("p", np_), ("s", 1)],
-            )
+            path_in = [("x", nx), ("u", nu), ("p", np_), ("s", 1)]
+            if self.path_constraint.n_in() == 5:
+                path_in.append(("x_prev", nx))
+            nc = _check_function("path_constraint", self.path_constraint, path_in)
             bounds = []
             for bname in ("lc", "uc"):
                 given = getattr(self, bname)
@@ -154,7 +156,10 @@ class OcpDescription:
         set_(self, "lc", lc)
         set_(self, "uc", uc)
         set_(self, "soft", soft)
-        if not (np.isfinite(self.slack_weight) and self.slack_weight > 0):
+        w = np.asarray(self.slack_weight, dtype=float)
+        if w.ndim == 1 and w.shape != (int(soft.sum()),):
+            raise ValueError(f"slack_weight has {w.size} entries for {int(soft.sum())} soft rows")
+        if w.ndim > 1 or not (np.all(np.isfinite(w)) and np.all(w > 0)):
             raise ValueError(f"slack_weight must be positive and finite, got {self.slack_weight}")
         for name, val in (("nx", nx), ("nu", nu), ("np_", np_), ("nr", nr)):
             set_(self, name, int(val))
@@ -166,6 +171,30 @@ class OcpDescription:
         # __post_init__ replaced every None by an array; this narrows the declared Optional.
         assert self.lc is not None and self.uc is not None and self.soft is not None
         return self.lc, self.uc, self.soft
+
+    @property
+    def path_uses_prev(self) -> bool:
+        """Whether the path constraint takes the previous sub-step's state as a fifth input."""
+        return self.path_constraint is not None and self.path_constraint.n_in() == 5
+
+    def path_at(self, x: Any, u: Any, p: Any, s: Any, x_prev: Any) -> Any:
+        """The path constraint at sub-step state x (and, if it takes one, the previous x_prev);
+        symbolic or numeric, mapped or not."""
+        assert self.path_constraint is not None
+        args = (x, u, p, s, x_prev) if self.path_uses_prev else (x, u, p, s)
+        return self.path_constraint(*args)
+
+    @property
+    def slack_weights(self) -> FloatArray:
+        """The L1 weight of each soft row's slack, (n_soft,)."""
+        return np.broadcast_to(np.asarray(self.slack_weight, dtype=float), (self.n_soft,)).copy()
+
+    def slack_cost(self, S: Any) -> Any:
+        """Σ w_i S_i over slacks S (n_soft, N), symbolic; one weight is applied as a product
+        with the sum, so a uniform weight keeps its exact arithmetic."""
+        if np.ndim(self.slack_weight) == 0:
+            return self.slack_weight * cs.sum1(cs.vec(S))
+        return cs.sum2(cs.mtimes(cs.DM(self.slack_weights).T, S))
 
     @property
     def n_soft(self) -> int:

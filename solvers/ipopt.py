@@ -122,7 +122,9 @@ class IpoptSolver:
         ubg = [np.zeros(nx), np.zeros(N * nsub * nx)]
         if rows.m and path is not None:  # path rows exist only with a path constraint
             s_end = cs.DM(np.tile(np.arange(1, nsub + 1) / nsub, N)).T
-            Csub = path.map(N * nsub)(Yend, Urep, Prep, s_end)  # (nc, N*n_sub)
+            # Ystart holds each sub-step's previous state (the node for the first sub-step).
+            prev = (Ystart,) if d.path_uses_prev else ()
+            Csub = path.map(N * nsub)(Yend, Urep, Prep, s_end, *prev)  # (nc, N*n_sub)
             C = cs.reshape(Csub, d.nc * nsub, N)  # sub-step major within each interval
             M = np.zeros((rows.m, ns))  # slack incidence: +1 (c + s), -1 (c - s)
             soft = rows.slack >= 0
@@ -147,7 +149,7 @@ class IpoptSolver:
             cs.vec(stage.map(N)(X[:, :N], U, P, X[:, 1:])),
             d.terminal_residual(X[:, N], P[:, N - 1]),
         )
-        f = 0.5 * cs.sumsqr(R) + d.slack_weight * cs.sum1(cs.vec(S)) if ns else 0.5 * cs.sumsqr(R)
+        f = 0.5 * cs.sumsqr(R) + d.slack_cost(S) if ns else 0.5 * cs.sumsqr(R)
         nlp = {"x": w, "p": p, "f": f, "g": g}
 
         base: dict[str, Any] = {

@@ -68,20 +68,23 @@ class Linearizer:
                               [y_next, cs.jacobian(y_next, y), cs.jacobian(y_next, u)])
         path = d.path_constraint
         if d.nc and path is not None:  # nc > 0 only with a path constraint
-            cj = path(y, u, p, s0)
-            jac_path = cs.Function("jac_path", [y, u, p, s0],
-                                   [cj, cs.jacobian(cj, y), cs.jacobian(cj, u)])
+            y_prev = cs.SX.sym("y_prev", nx)
+            cj = d.path_at(y, u, p, s0, y_prev)
+            jac_path = cs.Function("jac_path", [y, u, p, s0, y_prev],
+                                   [cj, cs.jacobian(cj, y), cs.jacobian(cj, u),
+                                    cs.jacobian(cj, y_prev)])
         Sx, Su = cs.SX.eye(nx), cs.SX(nx, nu)
         yk = x
         cs_, cxs, cus = [], [], []
         for j in range(d.n_sub):
+            y_before, Sx_before, Su_before = yk, Sx, Su
             yk, Fy, Fu = jac_sub(yk, u, p, j / d.n_sub)
             Sx, Su = Fy @ Sx, Fy @ Su + Fu
             if d.nc:
-                c, Cy, Cu = jac_path(yk, u, p, (j + 1) / d.n_sub)
+                c, Cy, Cu, Cp = jac_path(yk, u, p, (j + 1) / d.n_sub, y_before)
                 cs_.append(c)
-                cxs.append(Cy @ Sx)
-                cus.append(Cy @ Su + Cu)
+                cxs.append(Cy @ Sx + Cp @ Sx_before)
+                cus.append(Cy @ Su + Cp @ Su_before + Cu)
         x_end = yk
         xe = cs.SX.sym("x_end", nx)
         rr = d.stage_residual(x, u, p, xe)

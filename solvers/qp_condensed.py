@@ -86,7 +86,7 @@ class CondensedQp(ReusableQp):
         Rx = np.vstack([(lin.Jx @ E[:N]).reshape(-1, nx), lin.JN @ E[N]])
         H = Rv.T @ Rv + reg * np.eye(nv)
         g0 = Rv.T @ R0
-        g0[self._cs.reshape(-1)] += d.slack_weight
+        g0[self._cs.reshape(-1)] += np.tile(d.slack_weights, N)
         self._Gx0 = Rv.T @ Rx  # (nv, nx)
         self._g0 = g0
         # --- path rows: lo - c <= Cx dX_k + Cu du_k + M s_k <= hi - c

@@ -85,7 +85,8 @@ class SparseQp(ReusableQp):
         H = self._H.assemble([Hs, np.broadcast_to(reg * np.eye(ns), (N, ns, ns)), HN])
         gs = np.einsum("kri,kr->ki", J, lin.r)  # (N, nx+nu)
         g = np.concatenate(
-            [np.hstack([gs, np.full((N, ns), d.slack_weight)]).reshape(-1), lin.JN.T @ lin.rN]
+            [np.hstack([gs, np.tile(d.slack_weights, (N, 1))]).reshape(-1),
+             lin.JN.T @ lin.rN]
         )
         A = self._A.assemble([self._Ix, -lin.A, -lin.B])
         self._b = np.concatenate([np.zeros(nx), lin.d.reshape(-1)])

@@ -90,7 +90,9 @@ class Transcription:
         self.r_stage = cs.Function("r_stage", [x, u, p], [r]).expand()
         path = d.path_constraint
         if d.nc and path is not None:  # nc > 0 only with a path constraint
-            c = [path(X_sub[:, j - 1], u, p, j / d.n_sub) for j in range(1, d.n_sub + 1)]
+            prev = [x] + [X_sub[:, j] for j in range(d.n_sub - 1)]
+            c = [d.path_at(X_sub[:, j - 1], u, p, j / d.n_sub, prev[j - 1])
+                 for j in range(1, d.n_sub + 1)]
             c_sub = cs.vertcat(*c)
         else:
             c_sub = cs.SX(0, 1)
@@ -100,7 +102,7 @@ class Transcription:
         Ss, Ps = cs.SX.sym("S", ns, N), cs.SX.sym("P", d.np_, N)
         R = self.r_stage.map(N)(Xs[:, :N], Us, Ps)
         rN = d.terminal_residual(Xs[:, N], Ps[:, N - 1])
-        J = 0.5 * cs.sumsqr(R) + 0.5 * cs.sumsqr(rN) + d.slack_weight * cs.sum1(cs.sum2(Ss))
+        J = 0.5 * cs.sumsqr(R) + 0.5 * cs.sumsqr(rN) + d.slack_cost(Ss)
         self.cost = cs.Function("cost", [Xs, Us, Ss, Ps], [J]).expand()
         self._c_map = self.c_sub.map(N)
         self._F_map = self.F.map(N)

@@ -1,27 +1,90 @@
-"""The zeroing control barrier functions (Section III) and the three safety forms.
+"""The zeroing control barrier functions (Section III) and the six safety forms.
 
 - h₁ = ‖z̄ − z_c‖² − R² (20)-(21), obstacle disc of radius R [m] at z_c; ḣ₁ = 2 (z̄ − z_c)ᵀ ż̄.
   Robustifying term ξ₁ = 2(‖z_c − z_d + e‖² + ‖r − αe‖²) = 2(‖z_c − z̄‖² + ‖ė‖²) (Theorem 1).
 - h₂ = μ̄_pf − μ₀,pf, h₃ = μ̄_df − μ₀,df (31); ḣ = μ̇ from (2);
   ξᵢ = ((μ_min − μ̄)² + ā²)/T_f + ((ā − 1)² + (μ̄ − 1)²)/T_r (Theorem 2).
 
-Forms (:data:`SAFETY_FORMS`): ``robust`` ḣ ≥ −γh + ξ (24), (34); ``nominal`` ḣ ≥ −γh;
-``euclidean`` h ≥ 0. :func:`barrier_row` writes all three as one expression g ≥ 0 selected by two
-0/1 parameters (β: CBF vs. plain distance, ρ: robust term on/off), so one solver serves every form
-and γ can be swept without rebuilding. These are continuous-time conditions; the OCP enforces them
-at every integrator sub-step, not only at the shooting nodes (design.md §5).
+Forms (:data:`~hneuro.io.names.SAFETY_FORMS`), each a row g ≥ 0 at every constrained sample:
+
+- ``robust`` — the paper's (24), (34): ḣ + γh − ξ ≥ 0, exactly as written.
+- ``nominal`` — ḣ + γh ≥ 0 (a ZCBF without the robust term).
+- ``euclidean`` — h ≥ 0 (a distance constraint).
+- ``robust-relaxed`` — ḣ + ω γh − ξ ≥ 0 with ω ≥ 0 a decision variable per barrier and stage,
+  penalized towards 1 (optimal-decay CBF: Zeng, Li, Sreenath, "Safety-critical control using
+  optimal-decay control barrier function with guaranteed point-wise feasibility", ACC 2021, the
+  paper's ref. [20]). On the boundary (h = 0) it demands what ``robust`` demands; where h > 0 a
+  large enough ω meets it for any input, so away from the boundary it can never be what makes
+  the problem infeasible.
+- ``robust-tunable`` — ḣ + γh − exp(−λ h/h_ref) ξ ≥ 0: tunable input-to-state safety (Alan,
+  Taylor, He, Orosz, Ames, "Safe controller synthesis with tunable input-to-state safe control
+  barrier functions", IEEE Control Systems Letters 6, 2022): the full robust margin on the
+  boundary, fading with the distance from it. h_ref is the row's own scale (R² for the
+  obstacle, 1/100 for fatigue), λ = ``[controller] tunable_lambda``.
+- ``discrete`` — the discrete-time CBF h(x_{j+1}) ≥ (1 − λ) h(x_j) between consecutive
+  constrained samples (Zeng, Zhang, Sreenath, "Safety-critical model predictive control with
+  discrete-time control barrier function", ACC 2021, the paper's ref. [22]), with
+  1 − λ = exp(−γ h_s) for a sample spacing h_s [s], the exact sampled decay of ḣ = −γh, so the
+  γ sweeps mean the same for it; ``[controller] discrete_robust = true`` subtracts h_s ξ(x_j),
+  the robust term integrated over one sample.
+
+Never less safe than nominal. Neither robust-relaxed nor robust-tunable alone kept the toe out
+of the disc at γ = 300 (single runs, both subjects, RTI): on the boundary both still demand
+ḣ ≥ ξ ≥ 2R², and ξ grows with ‖ė‖² as the toe leaves its path to avoid the disc, so the rows
+went infeasible, their slack let the toe in, while the nominal ZCBF cleared. The two forms are
+therefore *backed*: beneath their robust rows the OCP keeps the nominal rows ḣ + γh ≥ 0, and
+the robust rows' slacks cost ``[controller] robust_slack_weight`` (default 10) against the
+nominal rows' ``slack_weight`` (1e3). With exact L1 penalties this is a priority order: the
+nominal condition gives way only where nothing satisfies it, the robust margin is added wherever
+it can be, and a robust row that cannot hold costs margin, not safety. ``robust`` stays the
+paper's, unbacked.
+
+:func:`barrier_row` writes them all as one expression selected by the numbers of
+:class:`FormFlags` (parameters of the OCP, so one built solver serves the paper's forms and
+``discrete``; robust-relaxed's ω and the backing rows are structure, see :data:`Structure`).
+The continuous forms hold at every integrator sub-step, not only at the shooting nodes
+(design.md §5).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import casadi as cs
+
 from hneuro.io.names import SAFETY_FORMS
 
 
-def form_flags(form: str) -> tuple[float, float]:
-    """(β, ρ) for a safety form: β = 1 uses the CBF condition, ρ = 1 adds the robust term."""
+@dataclass(frozen=True)
+class FormFlags:
+    """The numbers that select a form in :func:`barrier_row` (all 0/1 but ``xi_decay``)."""
+
+    beta: float  # 1: a condition on ḣ (CBF); 0: on h alone (distance)
+    rho: float  # 1: with the robust term ξ
+    xi_decay: float  # λ of robust-tunable (0: ξ at full weight everywhere)
+    discrete: float  # 1: the discrete-time condition between samples
+    relaxed: bool  # ω γ with decision variables ω (a structural choice: its own solver)
+    backed: bool = False  # with the nominal rows beneath, at the higher slack weight
+
+
+#: The OCP structures a form needs beyond parameter values: (relaxed, backed).
+Structure = tuple[bool, bool]
+
+
+def form_flags(form: str, *, tunable_lambda: float = 0.0,
+               discrete_robust: bool = False) -> FormFlags:
+    """The :class:`FormFlags` of a safety form (``tunable_lambda``: λ of robust-tunable;
+    ``discrete_robust``: the discrete form with its robust margin)."""
     if form not in SAFETY_FORMS:
         raise ValueError(f"safety form must be one of {SAFETY_FORMS}, got {form!r}")
-    return {"robust": (1.0, 1.0), "nominal": (1.0, 0.0), "euclidean": (0.0, 0.0)}[form]
+    return {
+        "robust": FormFlags(1.0, 1.0, 0.0, 0.0, False),
+        "nominal": FormFlags(1.0, 0.0, 0.0, 0.0, False),
+        "euclidean": FormFlags(0.0, 0.0, 0.0, 0.0, False),
+        "robust-relaxed": FormFlags(1.0, 1.0, 0.0, 0.0, True, True),
+        "robust-tunable": FormFlags(1.0, 1.0, float(tunable_lambda), 0.0, False, True),
+        "discrete": FormFlags(0.0, float(discrete_robust), 0.0, 1.0, False),
+    }[form]
 
 
 def obstacle_barrier(z, dz, z_c, radius):
@@ -46,6 +109,18 @@ def fatigue_robust_term(mu, a, T_f, T_r, mu_min):
     return ((mu_min - mu) ** 2 + a**2) / T_f + ((a - 1.0) ** 2 + (mu - 1.0) ** 2) / T_r
 
 
-def barrier_row(h, h_dot, xi, gamma, beta, rho):
-    """The constraint g ≥ 0 of a form: β (ḣ + γh − ρξ) + (1 − β) h."""
-    return beta * (h_dot + gamma * h - rho * xi) + (1.0 - beta) * h
+def barrier_row(h, h_dot, xi, gamma, beta, rho, *, omega=1.0, xi_decay=0.0, h_ref=1.0,
+                discrete=0.0, h_prev=0.0, xi_prev=0.0, h_s=1.0):
+    """The constraint g ≥ 0 of a form (its numbers from :func:`form_flags`):
+
+    (1 − δ) [β (ḣ + ω γ h − ρ e^(−λ h/h_ref) ξ) + (1 − β) h] + δ [h − e^(−γ h_s) h_prev
+    − ρ h_s ξ_prev],
+
+    δ = ``discrete``, λ = ``xi_decay``, h_prev and ξ_prev at the previous sample, h_s [s] apart.
+    With the defaults (ω = 1, λ = 0, δ = 0) it is the paper's ḣ + γh − ρξ, numerically exact.
+    """
+    # cs.exp takes floats and symbols alike
+    weight = cs.exp(-xi_decay * h / h_ref)
+    continuous = beta * (h_dot + omega * gamma * h - rho * weight * xi) + (1.0 - beta) * h
+    sampled = h - cs.exp(-gamma * h_s) * h_prev - rho * h_s * xi_prev
+    return (1.0 - discrete) * continuous + discrete * sampled

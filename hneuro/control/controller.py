@@ -8,7 +8,9 @@ solver it is (and its warm-start and restart policy) is decided once, in :func:`
 Everything expensive is built once in the constructor — the casadi functions, the solver, the
 reference on the whole control grid and the per-interval parameter table — so :meth:`step` only
 slices arrays, calls the solver and checks its answer. A variant (safety form, fatigue ZCBFs on
-or off, γ) changes parameter columns, never the solver.
+or off, γ) changes parameter columns, never the solver — except ``robust-relaxed``, whose decay
+multipliers ω are decision variables of a second OCP: :meth:`MpcController.set_variant` builds
+it the first time that form is asked for and keeps both.
 
 Safety of the command: whatever the solver returns, the input that leaves :meth:`step` is finite
 and inside [u_min, 1]. If the solver fails or returns non-finite values, the next input of the
@@ -21,12 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hneuro.control.barriers import form_flags
-from hneuro.control.problem import LAYOUT, MpcProblem, build_problem
+from hneuro.control.barriers import Structure, form_flags
+from hneuro.control.problem import LAYOUT, N_BARRIERS, MpcProblem, build_problem
 from hneuro.control.reference import Reference, ReferenceSamples
 from hneuro.io.names import SOLVERS
 from hneuro.io.scenario import ControllerSettings, Scenario
-from hneuro.model.layout import MU, NS, A, Q, V
+from hneuro.model.layout import MU, NA, NS, A, Q, V
 from hneuro.model.system import Neuroprosthesis
 from hneuro.solvers.description import OcpDescription
 from hneuro.solvers.ipopt import IpoptSolver
@@ -99,9 +101,9 @@ class MpcController:
 
     def __init__(self, system: Neuroprosthesis, scenario: Scenario, reference: Reference,
                  obstacle: tuple[np.ndarray, float], *, solver: str = "ipopt",
-                 safety: str = "robust", fatigue_cbf: bool = True, rti_backend: str | None = None,
-                 rti_init_iters: int = 10, rti_restart_iters: int = 1,
-                 problem: MpcProblem | None = None,
+                 safety: str | None = None, fatigue_cbf: bool = True,
+                 rti_backend: str | None = None, rti_init_iters: int = 10,
+                 rti_restart_iters: int = 1, problem: MpcProblem | None = None,
                  compiled: bool = True):
         if solver not in SOLVERS:
             raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
@@ -110,19 +112,35 @@ class MpcController:
         self.settings = c
         self.dt, self.N = c.dt_s, c.horizon
         self.mu_d = scenario.fatigue.mu_d6()
-        self.problem = problem or build_problem(system, c, self.mu_d)
         self.solver_name = solver
-        self.solver: OcpSolver = make_solver(
-            solver, self.problem.description, c, rti_backend=rti_backend,
-            rti_init_iters=rti_init_iters, rti_restart_iters=rti_restart_iters, compiled=compiled)
+
+        def build(structure: Structure) -> tuple[MpcProblem, OcpSolver]:
+            relaxed, backed = structure
+            given = problem is not None and (problem.relaxed, problem.backed) == structure
+            prob = problem if given else build_problem(system, c, self.mu_d, relaxed=relaxed,
+                                                       backed=backed)
+            return prob, make_solver(solver, prob.description, c, rti_backend=rti_backend,
+                                     rti_init_iters=rti_init_iters,
+                                     rti_restart_iters=rti_restart_iters, compiled=compiled)
+
+        self._build = build
+        self._built: dict[Structure, tuple[MpcProblem, OcpSolver]] = {}
+        self.problem, self.solver = self._structure(
+            (problem.relaxed, problem.backed) if problem else (False, False))
         # Reference on the whole control grid (+ one horizon): steps only slice it.
         n_steps = int(np.ceil(scenario.time_limit / self.dt)) + 1
         self.grid = reference.sample(self.dt * np.arange(n_steps + self.N + 1))
         self.P_all = np.zeros((n_steps + self.N, LAYOUT.size))
         self._fill_reference_columns(self.grid)
         self.set_obstacle(*obstacle)
-        self.set_variant(safety, fatigue_cbf)
+        self.set_variant(safety or c.safety, fatigue_cbf)
         self.reset()
+
+    def _structure(self, structure: Structure) -> tuple[MpcProblem, OcpSolver]:
+        """The OCP and solver of a structure (robust-relaxed's ω, backing rows), built once."""
+        if structure not in self._built:
+            self._built[structure] = self._build(structure)
+        return self._built[structure]
 
     # ------------------------------------------------------------ parameters
     def _fill_reference_columns(self, g: ReferenceSamples) -> None:
@@ -160,16 +178,23 @@ class MpcController:
 
     def set_variant(self, safety: str, fatigue_cbf: bool, gamma_obstacle: float | None = None,
                     gamma_fatigue: float | None = None) -> None:
-        """Switch safety form / fatigue ZCBFs / γ without rebuilding anything."""
+        """Switch safety form / fatigue ZCBFs / γ (only robust-relaxed's OCP, the first time it
+        is asked for, is built)."""
         sl, c = LAYOUT.slices, self.settings
-        beta, rho = form_flags(safety)
+        flags = form_flags(safety, tunable_lambda=c.tunable_lambda,
+                           discrete_robust=c.discrete_robust)
+        if flags.discrete and c.enforce == "nodes" and c.substeps > 1:
+            raise ValueError("the discrete form compares consecutive sub-steps; with enforce = "
+                             "'nodes' it needs substeps = 1")
+        self.problem, self.solver = self._structure((flags.relaxed, flags.backed))
         self.safety, self.fatigue_cbf = safety, bool(fatigue_cbf)
         self.gamma_obstacle = gamma_obstacle or c.gamma_obstacle
         self.gamma_fatigue = gamma_fatigue or c.gamma_fatigue
         P = self.P_all
         P[:, sl["gamma1"]] = self.gamma_obstacle
         P[:, sl["gamma23"]] = self.gamma_fatigue
-        P[:, sl["beta"]], P[:, sl["rho"]] = beta, rho
+        P[:, sl["beta"]], P[:, sl["rho"]] = flags.beta, flags.rho
+        P[:, sl["xi_decay"]], P[:, sl["discrete"]] = flags.xi_decay, flags.discrete
         P[:, sl["fatigue_on"]] = 1.0 if fatigue_cbf else 0.0
         P[:, sl["mu0_pf"]] = self.scenario.fatigue.mu0["pf"]
         P[:, sl["mu0_df"]] = self.scenario.fatigue.mu0["df"]
@@ -181,7 +206,8 @@ class MpcController:
 
     def reset(self) -> None:
         """Forget warm starts and the previous plan (before a new swing)."""
-        self.solver.reset()
+        for _, solver in self._built.values():
+            solver.reset()
         self._plan: np.ndarray | None = None
         self._plan_age = 0
 
@@ -196,7 +222,10 @@ class MpcController:
         X[:, A] = np.clip(g.a[idx], lo, hi)
         X[:, MU] = s[MU]
         X[0] = s
-        return X, np.clip(g.a[idx[1:]], lo, hi)
+        U = np.clip(g.a[idx[1:]], lo, hi)
+        if self.problem.relaxed:  # the decay multipliers start at their target, 1
+            U = np.hstack([U, np.ones((N, N_BARRIERS))])
+        return X, U
 
     # ------------------------------------------------------------ the step
     def prepare(self, k: int) -> float:
@@ -219,14 +248,14 @@ class MpcController:
         ok = bool(sol.success and np.all(np.isfinite(sol.U)))
         lo, hi = self.system.u_min, self.system.u_max
         if ok:
-            self._plan, self._plan_age = sol.U.copy(), 0
-            u = sol.U[0]
+            self._plan, self._plan_age = sol.U[:, :NA].copy(), 0  # (robust-relaxed: without ω)
+            u = self._plan[0]
         else:
             self._plan_age += 1
             if self._plan is not None:
                 u = self._plan[min(self._plan_age, len(self._plan) - 1)]
             else:  # no plan yet: the reference activation is the best safe guess
-                u = guess[1][0]
+                u = guess[1][0, :NA]
         u = np.clip(np.nan_to_num(u, nan=0.0), lo, hi)
         return Decision(u=u, solution=sol, fallback=not ok, solve_time_s=st.solve_time_s,
                         preparation_time_s=st.preparation_time_s,

@@ -42,17 +42,18 @@ from hneuro.io.names import ANKLE_MUSCLES
 from hneuro.io.scenario import ControllerSettings
 from hneuro.model.layout import MUSCLE, NA, NS, Q, V, activation_of, fatigue_of
 from hneuro.model.system import Neuroprosthesis
-from hneuro.solvers.description import OcpDescription
+from hneuro.solvers.description import OcpDescription, rk4_step
 
 FATIGUE_ROW_SCALE = 100.0  # h₂, h₃ live on a 0.002 scale; bring their rows near unit size
 
 
 class ParamLayout:
-    """Names and slices of the per-interval parameter vector p (np = 30)."""
+    """Names and slices of the per-interval parameter vector p (np = 32)."""
 
     FIELDS = (("zd0", 2), ("dzd0", 2), ("ad0", 6), ("zd1", 2), ("dzd1", 2), ("ad1", 6),
               ("zc", 2), ("radius", 1), ("gamma1", 1), ("gamma23", 1), ("beta", 1),
-              ("rho", 1), ("fatigue_on", 1), ("mu0_pf", 1), ("mu0_df", 1))
+              ("rho", 1), ("fatigue_on", 1), ("mu0_pf", 1), ("mu0_df", 1), ("xi_decay", 1),
+              ("discrete", 1))
 
     def __init__(self):
         self.slices: dict[str, slice] = {}
@@ -79,34 +80,65 @@ def _hermite(p0, v0, p1, v1, s, dt):
     return value, rate
 
 
+#: Upper bound of robust-relaxed's decay multipliers ω: far beyond any ω the rows need (h > 0
+#: scales them), finite so that the QPs stay bounded.
+OMEGA_MAX = 1e3
+N_BARRIERS = 3  # obstacle, pf and df fatigue: the path rows, and robust-relaxed's ω per stage
+
+
 @dataclass
 class MpcProblem:
-    """The built description plus the domain functions the controller and reports need."""
+    """The built description plus the domain functions the controller and reports need.
+
+    ``relaxed``: the OCP input is [u (6), ω (3)], robust-relaxed's decay multipliers appended to
+    the actuator inputs; the controller sends only the first six.
+    """
 
     description: OcpDescription
     layout: ParamLayout
     a_v: cs.Function  # (s, zd, dzd, ad) -> a_v (6,)
     settings: ControllerSettings
+    relaxed: bool = False
+    backed: bool = False
+
+    def model_integrator(self) -> cs.Function:
+        """The OCP's RK4 interval on the actuator inputs alone: (x, u (6), p) -> (x_end,
+        X_sub), whatever decision variables beyond them the OCP has (ω do not move the leg)."""
+        F = rk4_step(self.description)
+        if not self.relaxed:
+            return F
+        x, u, p = cs.SX.sym("x", NS), cs.SX.sym("u", NA), cs.SX.sym("p", self.layout.size)
+        x_end, X_sub = F(x, cs.vertcat(u, cs.DM.ones(N_BARRIERS)), p)
+        return cs.Function("rk4", [x, u, p], [x_end, X_sub], ["x", "u", "p"],
+                           ["x_end", "X_sub"])
 
 
 def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
-                  mu_d: np.ndarray) -> MpcProblem:
-    """Build every casadi Function of the MPC once."""
+                  mu_d: np.ndarray, *, relaxed: bool = False, backed: bool = False
+                  ) -> MpcProblem:
+    """Build every casadi Function of the MPC once (``relaxed``: with robust-relaxed's ω;
+    ``backed``: with the nominal rows beneath the form's, see :mod:`~hneuro.control.barriers`).
+    """
     c = settings
     L = LAYOUT
     s = cs.SX.sym("s", NS)
-    u = cs.SX.sym("u", NA)
+    n_omega = N_BARRIERS if relaxed else 0
+    u_all = cs.SX.sym("u", NA + n_omega)
+    u, omega = u_all[:NA], u_all[NA:]
     p = cs.SX.sym("p", L.size)
     s_end = cs.SX.sym("s_end", NS)
+    s_prev = cs.SX.sym("s_prev", NS)  # the state one sub-step earlier (discrete form)
     frac = cs.SX.sym("frac")  # normalized time inside the interval, [0, 1]
     P = L.split(p)
     mu_d = cs.DM(mu_d)
+    h_s = c.dt_s / c.substeps  # spacing of the constrained samples [s]
 
     def coords(state, zd, dzd, ad):
         return error_coordinates(system, state, zd, dzd, ad, mu_d, c.alpha, c.k1)
 
     ode = system.function("ode")
-    ode_fn = cs.Function("ode", [s, u, p, frac], [ode(s, u)], ["x", "u", "p", "s"], ["xdot"])
+    ode_fn = cs.Function("ode", [s, u_all, p, frac], [ode(s, u)], ["x", "u", "p", "s"],
+                         ["xdot"])
 
     # Stage cost: x̄ at the interval start, ν from e_x at both ends.
     e0 = coords(s, P["zd0"], P["dzd0"], P["ad0"])
@@ -115,8 +147,8 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     w = np.sqrt(2.0 * c.dt_s)
     residual = cs.vertcat(w * np.sqrt(c.q_e) * e0.e, w * np.sqrt(c.q_r) * e0.r,
                           w * np.sqrt(c.q_ex) * e0.e_x, w * np.sqrt(c.q_mu) * e0.mu_tilde,
-                          w * np.sqrt(c.r_nu) * nu)
-    stage = cs.Function("stage_residual", [s, u, p, s_end], [residual],
+                          w * np.sqrt(c.r_nu) * nu, w * np.sqrt(c.relaxed_weight) * (omega - 1.0))
+    stage = cs.Function("stage_residual", [s, u_all, p, s_end], [residual],
                         ["x", "u", "p", "x_end"], ["r"])
 
     # Terminal V with the reference at the end of the last interval.
@@ -126,40 +158,67 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     rN = cs.vertcat(eN.e, U @ eN.r, eN.e_x, eN.mu_tilde)
     terminal = cs.Function("terminal_residual", [s, p], [rN], ["x", "p"], ["rN"])
 
-    # Path constraints at the sub-step times frac ∈ (0, 1] of the interval.
-    zd, dzd = _hermite(P["zd0"], P["dzd0"], P["zd1"], P["dzd1"], frac, c.dt_s)
+    # Path constraints at the sub-step times frac ∈ (0, 1] of the interval; the discrete form
+    # also needs every row's h and ξ one sub-step earlier.
     fk, J = system.leg.casadi()["fk"], system.leg.casadi()["J"]
-    z, dz = fk(s[Q]), J(s[Q]) @ s[V]
-    radius = P["radius"]
-    h1, h1_dot = obstacle_barrier(z, dz, P["zc"], radius)
-    xi1 = obstacle_robust_term(z, dzd - dz, P["zc"])
-    g1 = barrier_row(h1, h1_dot, xi1, P["gamma1"], P["beta"], P["rho"]) / radius**2
-    _, a_dot, mu_dot = system.side_rates(s, u)
     fat = system.fatigue
-    rows = [g1]
-    for m in ANKLE_MUSCLES:
-        i = MUSCLE[m]
-        mu_m, a_m = fatigue_of(s, m), activation_of(s, m)
-        h, h_dot = fatigue_barrier(mu_m, mu_dot[i], P[f"mu0_{m}"])
-        xi = fatigue_robust_term(mu_m, a_m, fat.T_f[i], fat.T_r[i], fat.mu_min[i])
-        g = FATIGUE_ROW_SCALE * barrier_row(h, h_dot, xi, P["gamma23"], P["beta"], P["rho"])
-        rows.append(P["fatigue_on"] * g + (1.0 - P["fatigue_on"]))
-    rows = cs.vertcat(*rows)
+    radius = P["radius"]
+
+    def barrier_values(state, when):
+        """[(h, ḣ, ξ)] of the three barriers at ``state``, normalized interval time ``when``."""
+        _, dzd = _hermite(P["zd0"], P["dzd0"], P["zd1"], P["dzd1"], when, c.dt_s)
+        z, dz = fk(state[Q]), J(state[Q]) @ state[V]
+        h1, h1_dot = obstacle_barrier(z, dz, P["zc"], radius)
+        out = [(h1, h1_dot, obstacle_robust_term(z, dzd - dz, P["zc"]))]
+        _, _, mu_rate = system.side_rates(state, u)
+        for m in ANKLE_MUSCLES:
+            i = MUSCLE[m]
+            mu_m, a_m = fatigue_of(state, m), activation_of(state, m)
+            h, h_dot = fatigue_barrier(mu_m, mu_rate[i], P[f"mu0_{m}"])
+            xi = fatigue_robust_term(mu_m, a_m, fat.T_f[i], fat.T_r[i], fat.mu_min[i])
+            out.append((h, h_dot, xi))
+        return out
+
+    now, before = barrier_values(s, frac), barrier_values(s_prev, frac - 1.0 / c.substeps)
+    # Row scales (h₁ by 1/R², h₂, h₃ by 100), also robust-tunable's h_ref.
+    h_refs = [radius**2, 1.0 / FATIGUE_ROW_SCALE, 1.0 / FATIGUE_ROW_SCALE]
+    gammas = [P["gamma1"], P["gamma23"], P["gamma23"]]
+    def scaled(i, g):
+        if i == 0:
+            return g / radius**2
+        return P["fatigue_on"] * (FATIGUE_ROW_SCALE * g) + (1.0 - P["fatigue_on"])
+
+    rows, backing = [], []
+    for i, ((h, h_dot, xi), (h_prev, _, xi_prev)) in enumerate(zip(now, before, strict=True)):
+        g = barrier_row(h, h_dot, xi, gammas[i], P["beta"], P["rho"],
+                        omega=omega[i] if relaxed else 1.0, xi_decay=P["xi_decay"],
+                        h_ref=h_refs[i], discrete=P["discrete"], h_prev=h_prev,
+                        xi_prev=xi_prev, h_s=h_s)
+        rows.append(scaled(i, g))
+        backing.append(scaled(i, barrier_row(h, h_dot, xi, gammas[i], 1.0, 0.0)))
+    n_rows = 2 * N_BARRIERS if backed else N_BARRIERS
+    rows = cs.vertcat(*rows, *backing) if backed else cs.vertcat(*rows)
     if c.enforce == "nodes":  # a sub-step row becomes 1 ≥ 0: always met, no gradient
         rows = cs.if_else(frac >= 1.0 - 1e-9, rows, cs.DM.ones(rows.numel()))
-    path = cs.Function("path_constraint", [s, u, p, frac], [rows],
-                       ["x", "u", "p", "s"], ["c"])
-    lc, uc = np.zeros(3), np.full(3, np.inf)
+    path = cs.Function("path_constraint", [s, u_all, p, frac, s_prev], [rows],
+                       ["x", "u", "p", "s", "x_prev"], ["c"])
+    lc, uc = np.zeros(n_rows), np.full(n_rows, np.inf)
+    weights = np.full(n_rows, c.slack_weight)
+    if backed:  # the form's robust rows give way before the nominal ones
+        weights[:N_BARRIERS] = c.robust_slack_weight
+    u_lb = np.concatenate([system.u_min, np.zeros(n_omega)])
+    u_ub = np.concatenate([system.u_max, np.full(n_omega, OMEGA_MAX)])
 
     description = OcpDescription(
         ode=ode_fn, dt=c.dt_s, N=c.horizon, n_sub=c.substeps, stage_residual=stage,
-        terminal_residual=terminal, u_lb=system.u_min, u_ub=system.u_max, path_constraint=path,
-        lc=lc, uc=uc, soft=np.ones(3, bool), slack_weight=c.slack_weight,
+        terminal_residual=terminal, u_lb=u_lb, u_ub=u_ub, path_constraint=path,
+        lc=lc, uc=uc, soft=np.ones(n_rows, bool),
+        slack_weight=weights if backed else c.slack_weight,
     )
     zs, dzs, ads = cs.SX.sym("zd", 2), cs.SX.sym("dzd", 2), cs.SX.sym("ad", 6)
     ec = coords(s, zs, dzs, ads)
     return MpcProblem(
         description=description, layout=L,
         a_v=cs.Function("a_v", [s, zs, dzs, ads], [ec.a_v], ["s", "zd", "dzd", "ad"], ["a_v"]),
-        settings=c,
+        settings=c, relaxed=relaxed, backed=backed,
     )

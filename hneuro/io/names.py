@@ -15,5 +15,7 @@ ANKLE_MUSCLES = ("pf", "df")  # the muscles whose fatigue the ZCBFs (31)-(34) gu
 MOTORS = ("hm", "km")  # hip and knee motor
 ACTUATORS = ("hm", "kf", "ke", "km", "pf", "df")  # the paper's input order
 AXES = ("x", "y", "z", "-x", "-y", "-z")
-SAFETY_FORMS = ("robust", "nominal", "euclidean")
+# the paper's three, then the three that keep its robust margin without costing feasibility
+SAFETY_FORMS = ("robust", "nominal", "euclidean", "robust-relaxed", "robust-tunable", "discrete")
+PAPER_FORMS = SAFETY_FORMS[:3]
 SOLVERS = ("ipopt", "rti")

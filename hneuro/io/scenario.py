@@ -145,6 +145,11 @@ class ControllerSettings:
     hessian: str = _CTL["hessian"]
     sampling_margin_m: float | None = None  # None: the inter-sample sagitta (controller.py)
     enforce: str = _CTL["enforce"]  # "substeps" | "nodes": where the barrier rows hold
+    safety: str = _CTL["safety"]  # the form used when none is asked for
+    tunable_lambda: float = _CTL["tunable_lambda"]
+    relaxed_weight: float = _CTL["relaxed_weight"]
+    robust_slack_weight: float = _CTL["robust_slack_weight"]
+    discrete_robust: bool = _CTL["discrete_robust"]
 
 
 @dataclass(frozen=True)
@@ -219,6 +224,9 @@ def load_scenario(path: str | Path | None) -> Scenario:
     t = root.sub("controller")
     ctl = ControllerSettings(**{f.name: t.get(f.name) for f in fields(ControllerSettings)})
     t.done()
+    if ctl.safety == "discrete" and ctl.enforce == "nodes" and ctl.substeps > 1:
+        raise root.error("controller.safety", "the discrete form compares consecutive "
+                         "sub-steps; with enforce = \"nodes\" it needs substeps = 1")
 
     t = root.sub("disturbance")
     if t.has("accel_fraction") and t.has("accel_amplitude_deg_s2"):

@@ -419,6 +419,19 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("controller.enforce", "choice", "-",
             "where the barrier rows hold: every RK4 sub-step, or the shooting nodes only",
             "substeps", choices=("substeps", "nodes")),
+    Setting("controller.safety", "choice", "-",
+            "safety form when no --safety is given (hneuro.control.barriers)", "robust",
+            choices=SAFETY_FORMS),
+    # λ = 5 in a single-run trial (issue 12): ξ₁ at e⁻⁵ once h₁ = R², i.e. the toe 0.41 R out
+    Setting("controller.tunable_lambda", "number", "1",
+            "robust-tunable: robust term weighted by exp(−λ h/h_ref)", 5.0, NONNEG),
+    Setting("controller.relaxed_weight", "number", "1",
+            "robust-relaxed: cost weight on (ω − 1)² of the decay multipliers", 1.0, POSITIVE),
+    Setting("controller.robust_slack_weight", "number", "1",
+            "robust-relaxed, robust-tunable: L1 weight of the robust rows' slacks (the nominal "
+            "rows beneath keep slack_weight)", 10.0, POSITIVE),
+    Setting("controller.discrete_robust", "boolean", "-",
+            "discrete: subtract h_s ξ (the robust term over one sample)", False),
     # Section V of the paper
     Setting("disturbance.enabled", "boolean", "-", "the Section V sinusoidal disturbance",
             True),

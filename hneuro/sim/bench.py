@@ -68,7 +68,9 @@ def peer_do_mpc(loop: ClosedLoop, n_steps: int) -> dict | None:
     r = desc.stage_residual(x, u, p, x_end)
     model.set_expression("lterm", 0.5 * cs.sumsqr(r))
     model.set_expression("mterm", 0.5 * cs.sumsqr(desc.terminal_residual(x, p)))
-    c = cs.vertcat(*[path(X_sub[:, j], u, p, (j + 1) / desc.n_sub) for j in range(desc.n_sub)])
+    prev = [x] + [X_sub[:, j] for j in range(desc.n_sub - 1)]
+    c = cs.vertcat(*[desc.path_at(X_sub[:, j], u, p, (j + 1) / desc.n_sub, prev[j])
+                     for j in range(desc.n_sub)])
     model.set_expression("cbf", -c)
     model.setup()
     mpc = do_mpc.controller.MPC(model)

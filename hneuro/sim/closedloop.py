@@ -42,7 +42,6 @@ from hneuro.model.plant import Plant, PlantDiverged
 from hneuro.model.system import Neuroprosthesis
 from hneuro.sim.sensing import Sensor
 from hneuro.sim.theorems import OmegaMeter, TheoremInputs, theorem_check
-from hneuro.solvers.description import rk4_step
 
 PLANT_CACHE_SIZE = 4  # plant systems kept by set_plant
 STOP_TOLERANCE_M2 = 1e-4  # the paper's stopping rule ‖z − z_d‖² ≤ 1e-4, at the landing point
@@ -98,7 +97,7 @@ class ClosedLoop:
     """
 
     def __init__(self, subject: Subject, scenario: Scenario | None = None, *,
-                 solver: str = "ipopt", safety: str = "robust", fatigue_cbf: bool = True,
+                 solver: str = "ipopt", safety: str | None = None, fatigue_cbf: bool = True,
                  system: Neuroprosthesis | None = None, rti_backend: str | None = None,
                  compiled: bool = True, plant_subject: Subject | None = None):
         self.subject = subject
@@ -125,8 +124,9 @@ class ClosedLoop:
         # measuring (a, μ, from the inputs it sent): built once, reset per swing.
         self.sensor = Sensor(sc.sensing, sc.plant_dt_s)
         self.estimator = ActivationFatigueEstimator(self.system, desc.n_sub)
-        self.omega = OmegaMeter(self.system.leg, rk4_step(desc), desc.n_sub,
-                                self.scenario.controller.alpha, true_leg=self.plant_system.leg)
+        self.omega = OmegaMeter(self.system.leg, self.controller.problem.model_integrator(),
+                                desc.n_sub, self.scenario.controller.alpha,
+                                true_leg=self.plant_system.leg)
 
     def set_plant(self, mismatch: Mismatch, *, fes_delay_s: float | None = None,
                   sensing: SensingSpec | None = None) -> None:
@@ -410,7 +410,7 @@ def _longest_run(flags: list[bool]) -> int:
     return best
 
 
-def run(subject: Subject, scenario: Scenario | None = None, *, safety: str = "robust",
+def run(subject: Subject, scenario: Scenario | None = None, *, safety: str | None = None,
         solver: str = "ipopt", fatigue_cbf: bool = True, disturbance: bool = True,
         seed: int | None = None, progress: bool | None = None, on_step=None,
         plant_subject: Subject | None = None) -> RunResult:

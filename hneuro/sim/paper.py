@@ -1,11 +1,12 @@
 """The paper's Section V experiment, and the sweeps that go beyond its single run.
 
-- Fig. 1: toe paths of ``robust``, ``nominal`` and ``euclidean`` against the obstacle (disturbed).
+- Fig. 1: toe paths of every safety form against the obstacle (disturbed).
 - Fig. 2: μ_pf, μ_df with and without the fatigue ZCBFs (robust clearance ZCBF on in both), for
   the default subject and for a documented fatigue-prone subject (``fatigue_prone.toml``): at the
   default subject's literature fatigue rates one swing moves μ by about 0.002, so whether μ
   crosses μ₀ = 0.698 depends on the subject, and we show both.
-- Sweeps: min clearance against γ and against the disturbance amplitude, per safety form.
+- Sweeps: min clearance against γ (every form) and against the disturbance amplitude (the
+  paper's three forms), per safety form.
 
 Every run is a folder (summary.json, trajectory.csv, …); ``results.md`` tabulates them. One
 :class:`~hneuro.sim.closedloop.ClosedLoop` per subject is built once and reused for all its
@@ -22,7 +23,7 @@ import numpy as np
 
 from hneuro.io.atomic import write_text_atomic
 from hneuro.io.bundled import subject_path
-from hneuro.io.names import SAFETY_FORMS
+from hneuro.io.names import PAPER_FORMS, SAFETY_FORMS
 from hneuro.io.scenario import Scenario, load_scenario
 from hneuro.io.subject import Subject, load_subject
 from hneuro.sim.closedloop import ClosedLoop, RunResult
@@ -72,13 +73,13 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
     log(f"building the controller for {subject.name} ({solver}) …")
     loop = ClosedLoop(subject, scenario, solver=solver)
 
-    def every_form(on: ClosedLoop, name: str, group: str, **run) -> None:
-        for form in SAFETY_FORMS:
+    def every_form(on: ClosedLoop, name: str, group: str, forms=PAPER_FORMS, **run) -> None:
+        for form in forms:
             r = on.run(safety=form, fatigue_cbf=True, progress=progress, **run)
             _save(res, f"{name}_{form}", r, group)
             log(_line(f"{name}_{form}", r.summary))
 
-    every_form(loop, "fig1", "fig1")
+    every_form(loop, "fig1", "fig1", forms=SAFETY_FORMS)
     r = loop.run(safety="robust", fatigue_cbf=False, progress=progress)
     _save(res, f"fig2_{subject.name}_no_fatigue_cbf", r, f"fig2_{subject.name}")
     res.groups[f"fig2_{subject.name}"].insert(0, "fig1_robust")
@@ -105,6 +106,7 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
             _save(res, name, r, "gamma_sweep")
             res.gamma_sweep[form].append(r.summary["min_clearance_m"])
             log(_line(name, r.summary))
+    for form in PAPER_FORMS:
         res.disturbance_sweep[form] = []
         for scale in scales:
             r = loop.run(safety=form, fatigue_cbf=True, accel_scale=scale,
@@ -116,7 +118,7 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
 
     # The sweep above uses the paper's one phase; the outcome depends on where the sinusoid
     # stands when the toe passes the obstacle. Random phases (seeded) per channel:
-    for form in SAFETY_FORMS:
+    for form in PAPER_FORMS:
         res.campaign[form] = []
         for seed in (CAMPAIGN_SEEDS[:2] if quick else CAMPAIGN_SEEDS):
             r = loop.run(safety=form, fatigue_cbf=True, seed=seed, accel_scale=CAMPAIGN_SCALE,

@@ -29,7 +29,9 @@ def _params(N, zc=(0.1, -0.9), radius=0.04, safety="robust", fatigue=1.0):
     sl = LAYOUT.slices
     P[:, sl["zc"]], P[:, sl["radius"]] = zc, radius
     P[:, sl["gamma1"]], P[:, sl["gamma23"]] = 1500.0, 1500.0
-    P[:, sl["beta"]], P[:, sl["rho"]] = form_flags(safety)
+    f = form_flags(safety, tunable_lambda=5.0)
+    P[:, sl["beta"]], P[:, sl["rho"]] = f.beta, f.rho
+    P[:, sl["xi_decay"]], P[:, sl["discrete"]] = f.xi_decay, f.discrete
     P[:, sl["fatigue_on"]] = fatigue
     P[:, sl["mu0_pf"]], P[:, sl["mu0_df"]] = 0.698, 0.698
     return P
@@ -87,22 +89,66 @@ def test_sampled_law_matches_continuous_law(example_system):
     assert errors[1] < 1e-2
 
 
-@pytest.mark.parametrize("safety", ["robust", "nominal", "euclidean"])
-def test_barrier_row_signs(problem, safety):
-    path = problem.description.path_constraint
+@pytest.fixture(scope="module")
+def problems(example_system, problem):
+    """The OCP structure each form runs on (robust-relaxed: with ω; both new robust forms
+    backed by the nominal rows)."""
+    relaxed = build_problem(example_system, SETTINGS, MU_D, relaxed=True, backed=True)
+    backed = build_problem(example_system, SETTINGS, MU_D, backed=True)
+    return {"robust-relaxed": relaxed, "robust-tunable": backed}
+
+
+@pytest.mark.parametrize("safety", hneuro.io.names.SAFETY_FORMS)
+def test_barrier_row_signs(problem, problems, safety):
+    prob = problems.get(safety, problem)
+    desc = prob.description
     zc, R = np.array([0.1, -0.9]), 0.04
     P = _params(1, zc=zc, radius=R, safety=safety)[0]
-    # put the toe at a chosen distance from zc with zero joint velocity (ḣ = 0)
+    u = np.concatenate([np.zeros(6), np.ones(desc.nu - 6)])  # robust-relaxed: ω = 1
+    # put the toe at a chosen distance from zc with zero joint velocity (ḣ = 0); the discrete
+    # form compares with the same state one sample earlier: h (1 − e^(−γ h_s))
     rows = {}
     for label, dist in (("inside", 0.5 * R), ("on", R), ("outside", 2.0 * R)):
-        s = _state_with_toe_at(problem, zc + np.array([0.0, dist]))
-        rows[label] = float(path(s, np.zeros(6), P, 1.0)[0])
-    assert rows["inside"] < 0
-    assert rows["outside"] > 0
-    if safety == "robust":
-        assert rows["on"] < -1e-3  # robust wants ḣ ≥ ξ > 0 on the boundary
+        s = _state_with_toe_at(prob, zc + np.array([0.0, dist]))
+        rows[label] = desc.path_at(s, u, P, 1.0, s).full().ravel()
+    assert rows["inside"][0] < 0
+    assert rows["outside"][0] > 0
+    if safety.startswith("robust"):
+        assert rows["on"][0] < -1e-3  # the robust forms want ḣ ≥ ξ > 0 on the boundary
     else:
-        assert abs(rows["on"]) < 1e-6
+        assert abs(rows["on"][0]) < 1e-6
+    if prob.backed:  # the nominal row beneath: zero on the boundary, the distance's sign
+        assert rows["inside"][3] < 0 < rows["outside"][3]
+        assert abs(rows["on"][3]) < 1e-6
+        assert list(desc.slack_weights) == [SETTINGS.robust_slack_weight] * 3 + \
+            [SETTINGS.slack_weight] * 3
+
+
+def test_relaxed_decay_multipliers_relax_away_from_the_boundary_only(problems):
+    """ḣ + ωγh − ξ: a large ω meets the row outside the disc, no ω helps on the boundary."""
+    prob = problems["robust-relaxed"]
+    zc, R = np.array([0.1, -0.9]), 0.04
+    P = _params(1, zc=zc, radius=R, safety="robust-relaxed")[0]
+    P[LAYOUT.slices["gamma1"]] = 10.0  # γh₁ = 1.0 R² < ξ₁ ≈ 2.2 R² at 1.05 R
+    for dist, helps in ((1.05 * R, True), (R, False)):
+        s = _state_with_toe_at(prob, zc + np.array([0.0, dist]))
+        row = {om: float(prob.description.path_at(
+            s, np.concatenate([np.zeros(6), np.full(3, om)]), P, 1.0, s)[0]) for om in (1, 50)}
+        assert row[1] < 0
+        assert (row[50] > 0) == helps
+
+
+def test_tunable_weight_fades_the_robust_term_away_from_the_boundary(problem, problems):
+    zc, R = np.array([0.1, -0.9]), 0.04
+    s = _state_with_toe_at(problem, zc + np.array([0.0, 1.5 * R]))
+    rows = {f: float((problems.get(f, problem)).description.path_at(
+        s, np.concatenate([np.zeros(6), np.ones(problems.get(f, problem).description.nu - 6)]),
+        _params(1, zc=zc, radius=R, safety=f)[0], 1.0, s)[0])
+        for f in ("robust", "nominal", "robust-tunable")}
+    # h₁/R² = 1.25: the weight is e^(−6.25), so tunable lies between robust and nominal
+    assert rows["robust"] < rows["robust-tunable"] < rows["nominal"]
+    gap = (rows["nominal"] - rows["robust-tunable"]) / (rows["nominal"] - rows["robust"])
+    assert gap == pytest.approx(np.exp(-5.0 * 1.25), rel=1e-9)
 
 
 def test_fatigue_rows_switch_off(problem):
@@ -110,8 +156,8 @@ def test_fatigue_rows_switch_off(problem):
     s = _state_with_toe_at(problem, np.array([0.3, -0.7]))
     s[12:16] = [1.0, 1.0, 0.69, 0.69]  # below μ₀ = 0.698
     s[6:12] = 0.5
-    on = path(s, np.zeros(6), _params(1, fatigue=1.0)[0], 1.0).full().ravel()
-    off = path(s, np.zeros(6), _params(1, fatigue=0.0)[0], 1.0).full().ravel()
+    on = path(s, np.zeros(6), _params(1, fatigue=1.0)[0], 1.0, s).full().ravel()
+    off = path(s, np.zeros(6), _params(1, fatigue=0.0)[0], 1.0, s).full().ravel()
     assert on[1] < 0 and on[2] < 0
     assert off[1] > 0 and off[2] > 0
 
@@ -170,10 +216,10 @@ def test_node_only_enforcement_keeps_the_rows_at_the_nodes_only(example_system, 
     every = problem.description.path_constraint
     only = nodes.description.path_constraint
     for frac in (0.25, 0.5, 0.75):
-        np.testing.assert_array_equal(np.asarray(only(x, u, p, frac)).ravel(), np.ones(3))
-    at_node = np.asarray(every(x, u, p, 1.0)).ravel()
+        np.testing.assert_array_equal(np.asarray(only(x, u, p, frac, x)).ravel(), np.ones(3))
+    at_node = np.asarray(every(x, u, p, 1.0, x)).ravel()
     assert not np.allclose(at_node, 1.0)  # the check below compares real rows
-    np.testing.assert_allclose(np.asarray(only(x, u, p, 1.0)).ravel(), at_node, rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(only(x, u, p, 1.0, x)).ravel(), at_node, rtol=1e-12)
 
 
 def test_the_node_only_setup_runs_with_no_margin(example_subject, tmp_path):
