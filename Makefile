@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint bench campaign clean
+.PHONY: demo test lint bench campaign experiments clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -22,6 +22,14 @@ test: $(STAMP)
 
 campaign: $(STAMP)
 	$(BIN)/hneuro campaign campaigns/default.toml --out out/campaign --resume
+
+# Issue 12's experiments: each campaign resumes where it stopped; reports land in out/<name>/.
+EXPERIMENTS := forms mismatch_forms horizon_gamma enforce_margin enforce_no_margin enforce_nodes \
+               slow_swing
+experiments: $(STAMP)
+	for c in $(EXPERIMENTS); do $(BIN)/hneuro campaign $$c --out out/$$c --resume || exit 1; done
+	$(BIN)/python scripts/robust_forms_check.py --solver rti --out out/forms_check_rti.md
+	$(BIN)/python scripts/robust_forms_check.py --solver ipopt --out out/forms_check_ipopt.md
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'

@@ -317,12 +317,20 @@ class PairedStats:
     clearance_diff_mm: dict[str, float]  # a − b: median, p5, p95
 
 
+def grid_point(variant: str) -> str:
+    """The grid settings in a variant's name (``/N5/g300``; "" when the spec sweeps none)."""
+    parts = variant.split("/")
+    return "/".join(x for x in parts if x[:1] in "Ng" and x[1:2].isdigit())
+
+
 def paired_stats(rows: list[dict], variants: list[str]) -> list[PairedStats]:
-    """Every pair of variants, compared trial by trial (the variants of a trial share every
-    draw, so a difference is the controller's)."""
+    """Every pair of variants at the same grid point (:func:`grid_point`), compared trial by
+    trial (the variants of a trial share every draw, so a difference is the controller's)."""
     ok = {(r["trial"], r["variant"]): r for r in rows if r["status"] == "ok"}
     out = []
     for a, b in itertools.combinations(variants, 2):
+        if grid_point(a) != grid_point(b):
+            continue
         both = sorted(t for t, v in ok if v == a and (t, b) in ok)
         ra, rb = [ok[(t, a)] for t in both], [ok[(t, b)] for t in both]
         only_a = sum(x["collided"] and not y["collided"] for x, y in zip(ra, rb, strict=True))
@@ -342,6 +350,29 @@ def _f(x, fmt: str) -> str:
 
 def _of(k: int, n: int) -> str:
     return f"{k}/{n}" if n else DASH
+
+
+def _grid_lines(stats: list[VariantStats]) -> list[str]:
+    """One table over the grid points, a column per safety form: collided k/n [exact 95 %
+    interval] and the worst clearance (none when the spec sweeps no grid)."""
+    points = list(dict.fromkeys(grid_point(s.variant) for s in stats))
+    if points == [""]:
+        return []
+    rest = {s.variant: s.variant.split("/", 1)[1] for s in stats}  # without the form
+    forms = list(dict.fromkeys(s.variant.split("/", 1)[0] for s in stats))
+    cells = {(s.variant.split("/", 1)[0], rest[s.variant]): s for s in stats}
+    L = ["", "## Grid: collisions per cell", "",
+         "Collided k/n [exact 95 % interval], worst clearance [mm]; a column per safety form, "
+         "the same trials in every cell.", "",
+         "| cell | " + " | ".join(forms) + " |", "|---" * (len(forms) + 1) + "|"]
+    for cell in dict.fromkeys(rest.values()):
+        row = []
+        for f in forms:
+            s = cells.get((f, cell))
+            row.append(DASH if s is None else
+                       f"{s.collided.text()}, {_f(s.clearance_mm.get('worst'), '+.1f')}")
+        L.append(f"| {cell} | " + " | ".join(row) + " |")
+    return L
 
 
 def report_markdown(rows: list[dict], variants: list[str], *, title: str = "Campaign",
@@ -370,6 +401,7 @@ def report_markdown(rows: list[dict], variants: list[str], *, title: str = "Camp
                  f"{s.reached.text()} | {_f(c.get('worst'), '+.2f')} | {_f(c.get('p5'), '+.2f')}"
                  f" | {_f(c.get('median'), '+.2f')} |")
     L += ["", "Clearance is the minimum over 1 ms plant samples of ‖z_toe − z_c‖ − R."]
+    L += _grid_lines(stats)
     pairs = paired_stats(rows, variants)
     if pairs:
         L += ["", "## Paired: variant against variant on the same trials", "",

@@ -35,6 +35,8 @@ number (fixed)::
     fatigue_cbf = [true]
     solver = ["rti"]
     full_state = [false]          # true: the idealized loop (a, μ measured), for comparison
+    horizon = [5, 20]             # optional grids: the controller's N and γ₁
+    gamma_obstacle = [100.0, 1500.0]
 
 A trial is a pure function of (spec, variant, trial index): its random draws come from the
 generator seeded with ``(seed, index)`` and do not depend on the variant, so all variants of one
@@ -105,12 +107,24 @@ class Variant:
     fatigue_cbf: bool
     solver: str
     full_state: bool = False  # the idealized loop: a and μ measured instead of estimated
+    horizon: int | None = None  # None: the scenario's
+    gamma_obstacle: float | None = None  # None: the scenario's
 
     @property
     def name(self) -> str:
-        # the device's loop keeps the names variants had before it existed
+        # the device's loop keeps the names variants had before it existed; the grids' settings
+        # are appended only when the spec sweeps them
         base = f"{self.safety}/{'fcbf' if self.fatigue_cbf else 'no-fcbf'}/{self.solver}"
-        return f"{base}/full-state" if self.full_state else base
+        base = f"{base}/full-state" if self.full_state else base
+        if self.horizon is not None:
+            base += f"/N{self.horizon}"
+        return base + (f"/g{self.gamma_obstacle:g}" if self.gamma_obstacle is not None else "")
+
+    @property
+    def cell(self) -> tuple:
+        """The variant without its safety form: the grid cell whose forms are compared."""
+        return (self.fatigue_cbf, self.solver, self.full_state, self.horizon,
+                self.gamma_obstacle)
 
 
 @dataclass(frozen=True)
@@ -256,12 +270,16 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     t.done()
 
     t = root.sub("variants")
-    safety, fatigue, solver, full = (t.get(k) for k in ("safety", "fatigue_cbf", "solver",
-                                                        "full_state"))
+    safety, fatigue, solver, full, horizons, gammas = (
+        t.get(k) for k in ("safety", "fatigue_cbf", "solver", "full_state", "horizon",
+                           "gamma_obstacle"))
     t.done()
     root.done()
     full = full or (sens.full_state,)
-    variants = tuple(Variant(*v) for v in itertools.product(safety, fatigue, solver, full))
+    horizons = tuple(int(n) for n in horizons) if horizons else (None,)
+    gammas = tuple(float(g) for g in gammas) if gammas else (None,)
+    variants = tuple(Variant(*v) for v in itertools.product(safety, fatigue, solver, full,
+                                                             horizons, gammas))
     return CampaignSpec(trials=trials, seed=seed, subject_files=subject_files, height_m=height,
                         mass_kg=mass, along_swing=along, below_path_m=below, radius_m=radius,
                         accel_amplitude_deg_s2=accel, activation_amplitude=act,

@@ -17,7 +17,9 @@ opening, a QP failing) that difference can grow: between a 1- and a 2-worker run
 The columns since the plant became another person (:data:`PLANT_COLUMNS`: the variant's
 ``full_state``, the drawn FES delay and sensing, one ``mismatch_<key>`` per factor — every
 factor, drawn or fixed, so the header does not depend on the spec — and the run's
-``min_mu_estimated_pf/df``) come last. :func:`read_trials` reads an older table too (those
+``min_mu_estimated_pf/df``) come after the older ones, then the grids' :data:`GRID_COLUMNS`
+(the run's horizon, γ₁ and longest run of solver failures). :func:`read_trials` reads an older
+table too (those
 columns then hold None); resuming one is refused, since its rows came from the older loop.
 """
 
@@ -92,13 +94,19 @@ _DECLARED: tuple[tuple[str, type, SummaryPath | None], ...] = (
     *(_setting(mismatch_column(k), float) for k in MISMATCH_KEYS),
     _summary("min_mu_estimated_pf", "min_mu_estimated", "pf"),
     _summary("min_mu_estimated_df", "min_mu_estimated", "df"),
+    # the grids' controller settings and the fallback's longest run (issue 12)
+    _summary("horizon"), _summary("gamma_obstacle", "gamma", "obstacle"),
+    _summary("max_consecutive_failures"),
 )
 COLUMNS: tuple[tuple[str, type], ...] = tuple((n, kind) for n, kind, _ in _DECLARED)
 FROM_SUMMARY: dict[str, SummaryPath] = {n: p for n, _, p in _DECLARED if p is not None}
 NAMES = tuple(n for n, _ in COLUMNS)
 TYPES = dict(COLUMNS)
 TIMING_COLUMNS = ("solve_time_median_s", "solve_time_p95_s", "solve_time_max_s", "wall_time_s")
-PLANT_COLUMNS = NAMES[NAMES.index("full_state"):]
+PLANT_COLUMNS = NAMES[NAMES.index("full_state"):NAMES.index("horizon")]
+GRID_COLUMNS = NAMES[NAMES.index("horizon"):]
+# The widths of the older tables a report still reads: before PLANT_COLUMNS, before GRID_COLUMNS.
+_OLDER_WIDTHS = (NAMES.index("full_state"), NAMES.index("horizon"))
 MISMATCH_COLUMNS = {k: mismatch_column(k) for k in MISMATCH_KEYS}  # flat key → column
 MAX_ERROR_CHARS = 400
 
@@ -174,7 +182,8 @@ class TrialStore:
 
     def __init__(self, path: str | Path, *, older_ok: bool = False):
         self.path = Path(path)
-        # older_ok: a table written before PLANT_COLUMNS existed reads (they hold None); only
+        # older_ok: a table written before PLANT_COLUMNS or GRID_COLUMNS existed reads (they
+        # hold None); only
         # for reading, since appending would mix rows of two versions of the loop
         self.older_ok = older_ok
         self.rows: dict[Key, dict] = {}
@@ -191,7 +200,7 @@ class TrialStore:
         if not lines or not lines[0]:
             return self.rows
         header = tuple(next(csv.reader([lines[0]])))
-        older = self.older_ok and header == NAMES[:len(NAMES) - len(PLANT_COLUMNS)]
+        older = self.older_ok and any(header == NAMES[:w] for w in _OLDER_WIDTHS)
         if header != NAMES and not older:
             raise ConfigError(self.path, None, "its columns are not this version's campaign "
                               "table; resume it with the hneuro that wrote it, or start anew")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 from collections import OrderedDict
+from dataclasses import replace
 
 import numpy as np
 
@@ -28,12 +29,13 @@ FAULT_ENV = "HNEURO_CAMPAIGN_FAULT"  # test hook, see :func:`_inject_fault`
 # Built controllers, per worker process: a subject from a file is built (and compiled) once and
 # reused by every trial that draws it.
 _LOOPS: OrderedDict[tuple, ClosedLoop] = OrderedDict()
-_LOOP_CACHE_SIZE = 4
+_LOOP_CACHE_SIZE = 8  # a grid over 5 horizons cycles through 5 loops per trial
 
 
-def _closed_loop(spec: CampaignSpec, setting: TrialSetting, solver: str):
+def _closed_loop(spec: CampaignSpec, setting: TrialSetting, solver: str,
+                 horizon: int | None = None):
     rescaled = setting.height_m is not None or setting.mass_kg is not None
-    key = (str(setting.subject_file), str(spec.scenario_file), solver)
+    key = (str(setting.subject_file), str(spec.scenario_file), solver, horizon)
     if not rescaled and key in _LOOPS:
         _LOOPS.move_to_end(key)
         return _LOOPS[key]
@@ -41,6 +43,8 @@ def _closed_loop(spec: CampaignSpec, setting: TrialSetting, solver: str):
     if rescaled:
         subject = rescaled_subject(subject, setting.height_m, setting.mass_kg)
     scenario: Scenario = load_scenario(spec.scenario_file)
+    if horizon is not None:  # a grid's N: its own OCP
+        scenario = replace(scenario, controller=replace(scenario.controller, horizon=horizon))
     # A rescaled subject is used by one trial only: compiling its derivatives (~35 s) would
     # cost far more than the interpreted swing (~1 s) saves.
     loop = ClosedLoop(subject, scenario, solver=solver, compiled=not rescaled)
@@ -72,13 +76,14 @@ def run_trial(spec: CampaignSpec, variant: Variant, index: int, attempt: int = 1
     """
     _inject_fault(index, attempt)
     setting = sample_trial(spec, index)
-    loop = _closed_loop(spec, setting, variant.solver)
+    loop = _closed_loop(spec, setting, variant.solver, variant.horizon)
     loop.set_plant(setting.plant_mismatch(), fes_delay_s=setting.fes_delay_s,
                    sensing=setting.sensing(variant.full_state))
     ref = loop.reference
     z = ref.sample([setting.along_swing * ref.duration]).z[0]
     loop.set_obstacle(z - np.array([0.0, setting.below_path_m]), setting.radius_m)
     result = loop.run(safety=variant.safety, fatigue_cbf=variant.fatigue_cbf,
+                      gamma_obstacle=variant.gamma_obstacle,
                       disturbance=setting.disturbance(), progress=False)
     if result.summary["status"] != "ok":
         raise RuntimeError(result.summary["error"])

@@ -41,7 +41,8 @@ PLACEHOLDERS: dict[str, tuple[str, ...]] = {
 KINDS = {
     "number": "number", "integer": "integer", "boolean": "boolean", "string": "string",
     "path": "path", "choice": "choice", "vector": "vector", "names": "names", "rows": "rows",
-    "range": "range", "subset": "list", "paths": "paths",
+    "range": "range", "subset": "list", "paths": "paths", "numbers": "numbers",
+    "integers": "integers",
 }
 
 
@@ -141,6 +142,8 @@ class Setting:
             return tab.range(name, default, bounds=self.bounds, required=req)
         if k == "subset":
             return tab.subset(name, default, self.choices)
+        if k in ("numbers", "integers"):
+            return tab.numbers(name, default, bounds=self.bounds, integer=k == "integers")
         return tab.paths(name, required=req)  # "paths"
 
     # ---------------------------------------------------------------- the schema's columns
@@ -170,9 +173,10 @@ class Setting:
             text = "each " + " or ".join(_toml(c) for c in self.choices)
         elif self.bounds is not None:
             text = self.bounds.text()
-            text = f"each {text}" if self.kind == "vector" else text
+            text = f"each {text}" if self.kind in ("vector", "numbers", "integers") else text
         else:
-            text = "any" if self.kind in ("number", "integer", "vector", "range") else ""
+            text = "any" if self.kind in ("number", "integer", "vector", "range",
+                                          "numbers", "integers") else ""
         return "; ".join(t for t in (text, self.rule) if t)
 
 
@@ -550,6 +554,11 @@ CAMPAIGN = Schema("campaign", "Campaign file", (
     Setting("variants.full_state", "subset", "-",
             "the idealized loop (a, μ measured: true) and/or the device's (estimated: false)",
             choices=(True, False), note="the scenario's"),
+    # grids (issue 12): the controller's horizon and γ₁ as variants, every combination
+    Setting("variants.horizon", "integers", "1", "prediction horizons N to run",
+            bounds=SCENARIO["controller.horizon"].bounds, note="the scenario's"),
+    Setting("variants.gamma_obstacle", "numbers", "1", "obstacle ZCBF gains γ₁ to run",
+            bounds=POSITIVE, note="the scenario's"),
 ), renamed=(
     Renamed(Setting("disturbance.phase_rad", "range", "rad", "old: phase_deg in radians",
                     (0.0, 6.283185307179586)),

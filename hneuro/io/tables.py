@@ -312,6 +312,23 @@ class Table:
             raise self.error(name, f"lists a value twice: {raw!r}")
         return tuple(raw)
 
+    def numbers(self, name: str, default: tuple | None, *, bounds: Bounds | None = None,
+                integer: bool = False) -> tuple | None:
+        """A non-empty list of distinct finite numbers (integers if ``integer``), each within
+        ``bounds``."""
+        found, raw = self._take(name, False)
+        if not found:
+            return default
+        if not isinstance(raw, list) or not raw:
+            raise self.error(name, f"must be a non-empty list of numbers, got {raw!r}")
+        for i, v in enumerate(raw):
+            if integer and (isinstance(v, bool) or not isinstance(v, int)):
+                raise self.error(name, f"element {i} must be an integer, got {v!r}")
+            self._within(name, self._finite(name, v, f"element {i} "), bounds, f"element {i} ")
+        if len(set(raw)) != len(raw):
+            raise self.error(name, f"lists a value twice: {raw!r}")
+        return tuple(raw)
+
     def raw(self, name: str):
         """Take a value out unchecked (for structured values the caller validates)."""
         return self._data.pop(name)

@@ -314,7 +314,7 @@ class ClosedLoop:
             mu_min={m: float(fat.mu_min[MUSCLE[m]]) for m in ANKLE_MUSCLES},
             robust_obstacle=ctl.safety == "robust",
             robust_fatigue=ctl.safety == "robust" and ctl.fatigue_cbf,
-            exact=n_slack == 0 and n_fail == 0))
+            exact=n_slack == 0 and n_fail == 0, fatigue_measured=sc.sensing.full_state))
         summary = RunSummary(
             status="ok" if error is None else "diverged",
             error=error,

@@ -25,7 +25,9 @@ is the stated hypothesis; counts and findings use it unless a key says ``proof``
 
 The theorems also assume their ZCBF conditions (24), (34) hold, which only the ``robust`` form
 imposes (the fatigue ones only with the fatigue ZCBFs on), and exactly (no active slack, no
-solver fallback). :func:`theorem_check` reports the bound and the enforcement separately.
+solver fallback), on the true state: Theorem 2's (34) counts as imposed only in a loop that
+measures μ (``full_state``); the device's loop imposes it on its estimate μ̂.
+:func:`theorem_check` reports the bound and the enforcement separately.
 """
 
 from __future__ import annotations
@@ -108,6 +110,11 @@ class TheoremInputs:
     robust_obstacle: bool  # (24) imposed
     robust_fatigue: bool  # (34) imposed
     exact: bool  # no active slack and no solver fallback
+    # (34) acts on the true μ only when μ is measured; with μ estimated it acts on μ̂, and
+    # μ − μ̂ integrates the activation error through (2) over the whole swing, which φ, built
+    # from one step's ω, does not bound (issue 12: default campaign trial 44 — true μ_df
+    # 7.4e-5 below μ₀ with μ̂ 9.7e-4 above it; the same trial with μ measured ends 4.9e-5 above)
+    fatigue_measured: bool = True
 
 
 def theorem_check(x: TheoremInputs) -> dict:
@@ -134,7 +141,8 @@ def theorem_check(x: TheoremInputs) -> dict:
             bound=x.gamma_fatigue * x.mu0[g] / zeta,
             bound_proof=x.gamma_fatigue * (x.mu0[g] - x.mu_min[g]) / zeta,
             w2=w2, phi=zeta * w2 / x.gamma_fatigue,
-            min_h=x.min_h[g], enforced=x.robust_fatigue and x.exact, zeta=zeta)
+            min_h=x.min_h[g], enforced=x.robust_fatigue and x.exact and x.fatigue_measured,
+            zeta=zeta)
     return out
 
 

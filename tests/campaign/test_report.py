@@ -66,3 +66,18 @@ def test_by_subject_table_groups_rescaled_subjects_under_their_file():
     text = report_markdown(rows, ["robust/fcbf/rti"])
     assert "| robust/fcbf/rti | example | 2 | 0/2" in text
     assert "| robust/fcbf/rti | small | 1 | 1/1" in text
+
+
+def test_grid_table_and_pairs_stay_within_a_grid_point():
+    variants = [f"{f}/fcbf/rti/N{n}" for n in (5, 10) for f in ("robust", "nominal")]
+    rows = [_row(t, v, clearance=-1e-3 if v == "robust/fcbf/rti/N5" and t < 2 else 1e-3)
+            for t in range(4) for v in variants]
+    text = report_markdown(rows, variants)
+    grid = text.split("## Grid: collisions per cell")[1].split("\n## ")[0]
+    assert "| fcbf/rti/N5 | 2/4 = 50.0 %" in grid and "| fcbf/rti/N10 | 0/4 = 0.0 %" in grid
+    assert "| robust | nominal |" in grid
+    paired = text.split("## Paired")[1].split("\n## ")[0]
+    assert "| robust/fcbf/rti/N5 | nominal/fcbf/rti/N5 | 4 | 2 | 0 |" in paired
+    assert "robust/fcbf/rti/N5 | robust/fcbf/rti/N10" not in paired
+    plain = ["robust/fcbf/rti", "nominal/fcbf/rti"]
+    assert "## Grid" not in report_markdown([_row(0, v) for v in plain], plain)

@@ -146,3 +146,16 @@ def test_rescaled_subjects_run_uncompiled_and_are_named(tmp_path):
     row = run_trial(spec, spec.variants[0], 0)
     assert row["status"] == "ok" and row["subject"].startswith("example_H")
     assert row["height_m"] == s.height_m and row["n_steps"] > 10
+
+
+def test_grid_variants_run_their_horizon_and_gamma(tmp_path):
+    path = write_spec(tmp_path, trials=1, safety=("nominal",))
+    text = path.read_text().replace('solver = ["rti"]',
+                                    'solver = ["rti"]\nhorizon = [5, 8]\ngamma_obstacle = [300.0]')
+    path.write_text(text)
+    spec = load_campaign(path)
+    assert [v.name for v in spec.variants] == ["nominal/fcbf/rti/N5/g300",
+                                               "nominal/fcbf/rti/N8/g300"]
+    rows = [run_trial(spec, v, 0) for v in spec.variants]
+    assert [(r["horizon"], r["gamma_obstacle"]) for r in rows] == [(5, 300.0), (8, 300.0)]
+    assert rows[0]["min_clearance_m"] != rows[1]["min_clearance_m"]  # two OCPs, not one

@@ -14,6 +14,7 @@ import pytest
 from hneuro.campaign.table import (
     FROM_SUMMARY,
     NAMES,
+    GRID_COLUMNS,
     PLANT_COLUMNS,
     TYPES,
     TrialStore,
@@ -99,22 +100,25 @@ def test_foreign_table_is_refused(tmp_path):
 
 
 def test_the_header_only_grew_at_its_end():
-    assert ",".join(NAMES[:len(NAMES) - len(PLANT_COLUMNS)]) == HEADER
+    assert ",".join(NAMES[:len(NAMES) - len(PLANT_COLUMNS) - len(GRID_COLUMNS)]) == HEADER
+    assert GRID_COLUMNS == ("horizon", "gamma_obstacle", "max_consecutive_failures")
     assert PLANT_COLUMNS[:6] == ("full_state", "fes_delay_s", "sensing_delay_s", "q_noise_rad",
                                  "dq_noise_rad_s", "sensing_seed")
     assert "mismatch_muscles_df_tau_max_scale" in PLANT_COLUMNS
     assert PLANT_COLUMNS[-2:] == ("min_mu_estimated_pf", "min_mu_estimated_df")
 
 
-def test_an_older_table_reads_but_does_not_resume(tmp_path):
+@pytest.mark.parametrize("missing", ["plant", "grid"])
+def test_an_older_table_reads_but_does_not_resume(tmp_path, missing):
     path = tmp_path / "trials.csv"
-    old = [n for n in NAMES if n not in PLANT_COLUMNS]
+    absent = GRID_COLUMNS + (PLANT_COLUMNS if missing == "plant" else ())
+    old = [n for n in NAMES if n not in absent]
     line = format_line(_row(0))
     fields = line.rstrip("\n").split(",")[:len(old)]
-    path.write_text(HEADER + "\n" + ",".join(fields) + "\n")
+    path.write_text(",".join(old) + "\n" + ",".join(fields) + "\n")
     (row,) = read_trials(path)
     assert row["min_clearance_m"] == _row(0)["min_clearance_m"] and set(row) == set(NAMES)
-    assert all(row[c] is None for c in PLANT_COLUMNS)
+    assert all(row[c] is None for c in absent)
     with pytest.raises(ConfigError, match="columns are not this version"):
         TrialStore(path).load()  # what a resumed campaign reads: two loops in one table, no
     # a header cut anywhere else is no older version
@@ -153,7 +157,7 @@ def test_every_summary_column_is_a_declared_summary_field():
                               frequency_hz=2.0, phase_rad=0.3, fes_delay_s=0.01,
                               sensing_delay_s=0.0, q_noise_rad=1e-3, dq_noise_rad_s=0.0,
                               sensing_seed=7, mismatch=dict.fromkeys(MISMATCH_KEYS, 1.1))
-    assert len(FROM_SUMMARY) == 45 and set(FROM_SUMMARY) < set(NAMES)
+    assert len(FROM_SUMMARY) == 48 and set(FROM_SUMMARY) < set(NAMES)
     for json_form in (False, True):
         row = result_row(variant, setting, summary.to_dict() if json_form else summary, 1)
         assert set(row) == set(NAMES)

@@ -24,7 +24,7 @@ from hneuro.io.bundled import (
 from hneuro.io.errors import ConfigError
 
 SUBJECTS = ("example", "fatigue_prone", "small")
-CAMPAIGNS = ("default", "forms", "mismatch", "subjects")
+CAMPAIGNS = ("default", "enforce_margin", "enforce_no_margin", "enforce_nodes", "forms", "horizon_gamma", "mismatch", "mismatch_forms", "slow_swing", "subjects")
 
 
 def test_bundled_names_are_the_shipped_files():
@@ -63,7 +63,7 @@ def test_unknown_name_is_one_error_naming_the_choices(tmp_path, monkeypatch):
     msg = str(err.value)
     assert msg.startswith("nosuch: file not found") and "\n" not in msg
     assert all(name in msg for name in SUBJECTS)
-    with pytest.raises(ConfigError, match="default, forms, mismatch, subjects"):
+    with pytest.raises(ConfigError, match=", ".join(CAMPAIGNS)):
         resolve_campaign("nosuch")
     with pytest.raises(ConfigError, match="no scenario file is bundled"):
         resolve_scenario("paper")
@@ -114,7 +114,7 @@ def test_cli_takes_bundled_names(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "nosuch" in err and "example, fatigue_prone, small" in err
     assert main(["campaign", "nosuch", "--out", "c"]) == 2
-    assert "default, forms, mismatch, subjects" in capsys.readouterr().err
+    assert ", ".join(CAMPAIGNS) in capsys.readouterr().err
     assert not (tmp_path / "c").exists()
 
 

@@ -103,6 +103,10 @@ def _valid(s: Setting, tmp_path: Path):
         return [c for c in s.choices if c not in (s.default or ())]
     if k == "paths":
         return [str(subject_path("example"))]
+    if k == "integers":
+        return [s.bounds.lo + 1, s.bounds.lo + 3]
+    if k == "numbers":
+        return [0.5, 7.0]
     raise AssertionError(k)  # "path": the caller writes the file it names
 
 
@@ -158,6 +162,8 @@ CAMPAIGN_LANDS = {  # campaign keys whose CampaignSpec field is named otherwise
     "plant.fes_delay_s": lambda c: c.fes_delay_s,
     "sensing.delay_s": lambda c: c.sensing_delay_s,
     "variants.full_state": lambda c: sorted({v.full_state for v in c.variants}),
+    "variants.horizon": lambda c: sorted({v.horizon for v in c.variants}),
+    "variants.gamma_obstacle": lambda c: sorted({v.gamma_obstacle for v in c.variants}),
 }
 
 
@@ -271,6 +277,11 @@ def _bad_values(s: Setting) -> list[tuple[object, str]]:
                                                                         "twice")]
     elif k == "paths":
         out += [([], "non-empty list"), ("a.toml", "list of paths")]
+    elif k in ("numbers", "integers"):
+        out += [([], "non-empty list of numbers"), ([5, 5], "twice")]
+        out.append(([2.5], "integer") if k == "integers" else ([float("nan")], "finite"))
+        if b is not None and b.lo is not None:
+            out.append(([int(b.lo) - 1 if k == "integers" else b.lo - 1.0], "must " + b.phrase()))
     assert out, s.key
     return out
 

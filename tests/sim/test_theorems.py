@@ -64,6 +64,16 @@ def test_a_collision_under_the_hypothesis_is_a_finding():
     assert theorem_check(replace(BASE, min_h1_m2=-0.5 * phi))["theorem1"]["conclusion_held"]
 
 
+def test_a_fatigue_dip_with_mu_estimated_is_not_a_finding():
+    """(34) on the estimate μ̂ is not (34) on μ: Theorem 2's hypothesis needs μ measured."""
+    dip = replace(BASE, min_h={"pf": 0.002, "df": -1e-4})
+    assert theorem_check(dip)["theorem2_df"]["finding"]
+    t = theorem_check(replace(dip, fatigue_measured=False))["theorem2_df"]
+    assert not t["enforced"] and not t["hypothesis_held"] and not t["finding"]
+    assert not t["conclusion_held"]  # still reported: the dip is real
+    assert theorem_check(replace(dip, fatigue_measured=False))["theorem1"]["hypothesis_held"]
+
+
 @pytest.fixture(scope="module")
 def loop(example_subject):
     return ClosedLoop(example_subject, SCENARIO, solver="rti")
