@@ -24,7 +24,7 @@ campaign: $(STAMP)
 	$(BIN)/hneuro campaign campaigns/default.toml --out out/campaign --resume
 
 # Issue 12's experiments: each campaign resumes where it stopped; reports land in out/<name>/.
-EXPERIMENTS := forms mismatch_forms horizon_gamma enforce_margin enforce_no_margin enforce_nodes \
+EXPERIMENTS := forms mismatch_forms mismatch_margin horizon_gamma enforce_margin enforce_no_margin enforce_nodes \
                slow_swing
 experiments: $(STAMP)
 	for c in $(EXPERIMENTS); do $(BIN)/hneuro campaign $$c --out out/$$c --resume || exit 1; done

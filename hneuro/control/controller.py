@@ -169,12 +169,16 @@ class MpcController:
         return (v * h) ** 2 / (8.0 * radius)
 
     def set_obstacle(self, center: np.ndarray, radius: float) -> None:
-        """The true disc (center [m], radius [m]); the OCP sees it inflated by the margin."""
+        """The true disc (center [m], radius [m]); the OCP sees it inflated by the sampling
+        margin and by the bound on the model's toe error (``[controller] toe_error_m``)."""
         sl = LAYOUT.slices
         self.obstacle = (np.asarray(center, float), float(radius))
         self.margin = self.sampling_margin(radius)
         self.P_all[:, sl["zc"]] = self.obstacle[0]
-        self.P_all[:, sl["radius"]] = radius + self.margin
+        inflated = radius + self.margin
+        if self.settings.toe_error_m:  # 0: the radius exactly as before
+            inflated += self.settings.toe_error_m
+        self.P_all[:, sl["radius"]] = inflated
 
     def set_variant(self, safety: str, fatigue_cbf: bool, gamma_obstacle: float | None = None,
                     gamma_fatigue: float | None = None) -> None:

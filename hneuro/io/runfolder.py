@@ -422,6 +422,7 @@ class RunSummary(_Record):
     sensing_delay_s: float | None = field(default=None, metadata=_OMIT_IF_NONE)
     # the longest run of consecutive solver failures (each applied the plan's next input)
     max_consecutive_failures: int | None = field(default=None, metadata=_OMIT_IF_NONE)
+    toe_error_m: float | None = field(default=None, metadata=_OMIT_IF_NONE)  # disc margin [m]
 
     def to_json(self) -> str:
         """The text of ``summary.json`` (indented, one trailing newline)."""

@@ -423,6 +423,11 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("controller.enforce", "choice", "-",
             "where the barrier rows hold: every RK4 sub-step, or the shooting nodes only",
             "substeps", choices=("substeps", "nodes")),
+    # the kinematic half of Theorem 1's ω (ε = z̄ − z), which no CBF form can see: a plant
+    # 3 % longer than its model puts the true toe ~27 mm from the model's at 0.9 m from the hip
+    Setting("controller.toe_error_m", "number", "m",
+            "bound on the model's toe position error ‖z̄ − z‖ (segment lengths), added to the "
+            "disc the OCP avoids", 0.0, NONNEG),
     Setting("controller.safety", "choice", "-",
             "safety form when no --safety is given (hneuro.control.barriers)", "robust",
             choices=SAFETY_FORMS),

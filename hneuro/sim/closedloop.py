@@ -337,6 +337,7 @@ class ClosedLoop:
             slack_steps=n_slack,
             solver_failures=n_fail,
             max_consecutive_failures=_longest_run([d.fallback for d in decisions]),
+            toe_error_m=float(sc.controller.toe_error_m),
             gamma=Gammas(obstacle=ctl.gamma_obstacle, fatigue=ctl.gamma_fatigue),
             obstacle=Obstacle(center_m=(float(zc[0]), float(zc[1])), radius_m=float(R)),
             sampling_margin_m=float(ctl.margin),

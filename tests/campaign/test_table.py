@@ -13,8 +13,8 @@ import pytest
 
 from hneuro.campaign.table import (
     FROM_SUMMARY,
-    NAMES,
     GRID_COLUMNS,
+    NAMES,
     PLANT_COLUMNS,
     TYPES,
     TrialStore,
