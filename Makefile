@@ -24,8 +24,8 @@ campaign: $(STAMP)
 	$(BIN)/hneuro campaign campaigns/default.toml --out out/campaign --resume
 
 # Issue 12's experiments: each campaign resumes where it stopped; reports land in out/<name>/.
-EXPERIMENTS := forms mismatch_forms mismatch_margin horizon_gamma enforce_margin enforce_no_margin enforce_nodes \
-               slow_swing
+EXPERIMENTS := forms forms_tunable mismatch_forms mismatch_margin enforce_margin \
+               enforce_no_margin enforce_nodes slow_swing horizon_gamma
 experiments: $(STAMP)
 	for c in $(EXPERIMENTS); do $(BIN)/hneuro campaign $$c --out out/$$c --resume || exit 1; done
 	$(BIN)/python scripts/robust_forms_check.py --solver rti --out out/forms_check_rti.md

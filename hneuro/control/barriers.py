@@ -66,6 +66,11 @@ class FormFlags:
     relaxed: bool  # ω γ with decision variables ω (a structural choice: its own solver)
     backed: bool = False  # with the nominal rows beneath, at the higher slack weight
 
+    @property
+    def structure(self) -> tuple[bool, bool]:
+        """What the OCP must be built with for this form: (relaxed, backed)."""
+        return (self.relaxed, self.backed)
+
 
 #: The OCP structures a form needs beyond parameter values: (relaxed, backed).
 Structure = tuple[bool, bool]

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hneuro.control.barriers import Structure, form_flags
+from hneuro.control.barriers import FormFlags, Structure, form_flags
 from hneuro.control.problem import LAYOUT, N_BARRIERS, MpcProblem, build_problem
 from hneuro.control.reference import Reference, ReferenceSamples
 from hneuro.io.names import SOLVERS
@@ -125,8 +125,7 @@ class MpcController:
 
         self._build = build
         self._built: dict[Structure, tuple[MpcProblem, OcpSolver]] = {}
-        self.problem, self.solver = self._structure(
-            (problem.relaxed, problem.backed) if problem else (False, False))
+        self.problem, self.solver = self._structure(self._flags(safety or c.safety).structure)
         # Reference on the whole control grid (+ one horizon): steps only slice it.
         n_steps = int(np.ceil(scenario.time_limit / self.dt)) + 1
         self.grid = reference.sample(self.dt * np.arange(n_steps + self.N + 1))
@@ -135,6 +134,15 @@ class MpcController:
         self.set_obstacle(*obstacle)
         self.set_variant(safety or c.safety, fatigue_cbf)
         self.reset()
+
+    def _flags(self, safety: str) -> FormFlags:
+        c = self.settings
+        flags = form_flags(safety, tunable_lambda=c.tunable_lambda,
+                           discrete_robust=c.discrete_robust)
+        if flags.discrete and c.enforce == "nodes" and c.substeps > 1:
+            raise ValueError("the discrete form compares consecutive sub-steps; with enforce = "
+                             "'nodes' it needs substeps = 1")
+        return flags
 
     def _structure(self, structure: Structure) -> tuple[MpcProblem, OcpSolver]:
         """The OCP and solver of a structure (robust-relaxed's ω, backing rows), built once."""
@@ -185,12 +193,8 @@ class MpcController:
         """Switch safety form / fatigue ZCBFs / γ (only robust-relaxed's OCP, the first time it
         is asked for, is built)."""
         sl, c = LAYOUT.slices, self.settings
-        flags = form_flags(safety, tunable_lambda=c.tunable_lambda,
-                           discrete_robust=c.discrete_robust)
-        if flags.discrete and c.enforce == "nodes" and c.substeps > 1:
-            raise ValueError("the discrete form compares consecutive sub-steps; with enforce = "
-                             "'nodes' it needs substeps = 1")
-        self.problem, self.solver = self._structure((flags.relaxed, flags.backed))
+        flags = self._flags(safety)
+        self.problem, self.solver = self._structure(flags.structure)
         self.safety, self.fatigue_cbf = safety, bool(fatigue_cbf)
         self.gamma_obstacle = gamma_obstacle or c.gamma_obstacle
         self.gamma_fatigue = gamma_fatigue or c.gamma_fatigue

@@ -25,8 +25,8 @@ from hneuro.io.errors import ConfigError
 
 SUBJECTS = ("example", "fatigue_prone", "small")
 CAMPAIGNS = ("default", "enforce_margin", "enforce_no_margin", "enforce_nodes", "forms",
-             "horizon_gamma", "mismatch", "mismatch_forms", "mismatch_margin", "slow_swing",
-             "subjects")
+             "forms_tunable", "horizon_gamma", "mismatch", "mismatch_forms", "mismatch_margin",
+             "slow_swing", "subjects")
 
 
 def test_bundled_names_are_the_shipped_files():
