@@ -428,8 +428,10 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("controller.toe_error_m", "number", "m",
             "bound on the model's toe position error ‖z̄ − z‖ (segment lengths), added to the "
             "disc the OCP avoids", 0.0, NONNEG),
+    # The only form without a collision in campaigns/forms.toml (0/1000 against nominal's
+    # 2/1000); on the mismatch campaigns no form differs from another (README: Safety forms).
     Setting("controller.safety", "choice", "-",
-            "safety form when no --safety is given (hneuro.control.barriers)", "robust",
+            "safety form when no --safety is given (hneuro.control.barriers)", "robust-relaxed",
             choices=SAFETY_FORMS),
     # λ = 5 in a single-run trial (issue 12): ξ₁ at e⁻⁵ once h₁ = R², i.e. the toe 0.41 R out
     Setting("controller.tunable_lambda", "number", "1",

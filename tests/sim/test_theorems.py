@@ -76,7 +76,8 @@ def test_a_fatigue_dip_with_mu_estimated_is_not_a_finding():
 
 @pytest.fixture(scope="module")
 def loop(example_subject):
-    return ClosedLoop(example_subject, SCENARIO, solver="rti")
+    # the paper's form: the only one whose rows are the theorems' conditions (24), (34)
+    return ClosedLoop(example_subject, SCENARIO, solver="rti", safety="robust")
 
 
 def test_measured_omega_grows_with_the_disturbance(loop):
