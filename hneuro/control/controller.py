@@ -26,6 +26,7 @@ import numpy as np
 from hneuro.control.barriers import FormFlags, Structure, form_flags
 from hneuro.control.problem import LAYOUT, N_BARRIERS, MpcProblem, build_problem
 from hneuro.control.reference import Reference, ReferenceSamples
+from hneuro.io.errors import ConfigError
 from hneuro.io.names import SOLVERS
 from hneuro.io.scenario import ControllerSettings, Scenario
 from hneuro.model.layout import MU, NA, NS, A, Q, V
@@ -140,8 +141,9 @@ class MpcController:
         flags = form_flags(safety, tunable_lambda=c.tunable_lambda,
                            discrete_robust=c.discrete_robust)
         if flags.discrete and c.enforce == "nodes" and c.substeps > 1:
-            raise ValueError("the discrete form compares consecutive sub-steps; with enforce = "
-                             "'nodes' it needs substeps = 1")
+            raise ConfigError(self.scenario.file, "controller.enforce",
+                              "the discrete safety form compares consecutive sub-steps; with "
+                              "enforce = \"nodes\" it needs substeps = 1 (or another form)")
         return flags
 
     def _structure(self, structure: Structure) -> tuple[MpcProblem, OcpSolver]:

@@ -235,3 +235,22 @@ def test_the_node_only_setup_runs_with_no_margin(example_subject, tmp_path):
     s = loop.run(progress=False).summary
     assert s["sampling_margin_m"] == 0.0 and s["reached_target"]
     assert s["max_consecutive_failures"] <= s["solver_failures"]
+
+
+def test_discrete_at_the_nodes_only_is_one_clear_error(tmp_path, capsys):
+    """The discrete form needs consecutive samples: with enforce = "nodes" and sub-steps it is
+    bad input (one line, file and key, exit 2, no run folder), not a traceback."""
+    from hneuro.cli import main
+
+    path = tmp_path / "nodes.toml"
+    path.write_text('[controller]\nenforce = "nodes"\nhorizon = 5\n')
+    out = tmp_path / "out"
+    assert main(["run", "example", "--safety", "discrete", "--scenario", str(path), "--solver",
+                 "rti", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: controller.enforce:" in err and "substeps = 1" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+    # the same setting in the scenario itself is refused when the file is read
+    path.write_text('[controller]\nenforce = "nodes"\nsafety = "discrete"\n')
+    assert main(["run", "example", "--scenario", str(path), "--out", str(out)]) == 2
+    assert "controller.safety" in capsys.readouterr().err
