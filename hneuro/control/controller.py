@@ -8,9 +8,10 @@ solver it is (and its warm-start and restart policy) is decided once, in :func:`
 Everything expensive is built once in the constructor — the casadi functions, the solver, the
 reference on the whole control grid and the per-interval parameter table — so :meth:`step` only
 slices arrays, calls the solver and checks its answer. A variant (safety form, fatigue ZCBFs on
-or off, γ) changes parameter columns, never the solver — except ``robust-relaxed``, whose decay
-multipliers ω are decision variables of a second OCP: :meth:`MpcController.set_variant` builds
-it the first time that form is asked for and keeps both.
+or off, γ) changes parameter columns, never the solver — except where a form needs another OCP
+structure (robust-relaxed's decay multipliers ω, the nominal rows backing both new robust forms;
+:data:`~hneuro.control.barriers.Structure`): that OCP and its solver are built the first time the
+form is asked for (:meth:`MpcController.set_variant`, never inside a swing) and kept.
 
 Safety of the command: whatever the solver returns, the input that leaves :meth:`step` is finite
 and inside [u_min, 1]. If the solver fails or returns non-finite values, the next input of the
@@ -192,8 +193,8 @@ class MpcController:
 
     def set_variant(self, safety: str, fatigue_cbf: bool, gamma_obstacle: float | None = None,
                     gamma_fatigue: float | None = None) -> None:
-        """Switch safety form / fatigue ZCBFs / γ (only robust-relaxed's OCP, the first time it
-        is asked for, is built)."""
+        """Switch safety form / fatigue ZCBFs / γ (an OCP structure not built yet — see the
+        module docstring — is built here, once)."""
         sl, c = LAYOUT.slices, self.settings
         flags = self._flags(safety)
         self.problem, self.solver = self._structure(flags.structure)
