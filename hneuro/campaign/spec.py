@@ -120,12 +120,6 @@ class Variant:
             base += f"/N{self.horizon}"
         return base + (f"/g{self.gamma_obstacle:g}" if self.gamma_obstacle is not None else "")
 
-    @property
-    def cell(self) -> tuple:
-        """The variant without its safety form: the grid cell whose forms are compared."""
-        return (self.fatigue_cbf, self.solver, self.full_state, self.horizon,
-                self.gamma_obstacle)
-
 
 @dataclass(frozen=True)
 class CampaignSpec:

@@ -186,10 +186,8 @@ class MpcController:
         self.obstacle = (np.asarray(center, float), float(radius))
         self.margin = self.sampling_margin(radius)
         self.P_all[:, sl["zc"]] = self.obstacle[0]
-        inflated = radius + self.margin
-        if self.settings.toe_error_m:  # 0: the radius exactly as before
-            inflated += self.settings.toe_error_m
-        self.P_all[:, sl["radius"]] = inflated
+        # (r + δ) + 0.0 is r + δ exactly: toe_error_m = 0 leaves today's radius to the bit
+        self.P_all[:, sl["radius"]] = radius + self.margin + self.settings.toe_error_m
 
     def set_variant(self, safety: str, fatigue_cbf: bool, gamma_obstacle: float | None = None,
                     gamma_fatigue: float | None = None) -> None:

@@ -195,9 +195,10 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
                         h_ref=h_refs[i], discrete=P["discrete"], h_prev=h_prev,
                         xi_prev=xi_prev, h_s=h_s)
         rows.append(scaled(i, g))
-        backing.append(scaled(i, barrier_row(h, h_dot, xi, gammas[i], 1.0, 0.0)))
+        if backed:  # the nominal row beneath: β = 1, ρ = 0
+            backing.append(scaled(i, barrier_row(h, h_dot, xi, gammas[i], 1.0, 0.0)))
     n_rows = 2 * N_BARRIERS if backed else N_BARRIERS
-    rows = cs.vertcat(*rows, *backing) if backed else cs.vertcat(*rows)
+    rows = cs.vertcat(*rows, *backing)
     if c.enforce == "nodes":  # a sub-step row becomes 1 ≥ 0: always met, no gradient
         rows = cs.if_else(frac >= 1.0 - 1e-9, rows, cs.DM.ones(rows.numel()))
     path = cs.Function("path_constraint", [s, u_all, p, frac, s_prev], [rows],
