@@ -38,6 +38,11 @@ _EXPORTS = {
     "ClosedLoop": "hneuro.sim.closedloop",
     "RunResult": "hneuro.sim.closedloop",
     "run": "hneuro.sim.closedloop",
+    "walk": "hneuro.sim.walk",
+    "Walk": "hneuro.sim.walk",
+    "Session": "hneuro.io.session",
+    "load_session": "hneuro.io.session",
+    "ObstacleShape": "hneuro.model.obstacle",
     "load_campaign": "hneuro.campaign.spec",
     "run_campaign": "hneuro.campaign.runner",
 }

@@ -70,6 +70,31 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _cmd_walk(args) -> int:
+    from hneuro.io.scenario import load_scenario
+    from hneuro.io.session import Session, load_session
+    from hneuro.io.subject import load_subject
+    from hneuro.sim.walk import Walk
+
+    subject = load_subject(args.subject)
+    scenario = load_scenario(args.scenario)
+    session = (load_session(args.session, steps=args.steps) if args.session
+               else Session.default(args.steps))
+    plant = load_subject(args.plant_subject) if args.plant_subject else None
+    w = Walk(subject, scenario, session, solver=args.solver, safety=args.safety,
+             fatigue_cbf=not args.no_fatigue_cbf, plant_subject=plant)
+    result = w.run(disturbance=not args.no_disturbance, seed=args.seed)
+    out = result.save(args.out)
+    s = result.summary
+    below = ", ".join(f"{m} at step {k}" for m, k in s.first_step_below_mu0.items()
+                      if k is not None) or "never"
+    print(f"{s.subject} {s.safety}/{s.solver}: {s.steps_walked}/{s.steps} steps, "
+          f"{s.collisions} collided, {s.reached} reached; min mu_df={s.min_mu['df']:.5f} "
+          f"(mu0 {s.mu0['df']:g}), below mu0: {below}; {s.simulated_time_s:.1f} s walked in "
+          f"{s.wall_time_s:.1f} s -> {out}")
+    return 0 if s.steps_walked == s.steps else 1
+
+
 def _cmd_paper(args) -> int:
     from hneuro.sim.paper import run_paper
     from hneuro.viz.paper_figures import (
@@ -111,11 +136,16 @@ def _cmd_campaign(args) -> int:
 
 
 def _cmd_view(args) -> int:
+    from hneuro.io.sessionfolder import is_session, read_session
     from hneuro.viz.rundata import load_run
-    from hneuro.viz.scene import replay
+    from hneuro.viz.scene import replay, replay_session
 
-    run = load_run(args.run_dir)
-    shown = replay(run, html_path=args.html, open_server=args.html is None)
+    if is_session(args.run_dir):  # a session folder (hneuro walk): all its swings in turn
+        shown = replay_session(read_session(args.run_dir), html_path=args.html,
+                               open_server=args.html is None)
+    else:
+        shown = replay(load_run(args.run_dir), html_path=args.html,
+                       open_server=args.html is None)
     if args.html:
         print(f"wrote {args.html} (self-contained, opens offline)")
     else:
@@ -131,11 +161,16 @@ def _cmd_view(args) -> int:
 
 
 def _cmd_plot(args) -> int:
+    from hneuro.io.sessionfolder import is_session, read_session
     from hneuro.viz.plots import plot_run
     from hneuro.viz.rundata import load_run
+    from hneuro.viz.session_figures import plot_session
 
-    run = load_run(args.run_dir)
-    for path in plot_run(run, args.out or args.run_dir):
+    if is_session(args.run_dir):  # a session folder (hneuro walk): the session's figures
+        paths = plot_session(read_session(args.run_dir), args.out or args.run_dir)
+    else:
+        paths = plot_run(load_run(args.run_dir), args.out or args.run_dir)
+    for path in paths:
         print(f"wrote {path}")
     return 0
 
@@ -224,6 +259,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.set_defaults(func=_cmd_run)
 
+    p = sub.add_parser("walk", help="a session of many swings, fatigue carried over: "
+                                    "steps.csv, session.json, a run folder per swing")
+    p.add_argument("subject", help=_SUBJECT_HELP)
+    p.add_argument("--session", type=Path, default=None,
+                   help="session TOML file (default: 20 steps over the scenario's obstacle)")
+    p.add_argument("--steps", type=_positive_int, default=None,
+                   help="swings to walk (replaces the session's walk.steps)")
+    p.add_argument("--scenario", type=Path, default=None,
+                   help="scenario TOML file: each swing's controller, disturbance, floors")
+    p.add_argument("--plant-subject", default=None, metavar="TRUE",
+                   help="the person the plant simulates (default SUBJECT)")
+    p.add_argument("--safety", choices=SAFETY_FORMS, default=None,
+                   help="safety form (default: the scenario's [controller] safety)")
+    p.add_argument("--no-fatigue-cbf", action="store_true", help="drop the fatigue ZCBFs")
+    p.add_argument("--solver", choices=SOLVERS, default="rti")
+    p.add_argument("--no-disturbance", action="store_true")
+    p.add_argument("--seed", type=int, default=None,
+                   help="swing k draws random disturbance phases from (SEED, k)")
+    p.add_argument("--out", type=Path, required=True, help="session folder")
+    p.set_defaults(func=_cmd_walk)
+
     p = sub.add_parser("paper", help="the paper's Section V experiment, figures and sweeps")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--solver", choices=SOLVERS, default="ipopt")
@@ -258,8 +314,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_plot)
 
     p = sub.add_parser("schema", help="every configuration key: type, unit, default, range")
-    p.add_argument("kind", nargs="?", choices=("subject", "scenario", "campaign"),
-                   help="one kind of file (default: all three)")
+    p.add_argument("kind", nargs="?", choices=("subject", "scenario", "campaign", "session"),
+                   help="one kind of file (default: all four)")
     p.add_argument("--markdown", action="store_true", help="as the README's tables")
     p.set_defaults(func=_cmd_schema)
     return parser

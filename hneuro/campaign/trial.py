@@ -16,12 +16,12 @@ import os
 from collections import OrderedDict
 from dataclasses import replace
 
-import numpy as np
-
 from hneuro.campaign.spec import CampaignSpec, TrialSetting, Variant, rescaled_subject, sample_trial
 from hneuro.campaign.table import result_row
+from hneuro.control.controller import path_point
 from hneuro.io.scenario import Scenario, load_scenario
 from hneuro.io.subject import load_subject
+from hneuro.model.obstacle import ObstacleShape
 from hneuro.sim.closedloop import ClosedLoop
 
 FAULT_ENV = "HNEURO_CAMPAIGN_FAULT"  # test hook, see :func:`_inject_fault`
@@ -79,9 +79,8 @@ def run_trial(spec: CampaignSpec, variant: Variant, index: int, attempt: int = 1
     loop = _closed_loop(spec, setting, variant.solver, variant.horizon)
     loop.set_plant(setting.plant_mismatch(), fes_delay_s=setting.fes_delay_s,
                    sensing=setting.sensing(variant.full_state))
-    ref = loop.reference
-    z = ref.sample([setting.along_swing * ref.duration]).z[0]
-    loop.set_obstacle(z - np.array([0.0, setting.below_path_m]), setting.radius_m)
+    center = path_point(loop.reference, setting.along_swing, setting.below_path_m)
+    loop.set_obstacle(ObstacleShape.disc(center, setting.radius_m))
     result = loop.run(safety=variant.safety, fatigue_cbf=variant.fatigue_cbf,
                       gamma_obstacle=variant.gamma_obstacle,
                       disturbance=setting.disturbance(), progress=False)

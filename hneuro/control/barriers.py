@@ -2,6 +2,8 @@
 
 - h₁ = ‖z̄ − z_c‖² − R² (20)-(21), obstacle disc of radius R [m] at z_c; ḣ₁ = 2 (z̄ − z_c)ᵀ ż̄.
   Robustifying term ξ₁ = 2(‖z_c − z_d + e‖² + ‖r − αe‖²) = 2(‖z_c − z̄‖² + ‖ė‖²) (Theorem 1).
+  An ellipse is the quadratic form (z̄ − z_c)ᵀP(z̄ − z_c) − ρ² with its own ξ₁
+  (:func:`obstacle_robust_term`); every form below applies to it unchanged.
 - h₂ = μ̄_pf − μ₀,pf, h₃ = μ̄_df − μ₀,df (31); ḣ = μ̇ from (2);
   ξᵢ = ((μ_min − μ̄)² + ā²)/T_f + ((ā − 1)² + (μ̄ − 1)²)/T_r (Theorem 2).
 
@@ -92,15 +94,31 @@ def form_flags(form: str, *, tunable_lambda: float = 0.0,
     }[form]
 
 
-def obstacle_barrier(z, dz, z_c, radius):
-    """(h₁, ḣ₁) for toe position z, velocity dz [m, m/s] and a disc (z_c, R)."""
+def obstacle_barrier(z, dz, z_c, radius, shape=None):
+    """(h₁, ḣ₁) for toe position z, velocity dz [m, m/s] and an obstacle (z_c, ρ): a disc of
+    radius ρ, or with ``shape`` P (2×2 symmetric, det 1) the ellipse
+    h₁ = (z − z_c)ᵀ P (z − z_c) − ρ², ḣ₁ = 2 (z − z_c)ᵀ P ż (:mod:`hneuro.model.obstacle`)."""
     d = z - z_c
-    return d.T @ d - radius**2, 2.0 * (d.T @ dz)
+    Pd = d if shape is None else shape @ d
+    return d.T @ Pd - radius**2, 2.0 * (Pd.T @ dz)
 
 
-def obstacle_robust_term(z, de, z_c):
-    """ξ₁ = 2(‖z_c − z̄‖² + ‖ė‖²) [m²/s]."""
+def obstacle_robust_term(z, de, z_c, shape=None):
+    """ξ₁ = 2(‖P (z_c − z̄)‖² + ‖P ė‖²) [m²/s] (P = I for a disc: Theorem 1's ξ₁).
+
+    Derivation for the ellipse, following the proof of Theorem 1. With d̄ = z̄ − z_c and the
+    toe error ε = z̄ − z (22), the true barrier is
+    h₁(x) = (d̄ − ε)ᵀP(d̄ − ε) − ρ² = h₁(x̄) − 2 d̄ᵀPε + εᵀPε, the analogue of (26); its time
+    derivative is that of (27) with every product uᵀv of a nominal vector u ∈ {z_c − z̄, ė}
+    and an error vector v ∈ {ε, δ − αε} replaced by (P u)ᵀ v, and εᵀ(δ − αε) by
+    εᵀP(δ − αε). Young's inequality 2 (P u)ᵀ v ≥ −‖P u‖² − ‖v‖² moves the nominal part into
+    ξ₁ = 2(‖P(z_c − z̄)‖² + ‖P ė‖²), leaving error-only terms whose coefficients are those of
+    (28)–(29) times at most λ_max(P) (= max(a, b)/min(a, b) ≥ 1): ζ grows by that factor, the
+    condition (24) keeps its form. For a circle P = I and every step is the paper's.
+    """
     d = z_c - z
+    if shape is not None:
+        d, de = shape @ d, shape @ de
     return 2.0 * (d.T @ d + de.T @ de)
 
 

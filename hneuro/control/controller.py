@@ -31,6 +31,7 @@ from hneuro.io.errors import ConfigError
 from hneuro.io.names import SOLVERS
 from hneuro.io.scenario import ControllerSettings, Scenario
 from hneuro.model.layout import MU, NA, NS, A, Q, V
+from hneuro.model.obstacle import ObstacleShape
 from hneuro.model.system import Neuroprosthesis
 from hneuro.solvers.description import OcpDescription
 from hneuro.solvers.ipopt import IpoptSolver
@@ -84,14 +85,20 @@ class Decision:
     slack_active: bool
 
 
-def place_obstacle(scenario: Scenario, reference: Reference) -> tuple[np.ndarray, float]:
-    """Obstacle centre [m] and radius [m]: as configured, or on the desired path (lowered)."""
+def place_obstacle(scenario: Scenario, reference: Reference) -> ObstacleShape:
+    """The scenario's obstacle disc: as configured, or centred on the desired path (lowered)."""
     obs = scenario.obstacle
     if obs.center_m is not None:
-        return np.array(obs.center_m, float), obs.radius_m
-    t = obs.along_swing * reference.duration
-    z = reference.sample([t]).z[0]
-    return z - np.array([0.0, obs.below_path_m]), obs.radius_m
+        return ObstacleShape.disc(obs.center_m, obs.radius_m)
+    return ObstacleShape.disc(path_point(reference, obs.along_swing, obs.below_path_m),
+                              obs.radius_m)
+
+
+def path_point(reference: Reference, along_swing: float, below_path_m: float) -> np.ndarray:
+    """The point ``below_path_m`` [m] under the desired toe path at ``along_swing`` (fraction
+    of the swing time): where an obstacle "on the path" is centred."""
+    z = reference.sample([along_swing * reference.duration]).z[0]
+    return z - np.array([0.0, below_path_m])
 
 
 class MpcController:
@@ -102,7 +109,7 @@ class MpcController:
     """
 
     def __init__(self, system: Neuroprosthesis, scenario: Scenario, reference: Reference,
-                 obstacle: tuple[np.ndarray, float], *, solver: str = "ipopt",
+                 obstacle: ObstacleShape | None, *, solver: str = "ipopt",
                  safety: str | None = None, fatigue_cbf: bool = True,
                  rti_backend: str | None = None, rti_init_iters: int = 10,
                  rti_restart_iters: int = 1, problem: MpcProblem | None = None,
@@ -128,12 +135,10 @@ class MpcController:
         self._build = build
         self._built: dict[Structure, tuple[MpcProblem, OcpSolver]] = {}
         self.problem, self.solver = self._structure(self._flags(safety or c.safety).structure)
-        # Reference on the whole control grid (+ one horizon): steps only slice it.
         n_steps = int(np.ceil(scenario.time_limit / self.dt)) + 1
-        self.grid = reference.sample(self.dt * np.arange(n_steps + self.N + 1))
         self.P_all = np.zeros((n_steps + self.N, LAYOUT.size))
-        self._fill_reference_columns(self.grid)
-        self.set_obstacle(*obstacle)
+        self.obstacle = obstacle
+        self.set_reference(reference)
         self.set_variant(safety or c.safety, fatigue_cbf)
         self.reset()
 
@@ -163,31 +168,51 @@ class MpcController:
         P[:, sl["zd1"]], P[:, sl["dzd1"]], P[:, sl["ad1"]] = g.z[1:n + 1], g.dz[1:n + 1], \
             ad[1:n + 1]
 
-    def sampling_margin(self, radius: float) -> float:
-        """Inflation δ [m] of the disc in the OCP covering the gap between checked sub-steps.
+    def set_reference(self, reference: Reference) -> None:
+        """The desired swing (a session's risen step gets its own): sampled on the whole control
+        grid plus one horizon, so that steps only slice it; nothing is rebuilt. The obstacle is
+        placed again, since its sampling margin depends on the reference's toe speed."""
+        self.reference = reference
+        self.grid = reference.sample(self.dt * np.arange(len(self.P_all) + 1))
+        self._fill_reference_columns(self.grid)
+        self.set_obstacle(self.obstacle)
+
+    def sampling_margin(self, curvature_radius: float) -> float:
+        """Inflation δ [m] of the obstacle in the OCP covering the gap between checked samples.
 
         The barrier rows hold at the sub-step states, every h = Δt/n_sub (or at the nodes only,
         h = Δt, with ``enforce = "nodes"``); between two samples on the boundary an arc of the
-        toe path can cut into the disc by up to the sagitta (v h)² / (8 R) (v: toe speed, 1.2 ×
-        the reference's peak). Without it every form grazed the disc by 0.2 mm even with no
-        disturbance, which says nothing about robustness.
+        toe path can cut into the obstacle by up to the sagitta (v h)² / (8 r) (v: toe speed,
+        1.2 × the reference's peak; r: the boundary's smallest radius of curvature, R for a
+        disc, b²/a for an ellipse with a ≥ b). Without it every form grazed the disc by 0.2 mm
+        even with no disturbance, which says nothing about robustness.
         """
         c = self.settings
         if c.sampling_margin_m is not None:
             return c.sampling_margin_m
         v = 1.2 * float(np.max(np.linalg.norm(self.grid.dz, axis=1)))
         h = c.dt_s if c.enforce == "nodes" else c.dt_s / c.substeps
-        return (v * h) ** 2 / (8.0 * radius)
+        return (v * h) ** 2 / (8.0 * curvature_radius)
 
-    def set_obstacle(self, center: np.ndarray, radius: float) -> None:
-        """The true disc (center [m], radius [m]); the OCP sees it inflated by the sampling
-        margin and by the bound on the model's toe error (``[controller] toe_error_m``)."""
-        sl = LAYOUT.slices
-        self.obstacle = (np.asarray(center, float), float(radius))
-        self.margin = self.sampling_margin(radius)
-        self.P_all[:, sl["zc"]] = self.obstacle[0]
+    def set_obstacle(self, obstacle: ObstacleShape | None) -> None:
+        """The true obstacle (None: none — its rows become 1 ≥ 0); the OCP sees it inflated by
+        the sampling margin and by the bound on the model's toe error (``[controller]
+        toe_error_m``)."""
+        sl, P = LAYOUT.slices, self.P_all
+        self.obstacle = obstacle
+        P[:, sl["obstacle_on"]] = 0.0 if obstacle is None else 1.0
+        if obstacle is None:  # any finite disc keeps the switched-off rows' values finite
+            obstacle = ObstacleShape.disc((0.0, -10.0), 1.0)
+            self.margin = 0.0
+        else:
+            a, b = obstacle.semi_axes
+            self.margin = self.sampling_margin(min(a, b) ** 2 / max(a, b))
         # (r + δ) + 0.0 is r + δ exactly: toe_error_m = 0 leaves today's radius to the bit
-        self.P_all[:, sl["radius"]] = radius + self.margin + self.settings.toe_error_m
+        seen = obstacle.inflated(self.margin + self.settings.toe_error_m)
+        P[:, sl["zc"]] = seen.center_array
+        P[:, sl["radius"]] = seen.radius
+        S = seen.shape_matrix()
+        P[:, sl["shape"]] = (S[0, 0], S[0, 1], S[1, 1])
 
     def set_variant(self, safety: str, fatigue_cbf: bool, gamma_obstacle: float | None = None,
                     gamma_fatigue: float | None = None) -> None:

@@ -48,12 +48,16 @@ FATIGUE_ROW_SCALE = 100.0  # h₂, h₃ live on a 0.002 scale; bring their rows 
 
 
 class ParamLayout:
-    """Names and slices of the per-interval parameter vector p (np = 32)."""
+    """Names and slices of the per-interval parameter vector p (np = 36).
+
+    The obstacle is (zc, radius ρ, shape P = [[p₁₁, p₁₂], [p₁₂, p₂₂]] stored as (p₁₁, p₁₂,
+    p₂₂)): a disc has P = I (:mod:`hneuro.model.obstacle`); ``obstacle_on`` 0 turns its row
+    into 1 ≥ 0, a swing without an obstacle."""
 
     FIELDS = (("zd0", 2), ("dzd0", 2), ("ad0", 6), ("zd1", 2), ("dzd1", 2), ("ad1", 6),
               ("zc", 2), ("radius", 1), ("gamma1", 1), ("gamma23", 1), ("beta", 1),
               ("rho", 1), ("fatigue_on", 1), ("mu0_pf", 1), ("mu0_df", 1), ("xi_decay", 1),
-              ("discrete", 1))
+              ("discrete", 1), ("shape", 3), ("obstacle_on", 1))
 
     def __init__(self):
         self.slices: dict[str, slice] = {}
@@ -163,13 +167,15 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     fk, J = system.leg.casadi()["fk"], system.leg.casadi()["J"]
     fat = system.fatigue
     radius = P["radius"]
+    p11, p12, p22 = P["shape"][0], P["shape"][1], P["shape"][2]
+    shape = cs.vertcat(cs.horzcat(p11, p12), cs.horzcat(p12, p22))
 
     def barrier_values(state, when):
         """[(h, ḣ, ξ)] of the three barriers at ``state``, normalized interval time ``when``."""
         _, dzd = _hermite(P["zd0"], P["dzd0"], P["zd1"], P["dzd1"], when, c.dt_s)
         z, dz = fk(state[Q]), J(state[Q]) @ state[V]
-        h1, h1_dot = obstacle_barrier(z, dz, P["zc"], radius)
-        out = [(h1, h1_dot, obstacle_robust_term(z, dzd - dz, P["zc"]))]
+        h1, h1_dot = obstacle_barrier(z, dz, P["zc"], radius, shape)
+        out = [(h1, h1_dot, obstacle_robust_term(z, dzd - dz, P["zc"], shape))]
         _, _, mu_rate = system.side_rates(state, u)
         for m in ANKLE_MUSCLES:
             i = MUSCLE[m]
@@ -185,7 +191,7 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     gammas = [P["gamma1"], P["gamma23"], P["gamma23"]]
     def scaled(i, g):
         if i == 0:
-            return g / radius**2
+            return P["obstacle_on"] * (g / radius**2) + (1.0 - P["obstacle_on"])
         return P["fatigue_on"] * (FATIGUE_ROW_SCALE * g) + (1.0 - P["fatigue_on"])
 
     rows, backing = [], []

@@ -66,19 +66,23 @@ class Reference:
         self._qp_ready = False
 
     def _landing_posture(self, q_end: np.ndarray, target: np.ndarray) -> np.ndarray:
-        """Hip and knee angles putting the toe at ``target`` (ankle kept), Gauss–Newton."""
+        """Hip and knee angles putting the toe at ``target`` (ankle kept), Gauss–Newton from
+        the last keyframe, then from a flexed knee: near a straight knee the first start can
+        converge to the hyperextended branch of the inverse kinematics."""
         leg = self.system.leg
-        q = q_end.copy()
-        for _ in range(50):
-            err = target - leg.fk(q)
-            if np.linalg.norm(err) < 1e-10:
-                break
-            Jhk = leg.J(q)[:, :2]
-            q[:2] += np.linalg.solve(Jhk, err)
-        if np.linalg.norm(target - leg.fk(q)) > 1e-6 or not 0.0 <= q[1] <= np.deg2rad(130):
-            raise ConfigError(self.file, "swing.landing_point_m",
-                              f"toe cannot reach {target.tolist()} m with the knee in its range")
-        return q
+        for knee_offset in (0.0, np.deg2rad(30.0)):
+            q = q_end.copy()
+            q[1] += knee_offset
+            for _ in range(50):
+                err = target - leg.fk(q)
+                if np.linalg.norm(err) < 1e-10:
+                    break
+                Jhk = leg.J(q)[:, :2]
+                q[:2] += np.linalg.solve(Jhk, err)
+            if np.linalg.norm(target - leg.fk(q)) <= 1e-6 and 0.0 <= q[1] <= np.deg2rad(130):
+                return q
+        raise ConfigError(self.file, "swing.landing_point_m",
+                          f"toe cannot reach {target.tolist()} m with the knee in its range")
 
     def joint(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q_d, q̇_d, q̈_d) at times t [s] (array), held after the swing."""

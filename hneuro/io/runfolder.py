@@ -318,10 +318,15 @@ class Gammas(_Record):
 
 @dataclass(frozen=True)
 class Obstacle(_Record):
-    """The obstacle disc: centre (x, z) [m] in the hip frame and radius [m]."""
+    """The obstacle: centre (x, z) [m] in the hip frame and radius [m] — of a disc, or for an
+    ellipse ρ = √(a b) with its ``semi_axes_m`` (a, b) [m] along x and z before a rotation by
+    ``angle_rad`` (counter-clockwise; both absent for a disc, see
+    :mod:`hneuro.model.obstacle`)."""
 
     center_m: tuple[float, float]
     radius_m: float
+    semi_axes_m: tuple[float, float] | None = field(default=None, metadata=_OMIT_IF_NONE)
+    angle_rad: float | None = field(default=None, metadata=_OMIT_IF_NONE)
 
     def _check(self, file: str | Path, key: str) -> None:
         if not all(map(math.isfinite, (*self.center_m, self.radius_m))) or self.radius_m <= 0:
@@ -351,11 +356,12 @@ class TheoremVerdict(_Record):
     finding_proof: bool
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Theorems(_Record):
-    """Theorem 1 (obstacle) and Theorem 2 for each ankle muscle (fatigue)."""
+    """Theorem 1 (obstacle; None for a swing without one) and Theorem 2 for each ankle
+    muscle (fatigue)."""
 
-    theorem1: TheoremVerdict
+    theorem1: TheoremVerdict | None = field(default=None, metadata=_OMIT_IF_NONE)
     theorem2_pf: TheoremVerdict
     theorem2_df: TheoremVerdict
 
@@ -385,7 +391,7 @@ class RunSummary(_Record):
     fatigue_cbf: bool
     solver: str  # ipopt | rti
     collided: bool
-    min_clearance_m: float  # [m], over every plant sample; < 0: inside the disc
+    min_clearance_m: float | None  # [m] over every plant sample, < 0: inside; None: no obstacle
     reached_target: bool
     final_error_m: float  # ‖z_toe − landing point‖ at the end [m]
     min_mu: dict[str, float] = _keys(ANKLE_MUSCLES)
@@ -397,7 +403,7 @@ class RunSummary(_Record):
     slack_steps: int  # steps with an active ZCBF slack
     solver_failures: int  # steps that fell back to the previous plan
     gamma: Gammas
-    obstacle: Obstacle
+    obstacle: Obstacle | None  # None: a swing without an obstacle (a session's clear step)
     sampling_margin_m: float  # the OCP's clearance margin [m]
     landing_point_m: tuple[float, float]  # (x, z) [m]
     disturbance: bool

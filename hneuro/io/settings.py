@@ -573,7 +573,41 @@ CAMPAIGN = Schema("campaign", "Campaign file", (
             "in radians; the old [0, 6.2832] is phase_deg = [0, 360]"),
 ))
 
-SCHEMAS: dict[str, Schema] = {s.name: s for s in (SUBJECT, SCENARIO, CAMPAIGN)}
+# ================================================================================ session
+SESSION = Schema("session", "Session file", (
+    Setting("walk.steps", "integer", "1", "swings of the stimulated leg", 20,
+            Bounds(1, 10_000), note="20 (--steps overrides)"),
+    Setting("walk.rest_s", "number", "s",
+            "between two swings (this leg's stance): a and μ evolve by (3) and (2)", 0.6,
+            NONNEG),
+    Setting("walk.stance_activation.<muscle>", "number", "1",
+            "FES held during each rest (motors rest at 0)", 0.0, Bounds(0.0, 1.0)),
+    Setting("walk.obstacles.steps", "integers", "1",
+            "the swings (1-based) this obstacle table applies to", bounds=Bounds(1, None),
+            note="every step", rule="≤ walk.steps; a later table overrides"),
+    Setting("walk.obstacles.shape", "choice", "-", "disc or ellipse", "disc",
+            choices=("disc", "ellipse")),
+    Setting("walk.obstacles.along_swing", "number", "1",
+            "the centre is on that swing's desired path at this fraction of its time", 0.5,
+            Bounds(0.0, 1.0)),
+    Setting("walk.obstacles.below_path_m", "number", "m", "centre below that path point",
+            bounds=Bounds(-0.5, 0.5), note="radius_m / 2 (ellipse: semi_axes_m[1] / 2)"),
+    Setting("walk.obstacles.radius_m", "number", "m", "disc radius", 0.04, POSITIVE,
+            rule="disc only"),
+    Setting("walk.obstacles.semi_axes_m", "vector", "m",
+            "ellipse semi-axes along x (forward) and z (up) before rotation", length=2,
+            bounds=POSITIVE, rule="ellipse only, required"),
+    Setting("walk.obstacles.angle_deg", "number", "deg",
+            "ellipse rotation, counter-clockwise", 0.0, Bounds(-180.0, 180.0),
+            rule="ellipse only"),
+    Setting("walk.rises.from_step", "integer", "1",
+            "from this swing on, each landing is rise_m higher than that swing's start",
+            bounds=Bounds(1, None), required=True, rule="≤ walk.steps; a later table overrides"),
+    Setting("walk.rises.rise_m", "number", "m", "the riser (negative: down)", bounds=Bounds(
+        -0.3, 0.3), required=True),
+))
+
+SCHEMAS: dict[str, Schema] = {s.name: s for s in (SUBJECT, SCENARIO, CAMPAIGN, SESSION)}
 
 COLUMNS = ("key", "type", "unit", "default", "range", "meaning")
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import difflib
 import logging
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -108,6 +109,12 @@ POSITIVE = Bounds(0.0, None, open_lo=True)
 NONNEG = Bounds(0.0, None)
 
 
+def schema_key(key: str) -> str:
+    """The declared key of a dotted key inside an array of tables: ``walk.obstacles[2].steps``
+    is declared once, as ``walk.obstacles.steps``."""
+    return re.sub(r"\[\d+\]", "", key)
+
+
 def _is_number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
@@ -146,13 +153,13 @@ class Table:
         """
         if self.schema is None:
             raise TypeError(f"table {self.path or '<root>'} has no schema to read {name!r} by")
-        return self.schema[self.key(name)].read(self, name, required=required)
+        return self.schema[schema_key(self.key(name))].read(self, name, required=required)
 
     def get_renamed(self, name: str) -> tuple[Any, bool]:
         """``(value, old)`` of a renamed key: read under its new ``name`` or, with a notice,
         under its old spelling (``old`` True: the value is in the old key's units, which the
         caller converts). Giving both spellings is an error."""
-        ren = self.schema.renamed_to(self.key(name))
+        ren = self.schema.renamed_to(schema_key(self.key(name)))
         old_name = ren.old.key.rpartition(".")[2]
         if not self.has(old_name):
             return self.get(name), False
@@ -336,7 +343,8 @@ class Table:
     def done(self) -> None:
         """Reject unknown keys (typos must not be silently ignored)."""
         for name in self._data:
-            known = self.schema.children(self.path) if self.schema is not None else []
+            known = (self.schema.children(schema_key(self.path)) if self.schema is not None
+                     else [])
             close = difflib.get_close_matches(name, known, n=1)
             raise self.error(name, "unknown key" + (f" (did you mean {close[0]}?)" if close
                                                     else ""))

@@ -38,6 +38,7 @@ from hneuro.io.runfolder import (
 from hneuro.io.scenario import NO_DISTURBANCE, Disturbance, Scenario, SensingSpec
 from hneuro.io.subject import Subject
 from hneuro.model.layout import MU, MUSCLE, A, Q, V, fatigue_of, pack_state
+from hneuro.model.obstacle import ObstacleShape
 from hneuro.model.plant import Plant, PlantDiverged
 from hneuro.model.system import Neuroprosthesis
 from hneuro.sim.sensing import Sensor
@@ -60,6 +61,10 @@ class RunResult:
     predicted_toe: list[np.ndarray] = field(default_factory=list, repr=False)
     urdf: str = field(default="", repr=False)  # the controller's leg (for replay)
     plant_urdf: str = field(default="", repr=False)  # the plant's leg (another person's?)
+    # the true state after the last step, and the controller's estimates (a, μ) then: what a
+    # session carries into its rest (hneuro.sim.walk)
+    end_state: np.ndarray | None = field(default=None, repr=False)
+    end_estimate: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
     subject_file: Path | None = None
     scenario_file: Path | None = None
 
@@ -79,6 +84,17 @@ class RunResult:
                          predicted_toe=self.predicted_toe, urdf=self.urdf,
                          subject_file=self.subject_file, scenario_file=self.scenario_file,
                          plant_urdf=self.plant_urdf)
+
+
+@dataclass(frozen=True)
+class SwingStart:
+    """Activations and fatigue states at toe-off, true and as the controller estimates them:
+    a session's swings after the first start from the end of the rest before them."""
+
+    a: np.ndarray  # (6,) ACTUATORS order
+    mu: np.ndarray  # (4,) FES_MUSCLES order
+    a_hat: np.ndarray  # (6,) the estimator's
+    mu_hat: np.ndarray  # (4,)
 
 
 class ClosedLoop:
@@ -159,25 +175,32 @@ class ClosedLoop:
                 self._plants.popitem(last=False)
         return self._plants[key]
 
-    def set_obstacle(self, center, radius: float) -> None:
-        """Move the obstacle disc (center (2,) [m], radius [m]); nothing is rebuilt."""
-        self.controller.set_obstacle(center, radius)
-        self.obstacle = self.controller.obstacle
+    def set_obstacle(self, obstacle: ObstacleShape | None) -> None:
+        """The obstacle of the next swings (a disc, an ellipse, or None: none); nothing is
+        rebuilt."""
+        self.controller.set_obstacle(obstacle)
+        self.obstacle = obstacle
         self.check_safe_start()
+
+    def set_reference(self, reference: Reference) -> None:
+        """The desired swing of the next swings (a session's risen step), checked feasible;
+        the obstacle stays where it is. Nothing is rebuilt."""
+        reference.check_feasible()
+        self.reference = reference
+        self.controller.set_reference(reference)
 
     def check_safe_start(self) -> None:
         """Refuse a swing that starts outside the safe sets: Theorems 1 and 2 keep x in C′ only
         if it starts there, so a toe inside the disc at t₀, or μ_pf, μ_df below μ₀ at t₀, is bad
         input (:class:`ConfigError`), not a run to report."""
         s0 = self.initial_state(self.reference.sample([0.0]))
-        zc, R = self.obstacle
         z0 = self.system.leg.fk(s0[Q])
-        h1 = float(np.sum((z0 - zc) ** 2) - R**2)
+        h1 = float(self.obstacle.barrier(z0)[0]) if self.obstacle is not None else 0.0
         if h1 < 0.0:
             key = "obstacle.center_m" if self.scenario.obstacle.center_m is not None else "obstacle"
             raise ConfigError(self.file, key,
                               f"the toe starts inside the obstacle (h1(t0) = {h1:.3g} m² < 0, "
-                              f"{1e3 * (np.linalg.norm(z0 - zc) - R):+.1f} mm clearance); the "
+                              f"{1e3 * self.obstacle.clearance(z0)[0]:+.1f} mm clearance); the "
                               f"barrier guarantee needs a safe start")
         mu0 = self.scenario.fatigue.mu0
         for m in ANKLE_MUSCLES:
@@ -199,10 +222,13 @@ class ClosedLoop:
     def run(self, *, safety: str | None = None, fatigue_cbf: bool | None = None,
             disturbance: bool | Disturbance = True, seed: int | None = None,
             gamma_obstacle: float | None = None, gamma_fatigue: float | None = None,
-            accel_scale: float = 1.0, progress: bool | None = None, on_step=None) -> RunResult:
+            accel_scale: float = 1.0, progress: bool | None = None, on_step=None,
+            start: SwingStart | None = None) -> RunResult:
         """One swing. ``on_step(k, state, decision, toe_prediction)`` is called after each
         solve (for live views). ``disturbance``: on/off for the scenario's, or a
         :class:`Disturbance` to use instead; ``accel_scale`` multiplies both its amplitudes.
+        ``start``: a and μ at toe-off, true and estimated (default: the reference's a and the
+        scenario's μ(t₀), known exactly).
 
         If the plant's state becomes non-finite the swing stops there: the result holds the
         trajectory so far, ``run_summary.status == "diverged"`` and ``run_summary.error`` says
@@ -227,10 +253,15 @@ class ClosedLoop:
         plant = Plant(self.plant_system, plant_dist, dt_int=sc.plant_dt_s,
                       fes_delay_s=sc.fes_delay_s)
         s_start = self.initial_state()
+        if start is not None:
+            s_start[A], s_start[MU] = start.a, start.mu
         plant.reset(s_start)
         self.sensor.reset(s_start)
-        self.estimator.reset(s_start[A], s_start[MU])
-        leg, zc, R = self.plant_system.leg, *self.obstacle  # the true toe: the plant's kinematics
+        if start is None:
+            self.estimator.reset(s_start[A], s_start[MU])
+        else:
+            self.estimator.reset(start.a_hat, start.mu_hat)
+        leg, obstacle = self.plant_system.leg, self.obstacle  # the true toe: the plant's
         ctl_leg = self.system.leg  # the believed toe: the controller's
         landing = self.reference.landing_point
         n_max = int(np.ceil(sc.time_limit / ctl.dt))
@@ -261,7 +292,7 @@ class ClosedLoop:
             predicted.append(toe_pred)
             g = ctl.grid
             rec.append(self._record(t, s, z, g.z[k], d, self._barriers(z, s),
-                                    np.linalg.norm(z - zc) - R, s_ctl, z_model).values())
+                                    self._clearance(z)[0], s_ctl, z_model).values())
             decisions.append(d)
             if on_step is not None:
                 on_step(k, s, d, toe_pred)
@@ -294,10 +325,10 @@ class ClosedLoop:
         z = leg.fk(s[Q])
         rec.append(self._record(k_end * ctl.dt, s, z,
                                 ctl.grid.z[min(k_end, len(ctl.grid.z) - 1)], None,
-                                self._barriers(z, s), np.linalg.norm(z - zc) - R, s_ctl,
+                                self._barriers(z, s), self._clearance(z)[0], s_ctl,
                                 ctl_leg.fk(s_ctl[Q])).values())
         toe = np.array(sample_toe)
-        clearance = np.linalg.norm(toe - zc, axis=1) - R
+        clearance = self._clearance(toe)
         cols = trajectory_columns(rec)
         n_slack = int(sum(d.slack_active for d in decisions))
         n_fail = int(sum(d.fallback for d in decisions))
@@ -306,10 +337,12 @@ class ClosedLoop:
         verdicts = theorem_check(TheoremInputs(
             omega_inf=self.omega.norm_max, alpha=sc.controller.alpha,
             gamma_obstacle=ctl.gamma_obstacle, gamma_fatigue=ctl.gamma_fatigue,
-            radius_m=float(R), mu0=dict(mu0),
+            radius_m=None if obstacle is None else obstacle.radius, mu0=dict(mu0),
             T_f={m: float(fat.T_f[MUSCLE[m]]) for m in ANKLE_MUSCLES},
             T_r={m: float(fat.T_r[MUSCLE[m]]) for m in ANKLE_MUSCLES},
-            min_h1_m2=float(np.min(np.sum((toe - zc) ** 2, axis=1)) - R**2),
+            min_h1_m2=None if obstacle is None else float(obstacle.barrier(toe).min()),
+            shape_gain=1.0 if obstacle is None else float(
+                np.linalg.eigvalsh(obstacle.shape_matrix()).max()),
             min_h={m: float(mu_min[MUSCLE[m]] - mu0[m]) for m in ANKLE_MUSCLES},
             mu_min={m: float(fat.mu_min[MUSCLE[m]]) for m in ANKLE_MUSCLES},
             robust_obstacle=ctl.safety == "robust",
@@ -325,7 +358,7 @@ class ClosedLoop:
             fatigue_cbf=ctl.fatigue_cbf,
             solver=ctl.solver_name,
             collided=bool(np.any(clearance < 0.0)),
-            min_clearance_m=float(clearance.min()),
+            min_clearance_m=None if obstacle is None else float(clearance.min()),
             reached_target=bool(reached),
             final_error_m=float(np.linalg.norm(z - landing)),
             min_mu={m: float(mu_min[MUSCLE[m]]) for m in ANKLE_MUSCLES},
@@ -339,7 +372,7 @@ class ClosedLoop:
             max_consecutive_failures=_longest_run([d.fallback for d in decisions]),
             toe_error_m=float(sc.controller.toe_error_m),
             gamma=Gammas(obstacle=ctl.gamma_obstacle, fatigue=ctl.gamma_fatigue),
-            obstacle=Obstacle(center_m=(float(zc[0]), float(zc[1])), radius_m=float(R)),
+            obstacle=_obstacle_record(obstacle),
             sampling_margin_m=float(ctl.margin),
             landing_point_m=(float(landing[0]), float(landing[1])),
             disturbance=disturbed,
@@ -366,7 +399,9 @@ class ClosedLoop:
         )
         return RunResult(summary, cols, np.array(sample_t), toe, predicted,
                          urdf=self.system.leg.urdf, plant_urdf=self.plant_system.leg.urdf,
-                         subject_file=self.subject.file, scenario_file=sc.file)
+                         subject_file=self.subject.file, scenario_file=sc.file,
+                         end_state=s, end_estimate=(self.estimator.a.copy(),
+                                                    self.estimator.mu.copy()))
 
     def _belief(self) -> np.ndarray:
         """The state the controller works from: the measured q, q̇ (late, noisy) and its
@@ -377,11 +412,18 @@ class ClosedLoop:
         return pack_state(q, dq, self.estimator.a, self.estimator.mu)
 
     def _barriers(self, z: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """True h₁ = ‖z − z_c‖² − R² [m²], h₂ = μ_pf − μ₀, h₃ = μ_df − μ₀ (no OCP margin)."""
-        zc, R = self.obstacle
+        """True h₁ [m²] (‖z − z_c‖² − R² for a disc; NaN without an obstacle), h₂ = μ_pf − μ₀,
+        h₃ = μ_df − μ₀ (no OCP margin)."""
         mu0 = self.scenario.fatigue.mu0
-        return np.array([np.sum((z - zc) ** 2) - R**2,
-                         *(fatigue_of(s, m) - mu0[m] for m in ANKLE_MUSCLES)])
+        h1 = np.nan if self.obstacle is None else float(self.obstacle.barrier(z)[0])
+        return np.array([h1, *(fatigue_of(s, m) - mu0[m] for m in ANKLE_MUSCLES)])
+
+    def _clearance(self, points: np.ndarray) -> np.ndarray:
+        """The true toe's signed distance [m] to the obstacle at ``points`` (n, 2) or (2,):
+        < 0 inside; +inf without an obstacle (nothing to collide with)."""
+        if self.obstacle is None:
+            return np.full(len(np.atleast_2d(points)), np.inf)
+        return self.obstacle.clearance(points)
 
     @staticmethod
     def _record(t: float, s: np.ndarray, z: np.ndarray, zd: np.ndarray, d: Decision | None,
@@ -400,6 +442,18 @@ class ClosedLoop:
             iterations=None if d is None else d.iterations,
             fallback=None if d is None else float(d.fallback),
             slack_active=None if d is None else float(d.slack_active))
+
+
+def _obstacle_record(obstacle: ObstacleShape | None) -> Obstacle | None:
+    """The summary's obstacle entry (semi-axes and angle only for an ellipse)."""
+    if obstacle is None:
+        return None
+    center = (float(obstacle.center[0]), float(obstacle.center[1]))
+    if obstacle.is_disc:
+        return Obstacle(center_m=center, radius_m=obstacle.radius)
+    return Obstacle(center_m=center, radius_m=obstacle.radius,
+                    semi_axes_m=tuple(map(float, obstacle.semi_axes)),
+                    angle_rad=float(obstacle.angle_rad))
 
 
 def _longest_run(flags: list[bool]) -> int:

@@ -100,11 +100,11 @@ class TheoremInputs:
     alpha: float
     gamma_obstacle: float
     gamma_fatigue: float
-    radius_m: float
+    radius_m: float | None  # ρ of the obstacle [m]; None: a swing without one
     mu0: dict[str, float]  # pf, df
     T_f: dict[str, float]
     T_r: dict[str, float]
-    min_h1_m2: float
+    min_h1_m2: float | None
     min_h: dict[str, float]  # pf, df: min μ − μ₀
     mu_min: dict[str, float]  # pf, df: the floor of (2), for Theorem 2's b = μ₀ − μ_min
     robust_obstacle: bool  # (24) imposed
@@ -115,6 +115,9 @@ class TheoremInputs:
     # from one step's ω, does not bound (issue 12: default campaign trial 44 — true μ_df
     # 7.4e-5 below μ₀ with μ̂ 9.7e-4 above it; the same trial with μ measured ends 4.9e-5 above)
     fatigue_measured: bool = True
+    # λ_max of the obstacle's shape matrix P (1 for a disc): an ellipse's ζ₁ is this times the
+    # disc's (hneuro.control.barriers.obstacle_robust_term)
+    shape_gain: float = 1.0
 
 
 def theorem_check(x: TheoremInputs) -> dict:
@@ -128,12 +131,13 @@ def theorem_check(x: TheoremInputs) -> dict:
     """
     w2 = x.omega_inf**2
     out = {}
-    zeta1 = (x.alpha**2 + 5.0 * x.alpha + 3.0) / 2.0
-    b1 = x.radius_m**2
-    out["theorem1"] = _verdict(
-        bound=b1**2 * x.gamma_obstacle / zeta1, bound_proof=b1 * x.gamma_obstacle / zeta1,
-        w2=w2, phi=zeta1 * w2 / x.gamma_obstacle,
-        min_h=x.min_h1_m2, enforced=x.robust_obstacle and x.exact, zeta=zeta1)
+    if x.radius_m is not None and x.min_h1_m2 is not None:
+        zeta1 = x.shape_gain * (x.alpha**2 + 5.0 * x.alpha + 3.0) / 2.0
+        b1 = x.radius_m**2
+        out["theorem1"] = _verdict(
+            bound=b1**2 * x.gamma_obstacle / zeta1, bound_proof=b1 * x.gamma_obstacle / zeta1,
+            w2=w2, phi=zeta1 * w2 / x.gamma_obstacle,
+            min_h=x.min_h1_m2, enforced=x.robust_obstacle and x.exact, zeta=zeta1)
     for g in ("pf", "df"):
         inv_f, inv_r = 1.0 / x.T_f[g], 1.0 / x.T_r[g]
         zeta = 0.25 * (inv_f + inv_r + 2.0 * abs(inv_r - inv_f))
