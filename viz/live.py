@@ -1,7 +1,8 @@
 """A live meshcat view of the closed loop, updated after every control step.
 
 ``view = LiveView(loop); print(view.url); loop.run(on_step=view.update)`` shows the leg, the
-obstacle, the desired toe path, the toe path so far and the MPC's predicted toe path.
+obstacle (a disc, an ellipse, or none), the desired toe path, the toe path so far and the
+MPC's predicted toe path.
 """
 
 from __future__ import annotations
@@ -12,7 +13,8 @@ import numpy as np
 
 from hneuro.model.layout import Q
 from hneuro.viz.colours import ACTUAL_RGB, PREDICTION_RGB
-from hneuro.viz.scene import ACTUAL, PREDICTION, LegScene, stop_server
+from hneuro.viz.obstacles import obstacle_shape
+from hneuro.viz.scene import ACTUAL, OBSTACLE, PREDICTION, LegScene, stop_server
 from hneuro.viz.server import start_visualizer
 
 MU_SLICE = slice(12, 16)  # state = [q(3), dq(3), a(6), mu(kf, ke, pf, df)]
@@ -32,7 +34,8 @@ class LiveView:
         try:
             fat = loop.scenario.fatigue
             mu_fresh = {m: float(fat.mu_initial[m]) for m in ("pf", "df")}
-            self.scene = LegScene(self.vis, loop.system.leg.urdf, loop.obstacle,
+            # loop.obstacle: an ObstacleShape or None (before ellipses, a (centre, radius))
+            self.scene = LegScene(self.vis, loop.system.leg.urdf, obstacle_shape(loop.obstacle),
                                   np.asarray(loop.controller.grid.z), mu_fresh, dict(fat.mu0))
             self.scene.show(loop.initial_state()[Q], mu_fresh)
         except BaseException:
@@ -59,6 +62,12 @@ class LiveView:
         self.scene.set_line(ACTUAL, np.array(self._toe), ACTUAL_RGB)
         pred = None if toe_prediction is None else np.asarray(toe_prediction, float)
         self.scene.set_line(PREDICTION, pred, PREDICTION_RGB)
+
+    def set_obstacle(self, obstacle) -> None:
+        """Show another obstacle (any form :func:`obstacle_shape` reads; None: none), e.g. after
+        ``loop.set_obstacle`` between the swings of a session."""
+        self.scene.vis[OBSTACLE].delete()
+        self.scene.set_obstacle(OBSTACLE, obstacle)
 
     def close(self) -> None:
         """Stop the meshcat server."""

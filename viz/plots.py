@@ -7,16 +7,19 @@ positions in cm, angles in degrees, time in s.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Circle
+from matplotlib.patches import Circle, Ellipse
 
 from hneuro.io.atomic import atomic_path
+from hneuro.viz.obstacles import obstacle_shape
 from hneuro.viz.rundata import ACTUATORS, FES_MUSCLES, JOINTS, MOTORS, RunData
 
 CM = 100.0  # m -> cm for toe-position axes
@@ -40,16 +43,25 @@ def _save(fig: Figure, path: str | Path) -> Path:
     return path
 
 
-def draw_obstacle(ax: Axes, run: RunData) -> Circle | None:
-    """The obstacle disc (cm) on ``ax``; labelled so tests and legends can find it."""
-    ob = run.obstacle
-    if ob is None:
+def draw_obstacle(ax: Axes, obstacle: Any) -> Ellipse | None:
+    """The obstacle (cm) on ``ax``: a :class:`Circle` for a disc, an :class:`Ellipse` (width
+    2a, height 2b, angle θ in degrees counter-clockwise) for an ellipse, nothing (None) for no
+    obstacle. ``obstacle``: a :class:`RunData` or any form :func:`obstacle_shape` reads.
+    Labelled :data:`OBSTACLE_LABEL` so tests and legends can find it."""
+    shape = obstacle.obstacle_shape if isinstance(obstacle, RunData) else obstacle_shape(obstacle)
+    if shape is None:
         return None
-    c, r = ob
-    disc = Circle((c[0] * CM, c[1] * CM), r * CM, facecolor="tab:red", alpha=0.35,
-                  edgecolor="tab:red", lw=1.5, label=OBSTACLE_LABEL, zorder=1)
-    ax.add_patch(disc)
-    return disc
+    style = dict(facecolor="tab:red", alpha=0.35, edgecolor="tab:red", lw=1.5,
+                 label=OBSTACLE_LABEL, zorder=1)
+    centre = (shape.center[0] * CM, shape.center[1] * CM)
+    if shape.is_disc:
+        patch: Ellipse = Circle(centre, shape.radius * CM, **style)
+    else:
+        a, b = shape.semi_axes
+        patch = Ellipse(centre, 2.0 * a * CM, 2.0 * b * CM, angle=math.degrees(shape.angle_rad),
+                        **style)
+    ax.add_patch(patch)
+    return patch
 
 
 def _toe_xy(run: RunData) -> np.ndarray:
@@ -73,8 +85,19 @@ def _draw_landing(ax: Axes, run: RunData) -> None:
                 label="landing point")
 
 
+def clearance_text(run: RunData) -> str:
+    """The run's min clearance as "min clearance +x.x mm", "no obstacle" for a swing without
+    one, or "" if the summary does not say."""
+    if run.obstacle_shape is None:
+        return "no obstacle"
+    c = run.summary.get("min_clearance_m")
+    if c is None or not math.isfinite(c):
+        return ""
+    return f"min clearance {c * 1000:+.1f} mm"
+
+
 def toe_path_figure(run: RunData, path: str | Path) -> Path:
-    """Toe path (actual, desired) with the obstacle disc, equal aspect, cm."""
+    """Toe path (actual, desired) with the obstacle (disc or ellipse), equal aspect, cm."""
     fig, ax = _figure()
     ax = ax[0, 0]
     draw_obstacle(ax, run)
@@ -84,9 +107,8 @@ def toe_path_figure(run: RunData, path: str | Path) -> Path:
     ax.plot(z[:, 0] * CM, z[:, 1] * CM, color="tab:blue", label="actual")
     _draw_landing(ax, run)
     _toe_axes(ax)
-    s = run.summary
-    if "min_clearance_m" in s:
-        ax.set_title(f"{run.label}: min clearance {s['min_clearance_m'] * 1000:+.1f} mm")
+    text = clearance_text(run)
+    ax.set_title(f"{run.label}: {text}" if text else run.label)
     ax.legend(loc="best", fontsize="small")
     return _save(fig, path)
 
@@ -185,7 +207,7 @@ def plot_run(run: RunData, out_dir: str | Path) -> list[Path]:
 
 # ---------------------------------------------------------------------------- paper figures
 def toe_paths_figure(runs: dict[str, RunData], path: str | Path) -> Path:
-    """Fig. 1: several runs' toe paths against the obstacle disc and the desired path.
+    """Fig. 1: several runs' toe paths against the obstacle and the desired path.
 
     The obstacle and desired path are drawn from the first run (the runs of one figure share
     the scenario)."""

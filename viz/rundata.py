@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from hneuro.io.errors import ConfigError
 from hneuro.io.names import ACTUATORS, FES_MUSCLES, JOINTS, MOTORS
 from hneuro.io.runfolder import (
     PREDICTION_FILE,
@@ -22,6 +23,8 @@ from hneuro.io.runfolder import (
     RunFolder,
     read_run,
 )
+from hneuro.model.obstacle import ObstacleShape
+from hneuro.viz.obstacles import obstacle_shape
 
 # Re-exported: the plots and the replay index columns by these names (MOTORS are bounded in
 # [-1, 1], the FES channels in [0, 1]).
@@ -33,7 +36,17 @@ __all__ = ["ACTUATORS", "FES_MUSCLES", "JOINTS", "MOTORS", "PREDICTION_FILE", "R
 class RunData(RunFolder):
     """One closed-loop run as loaded from its folder (see :class:`RunFolder`: ``summary``,
     ``columns``, ``urdf``, ``toe_samples``, ``predictions`` and the ``t``, ``q``, ``toe``,
-    ``toe_desired``, ``obstacle``, ``mu0`` views), plus a legend label."""
+    ``toe_desired``, ``obstacle``, ``mu0`` views), plus a legend label and the obstacle's
+    full shape (``obstacle`` gives a disc's centre and radius, ρ for an ellipse)."""
+
+    @property
+    def obstacle_shape(self) -> ObstacleShape | None:
+        """``summary.json``'s obstacle as a disc or an ellipse [m, rad]; None if it is null or
+        absent. A malformed entry raises :class:`ConfigError` naming the file and the key."""
+        try:
+            return obstacle_shape(self.summary.get("obstacle"))
+        except ValueError as exc:
+            raise ConfigError(self.path / SUMMARY_FILE, "obstacle", str(exc)) from None
 
     @property
     def label(self) -> str:

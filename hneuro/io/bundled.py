@@ -46,12 +46,14 @@ SUBJECTS_DIR = URDF_DIR / "subjects"
 DEFAULT_SUBJECT = SUBJECTS_DIR / "example.toml"
 CAMPAIGNS_DIR = _package_dir("hneuro.campaigns")
 
-# Where each kind of bundled file lives (None: none ships). No scenario ships: every scenario key
-# defaults to the paper's Section V, so giving no scenario file is the example.
+# Where each kind of bundled file lives (None: none ships). Every scenario key defaults to the
+# paper's Section V, so giving no scenario file is the example; the bundled scenarios are the
+# experiments' (campaigns/scenarios/), the sessions hneuro walk's (campaigns/sessions/).
 _FOLDERS: dict[str, Path | None] = {
     "subject": SUBJECTS_DIR,
-    "scenario": None,
+    "scenario": CAMPAIGNS_DIR / "scenarios",
     "campaign": CAMPAIGNS_DIR,
+    "session": CAMPAIGNS_DIR / "sessions",
 }
 KINDS: tuple[str, ...] = tuple(_FOLDERS)
 
@@ -117,8 +119,13 @@ def resolve_subject(name_or_path: str | Path, base: Path | None = None) -> Path:
 
 
 def resolve_scenario(name_or_path: str | Path, base: Path | None = None) -> Path:
-    """A scenario TOML file by path or bundled name (none ships yet: paths only)."""
+    """A scenario TOML file by path or bundled name (``walking``, ``slow_swing``, …)."""
     return resolve("scenario", name_or_path, base)
+
+
+def resolve_session(name_or_path: str | Path, base: Path | None = None) -> Path:
+    """A session TOML file by path or bundled name (``fatigue``, ``obstacles``)."""
+    return resolve("session", name_or_path, base)
 
 
 def resolve_campaign(name_or_path: str | Path, base: Path | None = None) -> Path:
@@ -167,7 +174,7 @@ def describe(path: Path) -> str:
 
 
 def bundled() -> list[Bundled]:
-    """Every bundled subject, scenario and campaign spec, in that order and by name."""
+    """Every bundled subject, scenario, campaign spec and session, in that order and by name."""
     found: list[Bundled] = []
     for kind in KINDS:
         for name in bundled_names(kind):

@@ -30,6 +30,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hneuro.io.bundled import resolve_session
 from hneuro.io.errors import ConfigError
 from hneuro.io.names import FES_MUSCLES
 from hneuro.io.settings import SESSION
@@ -93,9 +94,9 @@ class Session:
 
 
 def load_session(path: str | Path, *, steps: int | None = None) -> Session:
-    """Read and validate a session file (``steps``: the command line's ``--steps``, which
+    """Read and validate a session file, by path or bundled name (``steps``: the command line's ``--steps``, which
     replaces ``walk.steps`` before the step numbers are checked against it)."""
-    path = Path(path)
+    path = resolve_session(path)
     root = Table(read_toml(path), path, schema=SESSION)
     walk = root.sub("walk")
     n = walk.get("steps")

@@ -28,6 +28,7 @@ def _params(N, zc=(0.1, -0.9), radius=0.04, safety="robust", fatigue=1.0):
     P = np.zeros((N, LAYOUT.size))
     sl = LAYOUT.slices
     P[:, sl["zc"]], P[:, sl["radius"]] = zc, radius
+    P[:, sl["shape"]], P[:, sl["obstacle_on"]] = (1.0, 0.0, 1.0), 1.0  # a disc
     P[:, sl["gamma1"]], P[:, sl["gamma23"]] = 1500.0, 1500.0
     f = form_flags(safety, tunable_lambda=5.0)
     P[:, sl["beta"]], P[:, sl["rho"]] = f.beta, f.rho
@@ -160,6 +161,68 @@ def test_fatigue_rows_switch_off(problem):
     off = path(s, np.zeros(6), _params(1, fatigue=0.0)[0], 1.0, s).full().ravel()
     assert on[1] < 0 and on[2] < 0
     assert off[1] > 0 and off[2] > 0
+
+
+def _ellipse_params(shape, safety="nominal"):
+    """The OCP parameters of ``shape`` as the controller writes them (no margin)."""
+    P = _params(1, zc=shape.center, radius=shape.radius, safety=safety)[0]
+    S = shape.shape_matrix()
+    P[LAYOUT.slices["shape"]] = (S[0, 0], S[0, 1], S[1, 1])
+    return P
+
+
+@pytest.mark.parametrize("safety", ["nominal", "euclidean", "robust"])
+def test_ellipse_rows_have_the_barriers_sign(problem, safety):
+    """At rest (ḣ = 0) the scaled row is γh/ρ² (nominal), h/ρ² (Euclidean) — the ellipse's
+    h on, inside and outside its boundary — and the robust row is negative on it."""
+    from hneuro.model.obstacle import ObstacleShape
+
+    shape = ObstacleShape((0.1, -0.9), (0.06, 0.025), 0.3)
+    P = _ellipse_params(shape, safety)
+    c, sn = np.cos(0.3), np.sin(0.3)
+    up = np.array([-sn, c])  # the rotated z semi-axis: the boundary is 0.025 m along it
+    for scale, sign in ((0.5, -1), (1.0, 0), (2.0, 1)):
+        toe = shape.center_array + scale * 0.025 * up
+        s = _state_with_toe_at(problem, toe)
+        row = float(problem.description.path_at(s, np.zeros(6), P, 1.0, s)[0])
+        h = float(shape.barrier(toe)[0])
+        if safety == "robust":
+            if sign == 0:
+                assert row < -1e-3  # ḣ ≥ ξ > 0 wanted on the boundary
+            continue
+        gain = 1500.0 if safety == "nominal" else 1.0
+        assert row == pytest.approx(gain * h / shape.radius**2, rel=1e-9, abs=1e-9)
+        assert np.sign(round(row, 6)) == sign
+
+
+def test_ellipse_robust_term_reduces_to_the_discs():
+    import casadi as cs
+
+    from hneuro.control.barriers import obstacle_barrier, obstacle_robust_term
+
+    z, de, zc = cs.DM([0.12, -0.85]), cs.DM([0.3, -0.2]), cs.DM([0.1, -0.9])
+    eye = cs.DM.eye(2)
+    assert float(obstacle_robust_term(z, de, zc, eye)) == float(obstacle_robust_term(z, de, zc))
+    assert float(obstacle_robust_term(z, de, zc)) == pytest.approx(
+        2 * (0.02**2 + 0.05**2 + 0.3**2 + 0.2**2))
+    h, hd = obstacle_barrier(z, de, zc, 0.04, eye)
+    h0, hd0 = obstacle_barrier(z, de, zc, 0.04)
+    assert (float(h), float(hd)) == (float(h0), float(hd0))
+    # a stretched P weighs the nominal vectors by it: ξ = 2(‖P d‖² + ‖P ė‖²)
+    Pm = cs.DM([[2.0, 0.0], [0.0, 0.5]])
+    d = np.array([-0.02, -0.05])
+    expect = 2 * (np.sum((np.diag([2.0, 0.5]) @ d) ** 2) + np.sum((np.diag([2.0, 0.5]) @
+                                                                   [0.3, -0.2]) ** 2))
+    assert float(obstacle_robust_term(z, de, zc, Pm)) == pytest.approx(expect)
+
+
+def test_obstacle_rows_switch_off(problem):
+    s = _state_with_toe_at(problem, np.array([0.1, -0.9]))  # at the disc's centre
+    P = _params(1)[0]
+    on = float(problem.description.path_at(s, np.zeros(6), P, 1.0, s)[0])
+    P[LAYOUT.slices["obstacle_on"]] = 0.0
+    off = float(problem.description.path_at(s, np.zeros(6), P, 1.0, s)[0])
+    assert on < 0 and off == 1.0
 
 
 _LEG_CACHE = {}

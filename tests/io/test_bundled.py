@@ -27,12 +27,15 @@ SUBJECTS = ("example", "fatigue_prone", "small")
 CAMPAIGNS = ("default", "enforce_margin", "enforce_no_margin", "enforce_nodes", "forms",
              "forms_tunable", "horizon_gamma", "mismatch", "mismatch_forms", "mismatch_margin",
              "slow_swing", "subjects")
+SCENARIOS = ("no_margin", "nodes", "slow_swing", "toe_error", "walking")
+SESSIONS = ("fatigue", "obstacles")
 
 
 def test_bundled_names_are_the_shipped_files():
     assert bundled_names("subject") == SUBJECTS
     assert bundled_names("campaign") == CAMPAIGNS  # the specs, not the *_report.md beside them
-    assert bundled_names("scenario") == ()
+    assert bundled_names("scenario") == SCENARIOS  # the experiments' (campaigns/scenarios/)
+    assert bundled_names("session") == SESSIONS
 
 
 def test_files_come_from_the_data_packages():
@@ -67,8 +70,9 @@ def test_unknown_name_is_one_error_naming_the_choices(tmp_path, monkeypatch):
     assert all(name in msg for name in SUBJECTS)
     with pytest.raises(ConfigError, match=", ".join(CAMPAIGNS)):
         resolve_campaign("nosuch")
-    with pytest.raises(ConfigError, match="no scenario file is bundled"):
+    with pytest.raises(ConfigError, match=", ".join(SCENARIOS)):
         resolve_scenario("paper")
+    assert resolve_scenario("walking") == bundled.CAMPAIGNS_DIR / "scenarios" / "walking.toml"
     with pytest.raises(ConfigError, match="example, fatigue_prone, small"):
         hneuro.load_subject("nosuch")
 
@@ -129,9 +133,10 @@ def test_cli_info_defaults_to_the_example_subject(tmp_path, monkeypatch, capsys)
 def test_cli_examples_lists_one_line_per_bundled_file(capsys):
     assert main(["examples"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == len(SUBJECTS) + len(CAMPAIGNS)
-    for line, (kind, name) in zip(lines, [("subject", n) for n in SUBJECTS]
-                                  + [("campaign", n) for n in CAMPAIGNS], strict=True):
+    assert len(lines) == len(SUBJECTS) + len(CAMPAIGNS) + len(SCENARIOS) + len(SESSIONS)
+    expected = ([("subject", n) for n in SUBJECTS] + [("scenario", n) for n in SCENARIOS]
+                + [("campaign", n) for n in CAMPAIGNS] + [("session", n) for n in SESSIONS])
+    for line, (kind, name) in zip(lines, expected, strict=True):
         fields = line.split()
         assert fields[:2] == [kind, name] and Path(fields[2]).is_file()
         assert Path(fields[2]).stem == name and len(fields) > 3  # and a description

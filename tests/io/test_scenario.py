@@ -137,7 +137,8 @@ def test_default_obstacle_centre_is_bit_identical_to_the_old_fractions():
     from hneuro.control.controller import place_obstacle
 
     sc = load_scenario(None)
-    center, radius = place_obstacle(sc, _Path())
+    shape = place_obstacle(sc, _Path())
+    center, radius = shape.center_array, shape.radius
     ref = _Path()
     # the old rule: path_fraction = 0.5 of the swing, depth_fraction = 0.5 radii below the path
     old = ref.sample([0.5 * ref.duration]).z[0] - np.array([0.0, 0.5 * 0.04])

@@ -360,7 +360,7 @@ def test_readme_tables_are_the_generated_ones(capsys):
         assert m.group(0) == markdown_block(schema), (
             f"README.md's {name} table is stale: paste `hneuro schema {name} --markdown`")
     assert main(["schema", "--markdown"]) == 0
-    assert capsys.readouterr().out.count("<!-- schema:") == 3
+    assert capsys.readouterr().out.count("<!-- schema:") == 4
 
 
 def test_old_spellings_reach_the_cli_user_as_one_line_each(tmp_path):

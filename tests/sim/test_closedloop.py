@@ -54,7 +54,7 @@ def test_robust_clears_obstacle_under_disturbance(ipopt_loop, robust_ipopt):
     assert not s["collided"] and s["min_clearance_m"] > 0.0
     assert s["reached_target"]
     # the desired path really crosses the disc: following it would collide
-    zc, R = ipopt_loop.obstacle
+    zc, R = ipopt_loop.obstacle.center_array, ipopt_loop.obstacle.radius
     path = ipopt_loop.controller.grid.z
     assert np.min(np.linalg.norm(path - zc, axis=1)) < R
     _assert_inputs_in_bounds(robust_ipopt, ipopt_loop.system)

@@ -87,7 +87,7 @@ def test_the_true_toe_is_the_plants_kinematics(longer_plant, today, tmp_path):
     np.testing.assert_allclose(true, 1.1 * believed, rtol=1e-12)  # the same q, another leg
     assert np.min(np.linalg.norm(true - believed, axis=1)) > 0.05  # ~ a tenth of the leg
     assert np.allclose(r.samples_toe[0], plant_leg.fk(loop.initial_state()[Q]), atol=1e-12)
-    zc, R = loop.obstacle
+    zc, R = loop.obstacle.center_array, loop.obstacle.radius
     clearance = np.linalg.norm(r.samples_toe - zc, axis=1) - R
     assert r.summary["min_clearance_m"] == pytest.approx(clearance.min(), abs=1e-15)
     # ω holds the kinematic model error now (it was the disturbance over one step)

@@ -10,6 +10,7 @@ from hneuro.cli import main
 from hneuro.io.bundled import subject_path
 from hneuro.io.errors import ConfigError
 from hneuro.io.scenario import FatigueSpec, ObstacleSpec, Scenario, SwingSpec
+from hneuro.model.obstacle import ObstacleShape
 from hneuro.sim.closedloop import ClosedLoop
 
 SCENARIO = replace(Scenario(), controller=replace(Scenario().controller, horizon=5))
@@ -50,7 +51,7 @@ def test_a_disc_just_clear_of_the_toe_runs(example_subject):
 def test_moving_the_obstacle_onto_the_toe_is_refused(example_subject):
     loop = ClosedLoop(example_subject, SCENARIO, solver="rti", compiled=False)
     with pytest.raises(ConfigError, match="starts inside the obstacle"):
-        loop.set_obstacle(_start_toe(example_subject), 0.02)
+        loop.set_obstacle(ObstacleShape.disc(_start_toe(example_subject), 0.02))
 
 
 def test_fatigue_below_its_floor_at_t0_is_refused(example_subject):
