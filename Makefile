@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint bench campaign experiments clean
+.PHONY: demo test lint bench campaign experiments walk clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -30,6 +30,10 @@ experiments: $(STAMP)
 	for c in $(EXPERIMENTS); do $(BIN)/hneuro campaign $$c --out out/$$c --resume || exit 1; done
 	$(BIN)/python scripts/robust_forms_check.py --solver rti --out out/forms_check_rti.md
 	$(BIN)/python scripts/robust_forms_check.py --solver ipopt --out out/forms_check_ipopt.md
+
+# Issue 13's session experiment (about 10 minutes): out/walk/{report.md,no_fcbf,fcbf,shape_*}.
+walk: $(STAMP)
+	$(BIN)/python scripts/walk_experiment.py --out out/walk
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'

@@ -303,12 +303,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="continue the campaign in --out, skipping its finished trials")
     p.set_defaults(func=_cmd_campaign)
 
-    p = sub.add_parser("view", help="replay a run folder in meshcat, or export one HTML file")
+    p = sub.add_parser("view", help="replay a run or session folder in meshcat, or export one "
+                                    "HTML file")
     p.add_argument("run_dir", type=Path)
     p.add_argument("--html", type=Path, default=None, help="write a self-contained HTML file")
     p.set_defaults(func=_cmd_view)
 
-    p = sub.add_parser("plot", help="write a run folder's figures (PNG)")
+    p = sub.add_parser("plot", help="write a run or session folder's figures (PNG)")
     p.add_argument("run_dir", type=Path)
     p.add_argument("--out", type=Path, default=None, help="folder for the PNGs (default: run)")
     p.set_defaults(func=_cmd_plot)
