@@ -83,7 +83,8 @@ def main() -> None:
                 *(k * v for v in _early_late(t)[c])))
     row("simulated / wall time [s]", lambda s, _: f"{s['simulated_time_s']:.1f} / "
         f"{s['wall_time_s']:.1f} ({s['simulated_time_s'] / s['wall_time_s']:.2f}× real time)")
-    row("solve median per step [ms]", lambda s, t: f"{1e3 * np.median(t['solve_time_median_s']):.1f}")
+    row("solve median per step [ms]",
+        lambda s, t: f"{1e3 * np.median(t['solve_time_median_s']):.1f}")
 
     # The ellipse's cost: the same swings over a disc and over an ellipse of equal area.
     n = a.ellipse_steps

@@ -94,8 +94,8 @@ class Session:
 
 
 def load_session(path: str | Path, *, steps: int | None = None) -> Session:
-    """Read and validate a session file, by path or bundled name (``steps``: the command line's ``--steps``, which
-    replaces ``walk.steps`` before the step numbers are checked against it)."""
+    """Read and validate a session file, by path or bundled name (``steps``: the command
+    line's ``--steps``, which replaces ``walk.steps`` before the step numbers are checked)."""
     path = resolve_session(path)
     root = Table(read_toml(path), path, schema=SESSION)
     walk = root.sub("walk")
