@@ -224,6 +224,24 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _loop_arguments(p: argparse.ArgumentParser, *, solver: str, seed_help: str) -> None:
+    """The arguments of a closed loop, shared by ``run`` and ``walk``."""
+    p.add_argument("subject", help=_SUBJECT_HELP)
+    p.add_argument("--scenario", default=None,
+                   help="scenario TOML file or bundled name: each swing's controller, "
+                        "disturbance, fatigue floors")
+    p.add_argument("--plant-subject", default=None, metavar="TRUE",
+                   help="the person the plant simulates (a subject file or bundled name; "
+                        "default SUBJECT, the controller's model); a scenario [mismatch] "
+                        "applies to it")
+    p.add_argument("--safety", choices=SAFETY_FORMS, default=None,
+                   help="safety form (default: the scenario's [controller] safety)")
+    p.add_argument("--no-fatigue-cbf", action="store_true", help="drop the fatigue ZCBFs")
+    p.add_argument("--solver", choices=SOLVERS, default=solver)
+    p.add_argument("--no-disturbance", action="store_true")
+    p.add_argument("--seed", type=int, default=None, help=seed_help)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hneuro", description="Robust MPC with zeroing CBFs for a hybrid neuroprosthesis.")
@@ -242,41 +260,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_examples)
 
     p = sub.add_parser("run", help="one closed-loop swing; writes summary.json, trajectory.csv")
-    p.add_argument("subject", help=_SUBJECT_HELP)
-    p.add_argument("--scenario", type=Path, default=None, help="scenario TOML file")
-    p.add_argument("--plant-subject", default=None, metavar="TRUE",
-                   help="the person the plant simulates (a subject file or bundled name; "
-                        "default SUBJECT, the controller's model); a scenario [mismatch] "
-                        "applies to it")
-    p.add_argument("--safety", choices=SAFETY_FORMS, default=None,
-                   help="safety form (default: the scenario's [controller] safety)")
-    p.add_argument("--no-fatigue-cbf", action="store_true", help="drop the fatigue ZCBFs")
-    p.add_argument("--solver", choices=SOLVERS, default="ipopt")
-    p.add_argument("--no-disturbance", action="store_true")
-    p.add_argument("--seed", type=int, default=None,
-                   help="draw random disturbance phases from this seed")
+    _loop_arguments(p, solver="ipopt", seed_help="draw random disturbance phases from this seed")
     p.add_argument("--view", action="store_true", help="stream the run to meshcat")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("walk", help="a session of many swings, fatigue carried over: "
                                     "steps.csv, session.json, a run folder per swing")
-    p.add_argument("subject", help=_SUBJECT_HELP)
-    p.add_argument("--session", type=Path, default=None,
-                   help="session TOML file (default: 20 steps over the scenario's obstacle)")
+    _loop_arguments(p, solver="rti", seed_help="swing k draws random disturbance phases from "
+                                               "(SEED, k)")
+    p.add_argument("--session", default=None,
+                   help="session TOML file or bundled name (default: 20 steps over the "
+                        "scenario's obstacle)")
     p.add_argument("--steps", type=_positive_int, default=None,
                    help="swings to walk (replaces the session's walk.steps)")
-    p.add_argument("--scenario", type=Path, default=None,
-                   help="scenario TOML file: each swing's controller, disturbance, floors")
-    p.add_argument("--plant-subject", default=None, metavar="TRUE",
-                   help="the person the plant simulates (default SUBJECT)")
-    p.add_argument("--safety", choices=SAFETY_FORMS, default=None,
-                   help="safety form (default: the scenario's [controller] safety)")
-    p.add_argument("--no-fatigue-cbf", action="store_true", help="drop the fatigue ZCBFs")
-    p.add_argument("--solver", choices=SOLVERS, default="rti")
-    p.add_argument("--no-disturbance", action="store_true")
-    p.add_argument("--seed", type=int, default=None,
-                   help="swing k draws random disturbance phases from (SEED, k)")
     p.add_argument("--out", type=Path, required=True, help="session folder")
     p.set_defaults(func=_cmd_walk)
 

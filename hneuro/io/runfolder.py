@@ -31,7 +31,7 @@ import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Self, TypeVar
+from typing import Any, ClassVar, Self, TypeVar
 
 import numpy as np
 
@@ -242,6 +242,24 @@ class _Record:
     def _check(self, file: str | Path, key: str) -> None:
         """Checks beyond the types (none by default); raises :class:`ConfigError`."""
 
+    # A record that is a whole file (summary.json, session.json) names it here.
+    file_name: ClassVar[str] = ""
+
+    def to_json(self) -> str:
+        """The text of the record's file (indented, one trailing newline)."""
+        return json.dumps(self.to_dict(), indent=2) + "\n"
+
+    @classmethod
+    def from_json(cls, text: str, *, file: str | Path | None = None) -> Self:
+        """Parse the text of the record's file; :class:`ConfigError` names ``file`` (default
+        the file's name)."""
+        file = file or cls.file_name
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ConfigError(file, None, f"not valid JSON: {exc}") from None
+        return cls.from_dict(data, file=file)
+
 
 def _encode(v: Any) -> Any:
     if isinstance(v, _Record):
@@ -430,18 +448,7 @@ class RunSummary(_Record):
     max_consecutive_failures: int | None = field(default=None, metadata=_OMIT_IF_NONE)
     toe_error_m: float | None = field(default=None, metadata=_OMIT_IF_NONE)  # disc margin [m]
 
-    def to_json(self) -> str:
-        """The text of ``summary.json`` (indented, one trailing newline)."""
-        return json.dumps(self.to_dict(), indent=2) + "\n"
-
-    @classmethod
-    def from_json(cls, text: str, *, file: str | Path = SUMMARY_FILE) -> RunSummary:
-        """Parse the text of a ``summary.json``; :class:`ConfigError` names ``file``."""
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ConfigError(file, None, f"not valid JSON: {exc}") from None
-        return cls.from_dict(data, file=file)
+    file_name: ClassVar[str] = SUMMARY_FILE
 
 
 SummaryPath = tuple[str | int, ...]

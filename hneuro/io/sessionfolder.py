@@ -15,10 +15,9 @@ numpy and the standard library only.
 from __future__ import annotations
 
 import csv
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -80,18 +79,7 @@ class SessionSummary(_Record):
     wall_time_s: float = 0.0  # [s]
     session_file: str | None = field(default=None)
 
-    def to_json(self) -> str:
-        """The text of ``session.json`` (indented, one trailing newline)."""
-        return json.dumps(self.to_dict(), indent=2) + "\n"
-
-    @classmethod
-    def from_json(cls, text: str, *, file: str | Path = SESSION_FILE) -> SessionSummary:
-        """Parse the text of a ``session.json``; :class:`ConfigError` names ``file``."""
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ConfigError(file, None, f"not valid JSON: {exc}") from None
-        return cls.from_dict(data, file=file)
+    file_name: ClassVar[str] = SESSION_FILE
 
 
 def write_session(out_dir: str | Path, summary: SessionSummary,

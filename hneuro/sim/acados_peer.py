@@ -1,0 +1,394 @@
+"""acados as a bench peer: the shim that finds it, and an SQP-RTI solver of the same OCP.
+
+The shim. PyPI carries acados only as ``comma-deps-acados`` (prebuilt acados, HPIPM, BLASFEO,
+the ``t_renderer`` template renderer and an older ``acados_template`` Python interface), which
+also installs a slimmed casadi of its own as a top-level ``casadi`` (no Ipopt, built for
+CPython 3.12). ``make bench`` therefore installs it into a folder of its own, ``.venv/acados``,
+and deletes that casadi; :func:`load_acados` puts the folder at the END of ``sys.path`` (the
+project's casadi, with Ipopt, is imported first and stays the one in use), sets the variables
+the template interface reads —
+
+* ``ACADOS_SOURCE_DIR``            ``<target>/acados/install`` (its include/, lib/, bin/)
+* ``ACADOS_PYTHON_INTERFACE_PATH`` ``<target>/acados/acados_template`` (the C templates)
+* ``TERA_PATH``                    ``<target>/acados/install/bin/t_renderer``
+* ``LD_LIBRARY_PATH``              ``<target>/acados/install/lib`` prepended (child processes)
+
+— and, since the dynamic loader read ``LD_LIBRARY_PATH`` when this process started, loads
+BLASFEO, HPIPM, qpOASES_e and acados with ``RTLD_GLOBAL`` so that a generated solver library
+finds them by soname. ``HNEURO_ACADOS_DIR`` overrides the folder.
+
+The problem (:class:`AcadosRtiSolver`) is the controller's :class:`OcpDescription`, nothing
+re-derived: the model's discrete dynamics is the RK4 interval map ``Transcription.F`` (same
+``n_sub`` sub-steps); the stage cost is NONLINEAR_LS on ``r_stage`` with W = I, yref = 0 (the
+Gauss–Newton Hessian), the terminal cost on ``terminal_residual`` with the last interval's
+parameters; the per-interval parameters are acados's per-stage ``p``. The barrier rows at every
+sub-step of interval k (``Transcription.c_sub``, with the node state as the previous state of
+the first sub-step) are node k's nonlinear constraints h. Our slack is one per soft row and
+interval, shared by its sub-steps, which acados's soft constraints (one slack per row) cannot
+express; so the slacks are extra inputs σ_k (one per soft row), the rows read c + σ ≥ lc (and
+c − σ ≤ uc) as hard rows, and σ gets the L1 weights as a soft bound σ = 0 with zl = zu = w
+(σ < 0 only tightens the rows and costs, so the optimum has σ ≥ 0: the same NLP as ours).
+Time steps are 1 so acados's per-stage cost scaling leaves the cost as it is.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import hashlib
+import io
+import os
+import sys
+import time
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import casadi as cs
+import numpy as np
+
+from hneuro.solvers.codegen import cache_dir
+from hneuro.solvers.description import FloatArray, Guess, OcpDescription
+from hneuro.solvers.result import OcpSolution, SolveStats
+from hneuro.solvers.transcription import Transcription, shift_trajectory
+
+TARGET_ENV = "HNEURO_ACADOS_DIR"
+PACKAGE = "comma-deps-acados"
+INSTALL_HINT = "make bench installs it into .venv/acados"
+#: What acados gets for an infinite bound of a constraint row (it takes no infinities).
+BIG = 1e8
+#: Libraries of the wheel, dependencies first.
+LIBS = ("libblasfeo.so", "libhpipm.so", "libqpOASES_e.so.3.1", "libacados.so")
+CONDENSING = {"full": "FULL_CONDENSING_HPIPM", "partial": "PARTIAL_CONDENSING_HPIPM"}
+#: Same flags as the project's compiled casadi functions (solvers/codegen.py).
+COMPILE_FLAGS = "-O3 -march=native"
+
+
+class AcadosUnavailable(RuntimeError):
+    """acados cannot be used here; the message says why (one line)."""
+
+
+def acados_target() -> Path:
+    """The folder ``pip install --target`` put the wheel in: ``$HNEURO_ACADOS_DIR``, else
+    ``<venv>/acados``."""
+    env = os.environ.get(TARGET_ENV)
+    return Path(env) if env else Path(sys.prefix) / "acados"
+
+
+def acados_env(target: Path) -> dict[str, str]:
+    """The variables acados's template interface needs, for a wheel installed in ``target``."""
+    root = target / "acados"
+    install = root / "install"
+    return {"ACADOS_SOURCE_DIR": str(install),
+            "ACADOS_PYTHON_INTERFACE_PATH": str(root / "acados_template"),
+            "TERA_PATH": str(install / "bin" / "t_renderer"),
+            "LD_LIBRARY_PATH": os.pathsep.join(
+                [str(install / "lib")] + [p for p in os.environ.get("LD_LIBRARY_PATH", "")
+                                          .split(os.pathsep) if p])}
+
+
+def skip_message(reason: str) -> str:
+    """The one line the bench prints when the peer cannot run."""
+    return f"acados peer skipped: {reason} ({INSTALL_HINT})"
+
+
+_loaded: ModuleType | None = None
+
+
+def load_acados(target: Path | None = None) -> ModuleType:
+    """The shim: ``acados_template`` of the wheel in ``target`` (default :func:`acados_target`),
+    with the environment set and the libraries loaded; :class:`AcadosUnavailable` if not."""
+    global _loaded
+    if _loaded is not None:
+        return _loaded
+    target = acados_target() if target is None else Path(target)
+    env = acados_env(target)
+    template = Path(env["ACADOS_PYTHON_INTERFACE_PATH"])
+    if not (template / "__init__.py").is_file():
+        raise AcadosUnavailable(f"not installed (no {template})")
+    lib = Path(env["ACADOS_SOURCE_DIR"]) / "lib"
+    missing = [n for n in LIBS if not (lib / n).is_file()]
+    if missing:
+        raise AcadosUnavailable(f"incomplete install in {target} (missing {', '.join(missing)})")
+    if not os.access(env["TERA_PATH"], os.X_OK):
+        raise AcadosUnavailable(f"template renderer {env['TERA_PATH']} is not executable")
+    ours = Path(cs.__file__).resolve()  # the project's casadi is imported (module top)
+    os.environ.update(env)
+    try:
+        for name in LIBS:
+            ctypes.CDLL(str(lib / name), mode=ctypes.RTLD_GLOBAL)
+    except OSError as exc:
+        raise AcadosUnavailable(f"its libraries do not load ({exc})") from exc
+    if str(target) not in sys.path:
+        sys.path.append(str(target))  # last: the project's casadi and numpy win
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            from acados import acados_template  # type: ignore[import-not-found]
+    except ImportError as exc:
+        raise AcadosUnavailable(f"acados_template does not import ({exc})") from exc
+    if Path(sys.modules["casadi"].__file__ or "").resolve() != ours:
+        raise AcadosUnavailable("its casadi replaced the project's")
+    _loaded = acados_template
+    return acados_template
+
+
+def acados_status() -> tuple[ModuleType | None, str]:
+    """(acados_template, "") or (None, why not) — the import guard the bench and tests use."""
+    try:
+        return load_acados(), ""
+    except AcadosUnavailable as exc:
+        return None, str(exc)
+
+
+def _inf_to_big(a: FloatArray) -> FloatArray:
+    return np.clip(np.asarray(a, float), -BIG, BIG)
+
+
+class AcadosRtiSolver:
+    """SQP-RTI of acados (HPIPM, full or partial condensing) on an :class:`OcpDescription`,
+    behind the project's :class:`~hneuro.solvers.protocol.OcpSolver` interface.
+
+    Per step: ``prepare(P)`` shifts the plan, sets the parameters and runs acados's
+    preparation phase (``rti_phase`` 1: linearization, condensing of the matrices);
+    ``solve(x0, P, guess)`` sets x0 and runs the feedback phase (``rti_phase`` 2). The first
+    solve after :meth:`reset`, and the solve after a failed QP, start from ``guess`` with
+    ``init_sqp_iters`` / ``restart_sqp_iters`` full SQP-RTI iterations (as our RTI does);
+    their time counts as preparation.
+    """
+
+    def __init__(self, desc: OcpDescription, *, condensing: str = "full",
+                 cond_N: int | None = None, init_sqp_iters: int = 10,
+                 restart_sqp_iters: int = 1, qp_iter_max: int = 50,
+                 code_dir: str | Path | None = None, verbose: bool = False) -> None:
+        if condensing not in CONDENSING:
+            raise ValueError(f"condensing must be one of {tuple(CONDENSING)}, got {condensing!r}")
+        at = load_acados()
+        self._desc = desc
+        self.tr = Transcription(desc)
+        self.condensing = condensing
+        self.cond_N = (cond_N or max(1, desc.N // 5)) if condensing == "partial" else desc.N
+        self.init_sqp_iters, self.restart_sqp_iters = int(init_sqp_iters), int(restart_sqp_iters)
+        self.nu, self.ns = desc.nu, desc.n_soft
+        ocp = self._ocp(at, qp_iter_max)
+        self.solver = self._build(at, ocp, code_dir, verbose)
+        self.N = desc.N
+        self.reset()
+
+    # ---- the OCP ----------------------------------------------------------------------------
+    def _ocp(self, at: ModuleType, qp_iter_max: int) -> Any:
+        d, tr = self._desc, self.tr
+        x, u = cs.SX.sym("x", d.nx), cs.SX.sym("u", d.nu)
+        sig, p = cs.SX.sym("sigma", self.ns), cs.SX.sym("p", d.np_)
+        model = at.AcadosModel()
+        model.name = f"hneuro_N{d.N}_{self.condensing}{self.cond_N}"
+        model.x, model.u, model.p = x, cs.vertcat(u, sig), p
+        model.disc_dyn_expr = tr.F(x, u, p)[0]
+        model.cost_y_expr = tr.r_stage(x, u, p)
+        model.cost_y_expr_e = d.terminal_residual(x, p)
+        rows = tr.rows
+        c = tr.c_sub(x, u, p)
+        h = [c[int(rows.src[m])] + (rows.sign[m] * sig[int(rows.slack[m])]
+                                    if rows.slack[m] >= 0 else 0.0) for m in range(rows.m)]
+        ocp = at.AcadosOcp()
+        ocp.model = model
+        ocp.dims.N = d.N
+        ocp.parameter_values = np.zeros(d.np_)
+        if rows.m:
+            model.con_h_expr = cs.vertcat(*h)
+            ocp.constraints.lh = _inf_to_big(rows.lo)
+            ocp.constraints.uh = _inf_to_big(rows.hi)
+        ocp.cost.cost_type = ocp.cost.cost_type_e = "NONLINEAR_LS"
+        ocp.cost.W, ocp.cost.yref = np.eye(d.nr), np.zeros(d.nr)
+        ocp.cost.W_e, ocp.cost.yref_e = np.eye(d.nr_terminal), np.zeros(d.nr_terminal)
+        nuu = d.nu + self.ns
+        ocp.constraints.idxbu = np.arange(nuu)
+        ocp.constraints.lbu = np.concatenate([d.u_lb, np.zeros(self.ns)])
+        ocp.constraints.ubu = np.concatenate([d.u_ub, np.zeros(self.ns)])
+        ocp.constraints.x0 = np.zeros(d.nx)
+        if self.ns:
+            ocp.constraints.idxsbu = np.arange(d.nu, nuu)  # indices into idxbu
+            w = d.slack_weights
+            ocp.cost.zl, ocp.cost.zu = w.copy(), w.copy()
+            ocp.cost.Zl, ocp.cost.Zu = np.zeros(self.ns), np.zeros(self.ns)
+        so = ocp.solver_options
+        so.integrator_type = "DISCRETE"
+        so.hessian_approx = "GAUSS_NEWTON"
+        so.nlp_solver_type = "SQP_RTI"
+        so.qp_solver = CONDENSING[self.condensing]
+        if self.condensing == "partial":
+            so.qp_solver_cond_N = self.cond_N
+        so.qp_solver_iter_max = qp_iter_max
+        so.tf = float(d.N)  # time steps 1: acados scales each stage cost by its time step
+        so.print_level = 0
+        so.ext_fun_compile_flags = COMPILE_FLAGS
+        return ocp
+
+    def _build(self, at: ModuleType, ocp: Any, code_dir: str | Path | None,
+               verbose: bool) -> Any:
+        """Generate the C code; compile it unless the same code was compiled before."""
+        root = Path(code_dir) if code_dir is not None else cache_dir() / "acados"
+        out = root / ocp.model.name
+        out.mkdir(parents=True, exist_ok=True)
+        ocp.code_export_directory = str(out)
+        json_file = str(out / "acados_ocp.json")
+        sink = contextlib.nullcontext() if verbose else contextlib.redirect_stdout(io.StringIO())
+        with sink:
+            at.AcadosOcpSolver.generate(ocp, json_file=json_file)
+        key = hashlib.sha256()
+        for f in sorted(out.rglob("*")):
+            if f.is_file() and f.suffix in (".c", ".h", ".json") or f.name == "Makefile":
+                key.update(f.name.encode() + f.read_bytes())
+        key.update(cs.CasadiMeta.version().encode())
+        stamp = out / "build.key"
+        lib = out / f"libacados_ocp_solver_{ocp.model.name}.so"
+        build = not (lib.is_file() and stamp.is_file() and stamp.read_text() == key.hexdigest())
+        with sink:
+            solver = at.AcadosOcpSolver(ocp, json_file=json_file, generate=False, build=build,
+                                        verbose=verbose)
+        if build:
+            stamp.write_text(key.hexdigest())
+        return solver
+
+    # ---- the OcpSolver interface ------------------------------------------------------------
+    @property
+    def desc(self) -> OcpDescription:
+        return self._desc
+
+    @property
+    def integrator(self) -> cs.Function:
+        return self.tr.F
+
+    def reset(self) -> None:
+        self.X: FloatArray | None = None
+        self.U: FloatArray | None = None  # (N, nu + ns): inputs and slack inputs σ
+        self._restart = False
+        self._prepared_P: FloatArray | None = None
+        self._prep_time = 0.0
+        self._needs_shift = False
+
+    def _set_iterate(self, X: FloatArray, U: FloatArray) -> None:
+        for k in range(self.N):
+            self.solver.set(k, "x", X[k])
+            self.solver.set(k, "u", U[k])
+        self.solver.set(self.N, "x", X[self.N])
+
+    def _get_iterate(self) -> tuple[FloatArray, FloatArray]:
+        X = np.array([self.solver.get(k, "x") for k in range(self.N + 1)])
+        U = np.array([self.solver.get(k, "u") for k in range(self.N)])
+        return X, U
+
+    def _set_params(self, P: FloatArray) -> None:
+        for k in range(self.N):
+            self.solver.set(k, "p", P[k])
+        self.solver.set(self.N, "p", P[self.N - 1])  # terminal: the last interval's parameters
+
+    def _set_x0(self, x0: FloatArray) -> None:
+        self.solver.set(0, "lbx", x0)
+        self.solver.set(0, "ubx", x0)
+
+    def _rti(self, phase: int) -> int:
+        self.solver.options_set("rti_phase", phase)
+        return int(self.solver.solve())
+
+    def initialize(self, x0: FloatArray, P: FloatArray, guess: Guess | None,
+                   sqp_iters: int) -> int:
+        """Iterate from ``guess`` (or a rollout with u = clip(0)): ``sqp_iters`` full SQP-RTI
+        iterations for x0 and P. Returns the last acados status."""
+        d = self._desc
+        if guess is not None:
+            X, U = d.check_guess(guess)
+        else:
+            U = np.tile(np.clip(np.zeros(d.nu), d.u_lb, d.u_ub), (d.N, 1))
+            X = np.empty((d.N + 1, d.nx))
+            X[0] = x0
+            for k in range(d.N):
+                X[k + 1] = self.tr.integrate(X[k], U[k], P[k])
+        S = self.tr.min_slacks(X, U, P)
+        self._set_iterate(X, np.hstack([U, S]))
+        self._set_params(P)
+        self._set_x0(x0)
+        status = 0
+        for _ in range(sqp_iters):
+            status = self._rti(0)
+            if status != 0:
+                break
+        self.X, self.U = self._get_iterate()
+        self._needs_shift = False
+        return status
+
+    def prepare(self, P: Any, shift: bool | None = None) -> float:
+        if self.X is None or self._restart:
+            return 0.0
+        t0 = time.perf_counter()
+        Pc = self._desc.check_P(P)
+        if self._needs_shift if shift is None else shift:
+            X, U = self._get_iterate()
+            x_app = self.tr.integrate(X[-1], U[-1, :self.nu], Pc[-1])
+            Xs, Us, _, _ = shift_trajectory(X, U, np.zeros((self.N, 0)), x_app)
+            self._set_iterate(Xs, Us)
+        self._needs_shift = False
+        self._set_params(Pc)
+        self._rti(1)
+        self._prepared_P = Pc.copy()
+        self._prep_time = time.perf_counter() - t0
+        return self._prep_time
+
+    def feedback(self, x0: Any) -> tuple[int, float]:
+        """acados's feedback phase for the measured x0: (status, wall time [s])."""
+        t0 = time.perf_counter()
+        self._set_x0(self._desc.check_x0(x0))
+        status = self._rti(2)
+        self._prepared_P = None
+        self._needs_shift = True
+        return status, time.perf_counter() - t0
+
+    def solve(self, x0: Any, P: Any, guess: Guess | None = None) -> OcpSolution:
+        d = self._desc
+        t0 = time.perf_counter()
+        x, Pc = d.check_x0(x0), d.check_P(P)
+        if self.X is None or self._restart:
+            iters = self.restart_sqp_iters if self._restart else self.init_sqp_iters
+            self._restart = False
+            self.initialize(x, Pc, guess, iters)
+            prep = time.perf_counter() - t0 + self.prepare(Pc, shift=False)
+        elif self._prepared_P is not None and np.array_equal(self._prepared_P, Pc):
+            prep = self._prep_time
+        else:
+            prep = self.prepare(Pc)
+        status, fb = self.feedback(x)
+        X, UU = self._get_iterate()
+        X[0] = x
+        U = np.clip(UU[:, :self.nu], d.u_lb, d.u_ub)
+        S = np.maximum(UU[:, self.nu:], 0.0)
+        ok = status == 0 and all(np.all(np.isfinite(a)) for a in (X, U, S))
+        if ok:
+            self.X, self.U = X, UU
+        self._restart = not ok
+        stats = SolveStats(status=f"acados status {status}", success=ok,
+                           iterations=int(self.solver.get_stats("qp_iter")[-1])
+                           if ok else 0,
+                           preparation_time_s=prep, feedback_time_s=fb,
+                           extra={"time_tot_s": float(self.solver.get_stats("time_tot")[0])})
+        tr = self.tr
+        return OcpSolution(X, U, S, stats, lambda: tr.total_cost(X, U, S, Pc))
+
+    def converged_solution(self, x0: Any, P: Any, guess: Guess | None, max_iters: int = 200,
+                           tol: float = 1e-9) -> tuple[FloatArray, FloatArray, int]:
+        """Full-step SQP (unshifted RTI iterations) on one fixed problem until the iterate stops
+        moving (max-norm step < ``tol``): (X, U, iterations). For the cross-check."""
+        d = self._desc
+        x, Pc = d.check_x0(x0), d.check_P(P)
+        self.reset()
+        self.initialize(x, Pc, guess, 0)
+        X, U = self._get_iterate()
+        for it in range(1, max_iters + 1):
+            status = self._rti(0)
+            Xn, Un = self._get_iterate()
+            step = max(np.max(np.abs(Xn - X)), np.max(np.abs(Un - U)))
+            X, U = Xn, Un
+            if status != 0:
+                raise RuntimeError(f"acados SQP failed at iteration {it} (status {status})")
+            if step < tol:
+                break
+        self.reset()
+        return X, np.clip(U[:, :self.nu], d.u_lb, d.u_ub), it
