@@ -273,7 +273,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="session TOML file or bundled name (default: 20 steps over the "
                         "scenario's obstacle)")
     p.add_argument("--steps", type=_positive_int, default=None,
-                   help="swings to walk (replaces the session's walk.steps)")
+                   help="swings to walk (default: the session's walk.steps)")
     p.add_argument("--out", type=Path, required=True, help="session folder")
     p.set_defaults(func=_cmd_walk)
 

@@ -94,13 +94,13 @@ class Session:
 
 
 def load_session(path: str | Path, *, steps: int | None = None) -> Session:
-    """Read and validate a session file, by path or bundled name (``steps``: the command
-    line's ``--steps``, which replaces ``walk.steps`` before the step numbers are checked)."""
+    """Read and validate a session file, by path or bundled name. Step numbers are checked
+    against the file's ``walk.steps``; ``steps`` (the command line's ``--steps``) then says how
+    many swings to walk: fewer walks the first of them, more walks on past the tables."""
     path = resolve_session(path)
     root = Table(read_toml(path), path, schema=SESSION)
     walk = root.sub("walk")
     n = walk.get("steps")
-    n = steps if steps is not None else n
     rest = walk.get("rest_s")
     stance_tab = walk.sub("stance_activation")
     stance = {m: stance_tab.get(m) for m in FES_MUSCLES}
@@ -115,7 +115,7 @@ def load_session(path: str | Path, *, steps: int | None = None) -> Session:
         t.done()
     walk.done()
     root.done()
-    return Session(steps=n, rest_s=rest, stance_activation=stance, obstacles=obstacles,
+    return Session(steps=n if steps is None else steps, rest_s=rest, stance_activation=stance, obstacles=obstacles,
                    rises=tuple(rises), file=path)
 
 

@@ -55,12 +55,17 @@ def test_a_session_file_reads_to_its_steps_obstacles_and_rises(tmp_path):
     assert [s.rise_of(k) for k in range(1, 7)] == [0.0, 0.0, 0.0, 0.05, 0.05, 0.0]
 
 
-def test_steps_from_the_command_line_replace_the_files(tmp_path):
+def test_steps_from_the_command_line_say_how_many_swings_to_walk(tmp_path):
     path = _write(tmp_path, GOOD)
-    assert load_session(path, steps=9).steps == 9
+    longer, shorter = load_session(path, steps=9), load_session(path, steps=3)
+    assert (longer.steps, shorter.steps) == (9, 3)
+    assert longer.obstacle_of(9) is None and longer.rise_of(9) == 0.0  # past the tables
+    assert shorter.obstacle_of(2) == load_session(path).obstacle_of(2)
+    # the file's own step numbers are checked against the file's own walk.steps
+    bad = _write(tmp_path, GOOD.replace("steps = 6", "steps = 4"), "bad.toml")
     with pytest.raises(ConfigError, match=r"walk.obstacles\[1\].steps: lists step 5, but the "
-                                          r"session has 3 steps"):
-        load_session(path, steps=3)
+                                          r"session has 4 steps"):
+        load_session(bad, steps=9)
 
 
 def test_the_default_session_puts_the_scenarios_obstacle_on_every_step():
