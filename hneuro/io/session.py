@@ -115,8 +115,8 @@ def load_session(path: str | Path, *, steps: int | None = None) -> Session:
         t.done()
     walk.done()
     root.done()
-    return Session(steps=n if steps is None else steps, rest_s=rest, stance_activation=stance, obstacles=obstacles,
-                   rises=tuple(rises), file=path)
+    return Session(steps=n if steps is None else steps, rest_s=rest, stance_activation=stance,
+                   obstacles=obstacles, rises=tuple(rises), file=path)
 
 
 def _array(parent: Table, name: str, path: Path) -> list[Table]:

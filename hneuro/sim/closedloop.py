@@ -16,6 +16,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from hneuro.control.controller import Decision, MpcController, place_obstacle
@@ -45,6 +46,11 @@ from hneuro.sim.sensing import Sensor
 from hneuro.sim.theorems import OmegaMeter, TheoremInputs, theorem_check
 
 PLANT_CACHE_SIZE = 4  # plant systems kept by set_plant
+# The QPs' matrices are small (N·nu ≈ 120 rows), so BLAS threads only contend: with another
+# process on this 2-core machine, OpenBLAS's two threads made the RTI preparation 5× slower
+# (31 vs 6 ms per step) and a session 2.5× slower; with one thread the swing runs at the same
+# speed as alone. Every swing runs with one BLAS thread (the caller's setting is restored).
+BLAS_THREADS = 1
 STOP_TOLERANCE_M2 = 1e-4  # the paper's stopping rule ‖z − z_d‖² ≤ 1e-4, at the landing point
 
 
@@ -234,6 +240,14 @@ class ClosedLoop:
         trajectory so far, ``run_summary.status == "diverged"`` and ``run_summary.error`` says
         when and which states.
         """
+        with threadpool_limits(limits=BLAS_THREADS, user_api="blas"):
+            return self._run(safety=safety, fatigue_cbf=fatigue_cbf, disturbance=disturbance,
+                             seed=seed, gamma_obstacle=gamma_obstacle,
+                             gamma_fatigue=gamma_fatigue, accel_scale=accel_scale,
+                             progress=progress, on_step=on_step, start=start)
+
+    def _run(self, *, safety, fatigue_cbf, disturbance, seed, gamma_obstacle, gamma_fatigue,
+             accel_scale, progress, on_step, start) -> RunResult:
         ctl, sc, sys = self.controller, self.scenario, self.system
         ctl.set_variant(safety or ctl.safety,
                         ctl.fatigue_cbf if fatigue_cbf is None else fatigue_cbf,
