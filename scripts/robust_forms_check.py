@@ -17,6 +17,7 @@ from tqdm import tqdm
 
 from hneuro.io.bundled import subject_path
 from hneuro.io.names import SAFETY_FORMS, SOLVERS
+from hneuro.io.scenario import load_scenario
 from hneuro.io.subject import load_subject
 from hneuro.sim.closedloop import ClosedLoop
 
@@ -30,9 +31,13 @@ def main() -> None:
     ap.add_argument("--forms", nargs="+", choices=SAFETY_FORMS,
                     default=["robust-relaxed", "robust-tunable"])
     ap.add_argument("--subjects", nargs="+", default=["example", "small"])
+    ap.add_argument("--scenario", default=None,
+                    help="scenario file or bundled name (default: the paper's)")
     ap.add_argument("--out", type=Path, help="also write the table here")
     a = ap.parse_args()
-    lines = [f"Solver {a.solver}; one swing per cell at the paper's phase.", "",
+    scenario = load_scenario(a.scenario)
+    lines = [f"Solver {a.solver} (Hessian {scenario.controller.hessian}); one swing per cell at "
+             "the paper's phase.", "",
              "| subject | form | γ | disturbance × | clearance [mm] | fallbacks | longest run "
              "| slack steps | reached | solve median [ms] |", "|---" * 10 + "|"]
     broken = []
@@ -40,7 +45,8 @@ def main() -> None:
     loops: dict[str, ClosedLoop] = {}
     for subj, form, gamma, scale in tqdm(cells, desc=f"forms check ({a.solver})"):
         if subj not in loops:
-            loops[subj] = ClosedLoop(load_subject(subject_path(subj)), solver=a.solver)
+            loops[subj] = ClosedLoop(load_subject(subject_path(subj)), scenario,
+                                     solver=a.solver)
         s = loops[subj].run(safety=form, gamma_obstacle=gamma, accel_scale=scale,
                             progress=False).summary
         lines.append(f"| {subj} | {form} | {gamma:g} | {scale:g} | "
