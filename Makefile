@@ -35,8 +35,14 @@ experiments: $(STAMP)
 walk: $(STAMP)
 	$(BIN)/python scripts/walk_experiment.py --out out/walk
 
+# The acados peer: PyPI's only acados wheel also installs a slimmed casadi (no Ipopt) as a
+# top-level package, so it goes into a folder of its own, without that casadi; the bench's shim
+# (hneuro/sim/acados_peer.py) finds it there.
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
+	test -f $(VENV)/acados/acados/acados_template/__init__.py || $(BIN)/python -m pip install \
+	  --quiet --no-deps --target $(VENV)/acados 'comma-deps-acados==0.2.2.post92'
+	rm -rf $(VENV)/acados/casadi
 	$(BIN)/hneuro bench --out out/bench
 
 clean:

@@ -37,7 +37,9 @@ import contextlib
 import ctypes
 import hashlib
 import io
+import json
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -140,6 +142,10 @@ def acados_status() -> tuple[ModuleType | None, str]:
         return None, str(exc)
 
 
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
 def _inf_to_big(a: FloatArray) -> FloatArray:
     return np.clip(np.asarray(a, float), -BIG, BIG)
 
@@ -158,7 +164,7 @@ class AcadosRtiSolver:
 
     def __init__(self, desc: OcpDescription, *, condensing: str = "full",
                  cond_N: int | None = None, init_sqp_iters: int = 10,
-                 restart_sqp_iters: int = 1, qp_iter_max: int = 50,
+                 restart_sqp_iters: int = 1, qp_iter_max: int = 50, qp_tol: float = 1e-6,
                  code_dir: str | Path | None = None, verbose: bool = False) -> None:
         if condensing not in CONDENSING:
             raise ValueError(f"condensing must be one of {tuple(CONDENSING)}, got {condensing!r}")
@@ -166,12 +172,13 @@ class AcadosRtiSolver:
         self._desc = desc
         self.tr = Transcription(desc)
         self.condensing = condensing
+        self.qp_solver = CONDENSING[condensing]
         self.cond_N = (cond_N or max(1, desc.N // 5)) if condensing == "partial" else desc.N
         self.init_sqp_iters, self.restart_sqp_iters = int(init_sqp_iters), int(restart_sqp_iters)
-        self.nu, self.ns = desc.nu, desc.n_soft
+        self.nu, self.ns, self.N = desc.nu, desc.n_soft, desc.N
+        self.qp_tol = float(qp_tol)
         ocp = self._ocp(at, qp_iter_max)
         self.solver = self._build(at, ocp, code_dir, verbose)
-        self.N = desc.N
         self.reset()
 
     # ---- the OCP ----------------------------------------------------------------------------
@@ -179,13 +186,20 @@ class AcadosRtiSolver:
         d, tr = self._desc, self.tr
         x, u = cs.SX.sym("x", d.nx), cs.SX.sym("u", d.nu)
         sig, p = cs.SX.sym("sigma", self.ns), cs.SX.sym("p", d.np_)
+        rows = tr.rows
         model = at.AcadosModel()
-        model.name = f"hneuro_N{d.N}_{self.condensing}{self.cond_N}"
+        # One name per model (not per N): the generated model C code, and so its objects, are
+        # then the same for every horizon and condensing.
+        digest = hashlib.sha256()
+        for f in (tr.F, tr.r_stage, tr.c_sub, d.terminal_residual):
+            digest.update(f.serialize().encode())
+        digest.update(np.concatenate([rows.src, rows.slack, rows.sign, _inf_to_big(rows.lo),
+                                      _inf_to_big(rows.hi), d.slack_weights]).tobytes())
+        model.name = f"hneuro_{digest.hexdigest()[:10]}"
         model.x, model.u, model.p = x, cs.vertcat(u, sig), p
         model.disc_dyn_expr = tr.F(x, u, p)[0]
         model.cost_y_expr = tr.r_stage(x, u, p)
         model.cost_y_expr_e = d.terminal_residual(x, p)
-        rows = tr.rows
         c = tr.c_sub(x, u, p)
         h = [c[int(rows.src[m])] + (rows.sign[m] * sig[int(rows.slack[m])]
                                     if rows.slack[m] >= 0 else 0.0) for m in range(rows.m)]
@@ -214,10 +228,11 @@ class AcadosRtiSolver:
         so.integrator_type = "DISCRETE"
         so.hessian_approx = "GAUSS_NEWTON"
         so.nlp_solver_type = "SQP_RTI"
-        so.qp_solver = CONDENSING[self.condensing]
+        so.qp_solver = self.qp_solver
         if self.condensing == "partial":
             so.qp_solver_cond_N = self.cond_N
         so.qp_solver_iter_max = qp_iter_max
+        so.qp_tol = self.qp_tol  # HPIPM's four tolerances; ours (ProxQP eps_abs) is 1e-6
         so.tf = float(d.N)  # time steps 1: acados scales each stage cost by its time step
         so.print_level = 0
         so.ext_fun_compile_flags = COMPILE_FLAGS
@@ -225,29 +240,81 @@ class AcadosRtiSolver:
 
     def _build(self, at: ModuleType, ocp: Any, code_dir: str | Path | None,
                verbose: bool) -> Any:
-        """Generate the C code; compile it unless the same code was compiled before."""
+        """Generate the C code; compile what was not compiled before.
+
+        The model functions (dynamics, costs, rows) depend on the description only, not on N
+        or the condensing: their object files are kept per model (its name is a digest of the
+        description's functions) and reused by every solver of it. The second-derivative
+        functions acados generates for an exact Hessian are replaced by stubs: the
+        Gauss-Newton Hessian never calls them, and the leg model's are 16 MB of C each, which
+        gcc -O3 did not compile in 12 minutes and 4 GB.
+        """
         root = Path(code_dir) if code_dir is not None else cache_dir() / "acados"
-        out = root / ocp.model.name
+        name = ocp.model.name
+        out = root / f"{name}_N{self.N}_{self.condensing}{self.cond_N}"
         out.mkdir(parents=True, exist_ok=True)
         ocp.code_export_directory = str(out)
         json_file = str(out / "acados_ocp.json")
         sink = contextlib.nullcontext() if verbose else contextlib.redirect_stdout(io.StringIO())
         with sink:
             at.AcadosOcpSolver.generate(ocp, json_file=json_file)
-        key = hashlib.sha256()
-        for f in sorted(out.rglob("*")):
-            if f.is_file() and f.suffix in (".c", ".h", ".json") or f.name == "Makefile":
-                key.update(f.name.encode() + f.read_bytes())
-        key.update(cs.CasadiMeta.version().encode())
+        self._stub_hessians(out, name)
+        objs = root / f"{name}_objects"
+        model_dirs = [out / f"{name}_{part}" for part in ("model", "cost", "constraints")]
+        for src in (c for dd in model_dirs if dd.is_dir() for c in dd.glob("*.c")):
+            cached = objs / src.with_suffix(".o").name
+            digest = objs / (src.name + ".sha256")
+            if cached.is_file() and digest.is_file() and digest.read_text() == _sha(src):
+                obj = src.with_suffix(".o")
+                obj.write_bytes(cached.read_bytes())  # written after the .c: make keeps it
+        files = {str(f.relative_to(out)): _sha(f) for f in sorted(out.rglob("*"))
+                 if f.is_file() and (f.suffix in (".c", ".h") or f.name == "Makefile")}
+        files["casadi"] = cs.CasadiMeta.version()
+        key = json.dumps(files, sort_keys=True)
         stamp = out / "build.key"
-        lib = out / f"libacados_ocp_solver_{ocp.model.name}.so"
-        build = not (lib.is_file() and stamp.is_file() and stamp.read_text() == key.hexdigest())
+        lib = out / f"libacados_ocp_solver_{name}.so"
+        if not (lib.is_file() and stamp.is_file() and stamp.read_text() == key):
+            # acados's own build ("make clean_ocp_shared_lib ocp_shared_lib") would delete the
+            # reused cost and constraint objects: only the solver's object and library go.
+            lib.unlink(missing_ok=True)
+            (out / f"acados_solver_{name}.o").unlink(missing_ok=True)
+            proc = subprocess.run(["make", "ocp_shared_lib"], cwd=out, capture_output=True,
+                                  text=True)
+            if proc.returncode != 0:
+                raise RuntimeError(f"building the acados solver in {out} failed:\n"
+                                   + proc.stderr[-2000:])
+            objs.mkdir(parents=True, exist_ok=True)
+            for src in (c for dd in model_dirs if dd.is_dir() for c in dd.glob("*.c")):
+                obj = src.with_suffix(".o")
+                if obj.is_file():
+                    (objs / obj.name).write_bytes(obj.read_bytes())
+                    (objs / (src.name + ".sha256")).write_text(_sha(src))
+            stamp.write_text(key)
         with sink:
-            solver = at.AcadosOcpSolver(ocp, json_file=json_file, generate=False, build=build,
+            solver = at.AcadosOcpSolver(ocp, json_file=json_file, generate=False, build=False,
                                         verbose=verbose)
-        if build:
-            stamp.write_text(key.hexdigest())
         return solver
+
+    def _stub_hessians(self, out: Path, name: str) -> None:
+        """Overwrite the generated exact-Hessian functions of the dynamics and the stage costs
+        by functions of the same name and inputs whose outputs are structurally zero."""
+        d = self._desc
+        nuu = d.nu + self.ns
+        x, u, p = cs.SX.sym("x", d.nx), cs.SX.sym("u", nuu), cs.SX.sym("p", d.np_)
+        z = cs.SX.sym("z", 0, 0)
+        stubs = [(out / f"{name}_model", f"{name}_dyn_disc_phi_fun_jac_hess",
+                  [x, u, cs.SX.sym("lam", d.nx), p],
+                  [cs.SX(d.nx, 1), cs.SX(nuu + d.nx, d.nx), cs.SX(nuu + d.nx, nuu + d.nx)])]
+        for mid in ("_cost_y", "_cost_y_0"):
+            stubs.append((out / f"{name}_cost", f"{name}{mid}_hess",
+                          [x, u, z, cs.SX.sym("y", d.nr), p], [cs.SX(nuu + d.nx, nuu + d.nx)]))
+        for folder, fname, ins, outs in stubs:
+            if not (folder / f"{fname}.c").is_file():
+                raise RuntimeError(f"acados did not generate {fname}.c where expected")
+            cg = cs.CodeGenerator(f"{fname}.c", {"mex": False, "casadi_int": "int",
+                                                 "casadi_real": "double"})
+            cg.add(cs.Function(fname, ins, outs))
+            cg.generate(str(folder) + os.sep)
 
     # ---- the OcpSolver interface ------------------------------------------------------------
     @property
@@ -372,23 +439,36 @@ class AcadosRtiSolver:
         tr = self.tr
         return OcpSolution(X, U, S, stats, lambda: tr.total_cost(X, U, S, Pc))
 
-    def converged_solution(self, x0: Any, P: Any, guess: Guess | None, max_iters: int = 200,
-                           tol: float = 1e-9) -> tuple[FloatArray, FloatArray, int]:
-        """Full-step SQP (unshifted RTI iterations) on one fixed problem until the iterate stops
-        moving (max-norm step < ``tol``): (X, U, iterations). For the cross-check."""
+    def _set_qp_tol(self, tol: float) -> None:
+        for name in ("qp_tol_stat", "qp_tol_eq", "qp_tol_ineq", "qp_tol_comp"):
+            self.solver.options_set(name, float(tol))
+
+    def converged_solution(self, x0: Any, P: Any, guess: Guess | None, max_iters: int = 100,
+                           tol: float = 1e-9, qp_tol: float = 1e-10
+                           ) -> tuple[FloatArray, FloatArray, dict[str, Any]]:
+        """Full-step SQP (unshifted RTI iterations) on one fixed problem from ``guess``: first
+        ``init_sqp_iters`` as the closed loop's first step does, then with QPs solved to
+        ``qp_tol`` until the iterate stops moving (max-norm step < ``tol``). For the
+        cross-check: the problem's cost is ~1e-6, so the closed loop's QP tolerance leaves
+        the fixed point visibly off. Returns (X, U, info: iterations, last step, converged,
+        acados status)."""
         d = self._desc
         x, Pc = d.check_x0(x0), d.check_P(P)
         self.reset()
-        self.initialize(x, Pc, guess, 0)
+        status = self.initialize(x, Pc, guess, self.init_sqp_iters)
         X, U = self._get_iterate()
-        for it in range(1, max_iters + 1):
-            status = self._rti(0)
-            Xn, Un = self._get_iterate()
-            step = max(np.max(np.abs(Xn - X)), np.max(np.abs(Un - U)))
-            X, U = Xn, Un
-            if status != 0:
-                raise RuntimeError(f"acados SQP failed at iteration {it} (status {status})")
-            if step < tol:
-                break
-        self.reset()
-        return X, np.clip(U[:, :self.nu], d.u_lb, d.u_ub), it
+        step, it = np.inf, 0
+        self._set_qp_tol(qp_tol)
+        try:
+            while status == 0 and step >= tol and it < max_iters:
+                status = self._rti(0)
+                it += 1
+                Xn, Un = self._get_iterate()
+                step = float(max(np.max(np.abs(Xn - X)), np.max(np.abs(Un - U))))
+                X, U = Xn, Un
+        finally:
+            self._set_qp_tol(self.qp_tol)
+            self.reset()
+        info = {"sqp_iterations": self.init_sqp_iters + it, "last_step": step,
+                "converged": bool(status == 0 and step < tol), "status": status}
+        return X, np.clip(U[:, :self.nu], d.u_lb, d.u_ub), info

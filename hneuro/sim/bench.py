@@ -5,8 +5,12 @@ Ipopt and with RTI; the table gives median and p95 per-step time, the real-time 
 time / control step), the closed-loop outcome, and the largest toe-path gap between the two. The
 peer is do-mpc (optional ``bench`` extra) solving the very same OCP — same casadi dynamics (the
 RK4 interval map), stage and terminal costs and sub-step barrier rows with linear soft-constraint
-penalties — on the same plant for the first steps of the swing. Speed is measured here, never in
-the test suite.
+penalties — on the same plant for the first steps of the swing. The second peer is acados
+(:mod:`hneuro.sim.acados_peer`; ``make bench`` installs it into ``.venv/acados``): SQP-RTI with
+HPIPM on the same OCP, full and partial condensing, the whole disturbed swing at every N like
+ours, preparation and feedback timed apart. On the first step of each N the peers' solutions
+are cross-checked against our Ipopt's (u₀ and the predicted toe path). Speed is measured here,
+never in the test suite.
 """
 
 from __future__ import annotations
@@ -25,10 +29,19 @@ from hneuro.io.atomic import write_text_atomic
 from hneuro.io.bundled import subject_path
 from hneuro.io.scenario import NO_DISTURBANCE, Scenario
 from hneuro.io.subject import load_subject
+from hneuro.model.layout import Q
 from hneuro.model.plant import Plant
 from hneuro.sim.closedloop import ClosedLoop
 
 HORIZONS = (10, 20, 40)
+#: The first-step cross-check's tolerances against our Ipopt: largest |Δu₀| (inputs are
+#: activations in [0, 1]) and largest gap of the predicted toe path. Ipopt stops at its
+#: acceptable tolerance (controller.IPOPT_OPTIONS), so it is the loosest of the solvers: at
+#: N = 5..40 acados and our own Gauss-Newton SQP agreed with each other to ~1e-11 and with Ipopt
+#: to ~2e-3 in u₀ and ~1e-3 mm in the toe path.
+CROSS_CHECK_U0_TOL = 5e-3
+CROSS_CHECK_TOE_MM = 0.05
+ACADOS_CONDENSING = ("full", "partial")
 
 
 def _stats_ms(x) -> dict[str, float]:
@@ -45,7 +58,55 @@ def _path_gap(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.linalg.norm(a[:n] - b[:n], axis=1)))
 
 
-def peer_do_mpc(loop: ClosedLoop, n_steps: int) -> dict | None:
+def _toe_nodes(loop: ClosedLoop, X) -> np.ndarray:
+    """The predicted toe path (N+1, 2) of a plan's states X (N+1, nx)."""
+    fk = loop.system.leg.casadi()["fk"]
+    return np.array([np.asarray(fk(np.asarray(x)[Q])).ravel() for x in X])
+
+
+def first_step_ipopt(loop: ClosedLoop, max_iter: int = 3000) -> dict:
+    """Our Ipopt's solution of the first step's OCP (x0 = the swing's initial state, the
+    reference as guess): what the peers are cross-checked against. The controller's Ipopt
+    stops at ``controller.max_iter`` (its cold first step at N = 10 did), so this one is the
+    same solver with ``max_iter`` iterations and no time limit. Also our Gauss-Newton SQP's
+    fixed point (RTI's SQP iterations with QPs to 1e-10), the point acados's SQP must reach
+    if the problem is the same."""
+    from hneuro.control.controller import make_solver
+    from hneuro.solvers.rti import RtiSolver
+
+    ctl = loop.controller
+    desc = ctl.solver.desc
+    settings = replace(ctl.settings, max_iter=max_iter, max_cpu_time_s=1e6)
+    ipopt = make_solver("ipopt", desc, settings)
+    x0 = loop.initial_state()
+    P, guess = ctl.parameters(0), ctl.reference_guess(0, x0)
+    sol = ipopt.solve(x0, P, guess)
+    sqp = RtiSolver(desc, qp_eps_abs=1e-10, qp_max_iter=100000).initialize(
+        x0, P, guess=guess, sqp_iters=60)
+    return {"x0": x0, "u0": np.asarray(sol.U[0]), "X": np.asarray(sol.X),
+            "toe": _toe_nodes(loop, sol.X), "status": sol.stats.status,
+            "success": sol.stats.success,
+            "sqp_u0": None if sqp is None else np.asarray(sqp.U[0]),
+            "sqp_X": None if sqp is None else np.asarray(sqp.X)}
+
+
+def _cross_check(loop: ClosedLoop, ref: dict, u0, X) -> dict:
+    du = float(np.max(np.abs(np.asarray(u0)[:len(ref["u0"])] - ref["u0"])))
+    gap = 1e3 * _path_gap(_toe_nodes(loop, X), ref["toe"])
+    out = {"u0_max_abs_diff": du, "toe_path_gap_mm": gap,
+           "agrees": bool(du <= CROSS_CHECK_U0_TOL and gap <= CROSS_CHECK_TOE_MM),
+           "tolerance": {"u0": CROSS_CHECK_U0_TOL, "toe_path_mm": CROSS_CHECK_TOE_MM},
+           "ipopt_status": ref["status"]}
+    if ref.get("sqp_u0") is not None:
+        n = len(ref["sqp_u0"])
+        out["u0_max_abs_diff_to_our_sqp"] = float(np.max(np.abs(np.asarray(u0)[:n]
+                                                                - ref["sqp_u0"])))
+        out["toe_path_gap_to_our_sqp_mm"] = 1e3 * _path_gap(_toe_nodes(loop, X),
+                                                             _toe_nodes(loop, ref["sqp_X"]))
+    return out
+
+
+def peer_do_mpc(loop: ClosedLoop, n_steps: int, ref: dict | None = None) -> dict | None:
     """The same OCP in do-mpc, closed loop on the same (undisturbed) plant for ``n_steps``."""
     try:
         with warnings.catch_warnings():  # do-mpc announces every optional feature it lacks
@@ -83,14 +144,18 @@ def peer_do_mpc(loop: ClosedLoop, n_steps: int) -> dict | None:
     mpc.set_rterm(u=np.zeros(desc.nu))
     mpc.bounds["lower", "_u", "u"] = desc.u_lb
     mpc.bounds["upper", "_u", "u"] = desc.u_ub
+    # do-mpc gives every row its own slack: the rows' weights, per sub-step (rows are sub-step
+    # major, like ours); a scalar weight no longer fits the backed forms' two weights.
+    weights = np.zeros(desc.nc)
+    weights[desc.path_bounds()[2]] = desc.slack_weights
     mpc.set_nl_cons("cbf", model.aux["cbf"], ub=np.zeros(c.numel()), soft_constraint=True,
-                    penalty_term_cons=desc.slack_weight)
+                    penalty_term_cons=np.tile(weights, desc.n_sub))
     tvp = mpc.get_tvp_template()
 
     def tvp_fun(t_now):
         k = int(np.round(float(np.ravel(t_now)[0]) / desc.dt))
-        for j in range(desc.N + 1):
-            tvp["_tvp", j, "p"] = ctl.P_all[min(k + j, len(ctl.P_all) - 1)]
+        for j in range(desc.N + 1):  # the terminal cost takes the last interval's parameters
+            tvp["_tvp", j, "p"] = ctl.P_all[min(k + min(j, desc.N - 1), len(ctl.P_all) - 1)]
         return tvp
 
     mpc.set_tvp_fun(tvp_fun)
@@ -100,13 +165,66 @@ def peer_do_mpc(loop: ClosedLoop, n_steps: int) -> dict | None:
     mpc.x0 = plant.state
     mpc.set_initial_guess()
     times = []
-    for _ in range(n_steps):
+    check = None
+    for i in range(n_steps):
         t0 = time.perf_counter()
         u0 = np.asarray(mpc.make_step(plant.state.copy())).ravel()
         times.append(time.perf_counter() - t0)
-        plant.step(np.clip(u0, desc.u_lb, desc.u_ub), desc.dt)
-    return {"per_step": _stats_ms(times), "n_steps": n_steps,
-            "do_mpc_version": getattr(do_mpc, "__version__", "?")}
+        if i == 0 and ref is not None:  # the first step's plan against our Ipopt's
+            X = np.array([np.asarray(mpc.opt_x_num["_x", j, 0, -1]).ravel()
+                          for j in range(desc.N + 1)])
+            check = _cross_check(loop, ref, u0, X)
+        plant.step(np.clip(u0[:loop.system.u_min.size], loop.system.u_min, loop.system.u_max),
+                   desc.dt)
+    out = {"per_step": _stats_ms(times), "n_steps": n_steps,
+           "do_mpc_version": getattr(do_mpc, "__version__", "?")}
+    if check is not None:
+        out["first_step_vs_ipopt"] = check
+    return out
+
+
+def peer_acados(loop: ClosedLoop, condensing: str, ref: dict, log=print) -> dict:
+    """acados SQP-RTI (HPIPM, ``condensing`` "full" or "partial") in our closed loop: the
+    controller's solver is swapped for it for one warm-up and one measured swing, then put
+    back. Returns the row's fields and the first-step cross-check against ``ref``."""
+    from hneuro.sim.acados_peer import AcadosRtiSolver
+
+    ctl = loop.controller
+    desc = ctl.solver.desc
+    t0 = time.perf_counter()
+    peer = AcadosRtiSolver(desc, condensing=condensing)
+    build_s = time.perf_counter() - t0
+    for qp_tol in (1e-10, 1e-8):  # HPIPM returned NaN (status 3) at 1e-10 for N >= 20
+        X, U, info = peer.converged_solution(ref["x0"], ctl.parameters(0),
+                                             ctl.reference_guess(0, ref["x0"]), qp_tol=qp_tol,
+                                             tol=1e-9 if qp_tol < 1e-9 else 1e-7)
+        info["qp_tol"] = qp_tol
+        if info["converged"]:
+            break
+    check = _cross_check(loop, ref, U[0], X)
+    check.update(info)
+    ours = ctl.solver
+    key = next(k for k, (_, s) in ctl._built.items() if s is ours)
+    ctl._built[key] = (ctl.problem, peer)  # run() looks the solver up here
+    ctl.solver = peer
+    try:
+        loop.run(progress=False)  # warm-up
+        r = loop.run(progress=False)
+    finally:
+        ctl._built[key] = (ctl.problem, ours)
+        ctl.solver = ours
+    s = r.summary
+    step_t = np.asarray(r["solve_time_s"][:-1])
+    return {"result": r, "row": {
+        "solver": "acados", "condensing": condensing, "qp_solver": peer.qp_solver,
+        "cond_N": peer.cond_N, "N": desc.N, "per_step": _stats_ms(step_t),
+        "real_time_factor": float(np.median(step_t) / desc.dt),
+        "collided": s["collided"], "min_clearance_mm": 1e3 * s["min_clearance_m"],
+        "reached_target": s["reached_target"], "solver_failures": s["solver_failures"],
+        "iterations_median": s["iterations"]["median"],
+        "feedback": _stats_ms(r["feedback_time_s"][:-1]),
+        "preparation": _stats_ms(r["preparation_time_s"][:-1]),
+        "first_step_vs_ipopt": check, "build_s": build_s}}
 
 
 def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_steps: int = 10,
@@ -116,6 +234,14 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
     base = Scenario()
     rows: list[dict[str, Any]] = []
     results: dict[str, Any] = {}
+    acados_ok = False
+    if peer:
+        from hneuro.sim.acados_peer import acados_status, skip_message
+
+        acados_ok = acados_status()[0] is not None
+        if not acados_ok:
+            results["peer_acados"] = {"skipped": acados_status()[1]}
+            log(skip_message(acados_status()[1]))
     for N in horizons:
         sc = replace(base, controller=replace(base.controller, horizon=N))
         runs = {}
@@ -142,9 +268,33 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
         runs["rti"][2]["speedup_over_ipopt"] = speedup
         log(f"  N={N}: RTI toe path within {1e3 * gap:.2f} mm of Ipopt's; RTI {speedup:.0f}x "
             f"faster per step")
+        ref = first_step_ipopt(runs["ipopt"][0]) if peer else None
+        if peer and acados_ok and ref is not None:
+            for cond in ACADOS_CONDENSING:
+                res_a = peer_acados(runs["ipopt"][0], cond, ref, log=log)
+                row = res_a["row"]
+                row["toe_path_gap_to_ipopt_mm"] = 1e3 * _path_gap(_toe(res_a["result"]),
+                                                                  _toe(runs["ipopt"][1]))
+                row["toe_path_gap_to_rti_mm"] = 1e3 * _path_gap(_toe(res_a["result"]),
+                                                                 _toe(runs["rti"][1]))
+                row["speedup_over_ipopt"] = runs["ipopt"][2]["per_step"]["median_ms"] / row[
+                    "per_step"]["median_ms"]
+                row["ours_rti_over_acados"] = runs["rti"][2]["per_step"]["median_ms"] / row[
+                    "per_step"]["median_ms"]
+                rows.append(row)
+                c = row["first_step_vs_ipopt"]
+                log(_fmt(row) + f" [{cond} condensing]")
+                log(f"    feedback {row['feedback']['median_ms']:.2f} ms, preparation "
+                    f"{row['preparation']['median_ms']:.2f} ms; ours (RTI) takes "
+                    f"{row['ours_rti_over_acados']:.2f}x its time per step; toe path within "
+                    f"{row['toe_path_gap_to_ipopt_mm']:.2f} mm of Ipopt's "
+                    f"({row['toe_path_gap_to_rti_mm']:.3f} mm of RTI's); first step vs Ipopt: "
+                    f"|du0| {c['u0_max_abs_diff']:.1e}, toe {c['toe_path_gap_mm']:.4f} mm "
+                    f"({'agrees' if c['agrees'] else 'DISAGREES'}); vs our GN-SQP fixed point "
+                    f"|du0| {c.get('u0_max_abs_diff_to_our_sqp', np.nan):.1e}")
         if peer and N == 20:
             log("  peer: do-mpc on the same OCP …")
-            res = peer_do_mpc(runs["ipopt"][0], peer_steps)
+            res = peer_do_mpc(runs["ipopt"][0], peer_steps, ref)
             if res is None:
                 log("  peer skipped: do-mpc not installed (pip install -e '.[bench]')")
             else:
@@ -157,16 +307,28 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
                 log(f"  do-mpc {res['per_step']['median_ms']:.1f} ms/step; ours (Ipopt) "
                     f"{ours:.1f} ms = {res['ours_over_peer']:.2f}x, ours (RTI) "
                     f"{res['ours_rti_over_peer']:.4f}x")
+                c = res.get("first_step_vs_ipopt")
+                if c is not None:
+                    verdict = "agrees" if c["agrees"] else "DISAGREES"
+                    log(f"  do-mpc first step vs Ipopt: |du0| {c['u0_max_abs_diff']:.1e}, toe "
+                        f"{c['toe_path_gap_mm']:.4f} mm ({verdict})")
     results["rows"] = rows
     results["growth"] = {}
-    for solver in ("ipopt", "rti"):
-        Ns = np.array([r["N"] for r in rows if r["solver"] == solver], float)
-        t = np.array([r["per_step"]["median_ms"] for r in rows if r["solver"] == solver])
+    # acados's growth entry is its full-condensing row (like our condensed RTI); the partial one
+    # is "acados-partial".
+    series = {"ipopt": ("ipopt", None), "rti": ("rti", None), "acados": ("acados", "full"),
+              "acados-partial": ("acados", "partial")}
+    for name, (solver, cond) in series.items():
+        sel = [r for r in rows if r["solver"] == solver and r.get("condensing") == cond]
+        Ns = np.array([r["N"] for r in sel], float)
+        t = np.array([r["per_step"]["median_ms"] for r in sel])
         if len(Ns) >= 2:
             slope, icpt = np.polyfit(np.log(Ns), np.log(t), 1)
-            results["growth"][solver] = {"exponent": float(slope),
-                                         "model": f"t ≈ {np.exp(icpt):.3g} ms · N^{slope:.2f}"}
-            log(f"  {solver}: per-step time grows as N^{slope:.2f}")
+            results["growth"][name] = {"exponent": float(slope),
+                                       "model": f"t ≈ {np.exp(icpt):.3g} ms · N^{slope:.2f}"}
+            if cond is not None:
+                results["growth"][name]["condensing"] = cond
+            log(f"  {name}: per-step time grows as N^{slope:.2f}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / "bench.json", json.dumps(results, indent=2) + "\n")
