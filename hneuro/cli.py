@@ -283,10 +283,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="two points per sweep instead of six")
     p.set_defaults(func=_cmd_paper)
 
-    p = sub.add_parser("bench", help="per-step cost of Ipopt, RTI and a do-mpc peer")
+    p = sub.add_parser("bench", help="per-step cost of Ipopt, RTI and the acados and do-mpc peers")
     p.add_argument("--out", type=Path, default=Path("out/bench"))
     p.add_argument("--horizons", default="10,20,40", help="comma-separated N values")
-    p.add_argument("--no-peer", action="store_true", help="skip the do-mpc peer")
+    p.add_argument("--no-peer", action="store_true", help="skip the peers (acados, do-mpc)")
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("campaign", help="many disturbed swings on Dask: trials.csv, report.md")
