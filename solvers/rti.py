@@ -157,16 +157,7 @@ class RtiSolver:
         ``sqp_iters`` full unshifted SQP iterations. Returns the last iteration's solution."""
         d = self.desc
         x, Pc = d.check_x0(x0), d.check_P(P)
-        if guess is not None:
-            X, U = d.check_guess(guess)
-        else:
-            U = np.tile(np.clip(np.zeros(d.nu), d.u_lb, d.u_ub), (d.N, 1))
-            X = np.empty((d.N + 1, d.nx))
-            X[0] = x
-            for k in range(d.N):
-                X[k + 1] = self.tr.integrate(X[k], U[k], Pc[k])
-            if not np.all(np.isfinite(X)):  # unstable open loop: constant-state guess
-                X = np.tile(x, (d.N + 1, 1))
+        X, U = self.tr.first_plan(x, Pc, guess)
         self.X, self.U, self.P = X, U, Pc
         self.S = self.tr.min_slacks(X, U, Pc)
         self.qp.reset()  # a new problem: nothing of earlier ones may shape this one's solves

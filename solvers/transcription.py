@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import casadi as cs
 import numpy as np
 
-from .description import FloatArray, IntArray, OcpDescription, rk4_step, rk4_substep
+from .description import FloatArray, Guess, IntArray, OcpDescription, rk4_step, rk4_substep
 
 
 @dataclass(frozen=True)
@@ -136,6 +136,23 @@ class Transcription:
         """x_end (nx,) of one interval from x with input u and parameters p."""
         x_end: FloatArray = self.F(x, u, p)[0].full().reshape(-1)
         return x_end
+
+    def first_plan(
+        self, x0: FloatArray, P: FloatArray, guess: Guess | None
+    ) -> tuple[FloatArray, FloatArray]:
+        """(X, U) to start iterating from: ``guess`` checked, or a rollout with u = clip(0)
+        (a constant state if that rollout is not finite: an unstable open loop)."""
+        d = self.desc
+        if guess is not None:
+            return d.check_guess(guess)
+        U = np.tile(np.clip(np.zeros(d.nu), d.u_lb, d.u_ub), (d.N, 1))
+        X = np.empty((d.N + 1, d.nx))
+        X[0] = x0
+        for k in range(d.N):
+            X[k + 1] = self.integrate(X[k], U[k], P[k])
+        if not np.all(np.isfinite(X)):
+            X = np.tile(x0, (d.N + 1, 1))
+        return X, U
 
 
 def shift_trajectory(

@@ -361,15 +361,7 @@ class AcadosRtiSolver:
                    sqp_iters: int) -> int:
         """Iterate from ``guess`` (or a rollout with u = clip(0)): ``sqp_iters`` full SQP-RTI
         iterations for x0 and P. Returns the last acados status."""
-        d = self._desc
-        if guess is not None:
-            X, U = d.check_guess(guess)
-        else:
-            U = np.tile(np.clip(np.zeros(d.nu), d.u_lb, d.u_ub), (d.N, 1))
-            X = np.empty((d.N + 1, d.nx))
-            X[0] = x0
-            for k in range(d.N):
-                X[k + 1] = self.tr.integrate(X[k], U[k], P[k])
+        X, U = self.tr.first_plan(x0, P, guess)
         S = self.tr.min_slacks(X, U, P)
         self._set_iterate(X, np.hstack([U, S]))
         self._set_params(P)
