@@ -60,6 +60,11 @@ class ObstacleShape:
         a, b = self.semi_axes
         return a if a == b else math.sqrt(a * b)
 
+    @property
+    def stretch(self) -> float:
+        """λ_max(P) = max(a, b) / min(a, b) (1 for a disc): the factor on Theorem 1's ζ₁."""
+        return max(self.semi_axes) / min(self.semi_axes)
+
     def shape_matrix(self) -> np.ndarray:
         """P = ρ² R(θ) diag(1/a², 1/b²) R(θ)ᵀ (2, 2), symmetric with det P = 1 (I for a disc)."""
         if self.is_disc:

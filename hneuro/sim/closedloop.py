@@ -10,6 +10,7 @@ checked on every plant sample (the plant integrates at 1 ms or finer), not only 
 
 from __future__ import annotations
 
+import functools
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field, replace
@@ -51,6 +52,15 @@ PLANT_CACHE_SIZE = 4  # plant systems kept by set_plant
 # (31 vs 6 ms per step) and a session 2.5× slower; with one thread the swing runs at the same
 # speed as alone. Every swing runs with one BLAS thread (the caller's setting is restored).
 BLAS_THREADS = 1
+
+
+def _one_blas_thread(method):
+    """Run ``method`` with :data:`BLAS_THREADS` BLAS threads, restoring the caller's after."""
+    @functools.wraps(method)
+    def limited(*args, **kwargs):
+        with threadpool_limits(limits=BLAS_THREADS, user_api="blas"):
+            return method(*args, **kwargs)
+    return limited
 STOP_TOLERANCE_M2 = 1e-4  # the paper's stopping rule ‖z − z_d‖² ≤ 1e-4, at the landing point
 
 
@@ -225,6 +235,7 @@ class ClosedLoop:
         return pack_state(g.q[0], g.dq[0], np.clip(g.a[0], lo, hi),
                           [m[g] for g in FES_MUSCLES])
 
+    @_one_blas_thread
     def run(self, *, safety: str | None = None, fatigue_cbf: bool | None = None,
             disturbance: bool | Disturbance = True, seed: int | None = None,
             gamma_obstacle: float | None = None, gamma_fatigue: float | None = None,
@@ -240,14 +251,6 @@ class ClosedLoop:
         trajectory so far, ``run_summary.status == "diverged"`` and ``run_summary.error`` says
         when and which states.
         """
-        with threadpool_limits(limits=BLAS_THREADS, user_api="blas"):
-            return self._run(safety=safety, fatigue_cbf=fatigue_cbf, disturbance=disturbance,
-                             seed=seed, gamma_obstacle=gamma_obstacle,
-                             gamma_fatigue=gamma_fatigue, accel_scale=accel_scale,
-                             progress=progress, on_step=on_step, start=start)
-
-    def _run(self, *, safety, fatigue_cbf, disturbance, seed, gamma_obstacle, gamma_fatigue,
-             accel_scale, progress, on_step, start) -> RunResult:
         ctl, sc, sys = self.controller, self.scenario, self.system
         ctl.set_variant(safety or ctl.safety,
                         ctl.fatigue_cbf if fatigue_cbf is None else fatigue_cbf,
@@ -355,8 +358,7 @@ class ClosedLoop:
             T_f={m: float(fat.T_f[MUSCLE[m]]) for m in ANKLE_MUSCLES},
             T_r={m: float(fat.T_r[MUSCLE[m]]) for m in ANKLE_MUSCLES},
             min_h1_m2=None if obstacle is None else float(obstacle.barrier(toe).min()),
-            shape_gain=1.0 if obstacle is None else float(
-                np.linalg.eigvalsh(obstacle.shape_matrix()).max()),
+            shape_gain=1.0 if obstacle is None else obstacle.stretch,
             min_h={m: float(mu_min[MUSCLE[m]] - mu0[m]) for m in ANKLE_MUSCLES},
             mu_min={m: float(fat.mu_min[MUSCLE[m]]) for m in ANKLE_MUSCLES},
             robust_obstacle=ctl.safety == "robust",

@@ -45,7 +45,7 @@ def test_shape_matrix_has_unit_determinant_and_the_area_radius():
     np.testing.assert_allclose(P, P.T)
     assert ELLIPSE.radius == pytest.approx(np.sqrt(0.06 * 0.025))
     # λ_max(P) = a/b, the factor on ζ₁ (barriers.obstacle_robust_term)
-    assert np.linalg.eigvalsh(P).max() == pytest.approx(0.06 / 0.025)
+    assert np.linalg.eigvalsh(P).max() == pytest.approx(0.06 / 0.025) == ELLIPSE.stretch
 
 
 def test_ellipse_clearance_is_the_signed_euclidean_distance():
