@@ -285,7 +285,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="per-step cost of Ipopt, RTI and the acados and do-mpc peers")
     p.add_argument("--out", type=Path, default=Path("out/bench"))
-    p.add_argument("--horizons", default="10,20,40", help="comma-separated N values")
+    p.add_argument("--horizons", default="10,20,40,80",  # hneuro.sim.bench.HORIZONS
+                   help="comma-separated N values")
     p.add_argument("--no-peer", action="store_true", help="skip the peers (acados, do-mpc)")
     p.set_defaults(func=_cmd_bench)
 

@@ -1,4 +1,4 @@
-"""Pieces shared by the two ProxQP backends of the RTI solver."""
+"""Pieces shared by the QP backends of the RTI solver (ProxQP dense and sparse, HPIPM)."""
 
 from __future__ import annotations
 
@@ -12,9 +12,15 @@ import scipy.sparse as sp
 from proxsuite import proxqp
 
 from .description import FloatArray
+from .linearization import Linearization
+from .transcription import Transcription
 
 #: A ProxQP problem object (``proxqp.dense.QP`` or ``proxqp.sparse.QP``; proxsuite is untyped).
 ProxQp = Any
+#: The status of a solved QP, per backend; every other status is a failed QP.
+PROXQP_SOLVED = "PROXQP_SOLVED"
+HPIPM_SOLVED = "HPIPM_SOLVED"
+SOLVED = (PROXQP_SOLVED, HPIPM_SOLVED)
 
 
 @dataclass
@@ -48,7 +54,7 @@ class QpOutcome:
     @property
     def ok(self) -> bool:
         finite = all(np.all(np.isfinite(a)) for a in (self.x, self.y, self.z))
-        return self.status == "PROXQP_SOLVED" and finite
+        return self.status in SOLVED and finite
 
 
 @dataclass
@@ -71,8 +77,9 @@ def apply_settings(qp: ProxQp, s: QpSettings) -> None:
 
 
 class ReusableQp(abc.ABC):
-    """One ProxQP object per QP backend, kept for the solver's life and re-initialized per
-    problem. Subclasses set ``settings`` and build the object in ``_new_qp``."""
+    """One solver object per QP backend (a ProxQP QP, or HPIPM's casadi Function), kept for the
+    solver's life and re-initialized per problem. Subclasses set ``settings`` and build the
+    object in ``_new_qp``."""
 
     settings: QpSettings
     qp: ProxQp
@@ -80,8 +87,32 @@ class ReusableQp(abc.ABC):
     warm: tuple[FloatArray, FloatArray] | None  # duals of the last good solve (backend's own)
 
     @abc.abstractmethod
+    def __init__(self, tr: Transcription, settings: QpSettings, regularization: float) -> None:
+        """The QP of ``tr``'s OCP; ``regularization`` is added to the Hessian's diagonal."""
+
+    @abc.abstractmethod
     def _new_qp(self) -> ProxQp:
-        """A new ProxQP object of the backend's dimensions."""
+        """A new solver object of the backend's dimensions."""
+
+    @abc.abstractmethod
+    def prepare(self, lin: Linearization, U: FloatArray, S: FloatArray) -> None:
+        """Load the QP about the plan (X̄, Ū, S̄) linearized as ``lin``: all but dx_0."""
+
+    @abc.abstractmethod
+    def solve(self, dx0: FloatArray) -> QpOutcome:
+        """Solve the prepared QP for the initial-state step dx0 (nx,)."""
+
+    @abc.abstractmethod
+    def accept(self, out: QpOutcome) -> None:
+        """Keep what warm starts the next QP from a solve whose step was applied."""
+
+    @abc.abstractmethod
+    def shift_duals(self) -> None:
+        """Shift the kept warm start by one interval, like the plan."""
+
+    @abc.abstractmethod
+    def step(self, out: QpOutcome, dx0: FloatArray) -> QpStep:
+        """The solved QP's step in OCP coordinates."""
 
     def reset(self) -> None:
         """Forget every earlier problem: no warm start, and the next QP re-``init``s the ProxQP
@@ -93,7 +124,6 @@ class ReusableQp(abc.ABC):
         """
         if not hasattr(self, "qp"):
             self.qp = self._new_qp()
-            apply_settings(self.qp, self.settings)
         self._initialized = False
         self.warm = None
 
@@ -163,8 +193,12 @@ class CscPattern:
         self.indptr = self.indptr.astype(np.int32)
         self.shape = shape
 
+    def data(self, values: Sequence[FloatArray]) -> FloatArray:
+        """The nonzeros, in CSC order, of one array per block group."""
+        data = np.concatenate([np.asarray(v, float).reshape(-1) for v in values])
+        out: FloatArray = data[self._keep][self._order]
+        return out
+
     def assemble(self, values: Sequence[FloatArray]) -> Any:
         """The CSC matrix (scipy.sparse.csc_matrix) of one array per block group."""
-        data = np.concatenate([np.asarray(v, float).reshape(-1) for v in values])
-        data = data[self._keep][self._order]
-        return sp.csc_matrix((data, self.indices, self.indptr), shape=self.shape)
+        return sp.csc_matrix((self.data(values), self.indices, self.indptr), shape=self.shape)

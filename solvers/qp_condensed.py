@@ -25,6 +25,7 @@ from .qp_common import (
     QpSettings,
     QpStep,
     ReusableQp,
+    apply_settings,
     load_qp,
     run_qp,
 )
@@ -56,7 +57,9 @@ class CondensedQp(ReusableQp):
         self._S = np.zeros((N, ns))
 
     def _new_qp(self) -> ProxQp:
-        return proxqp.dense.QP(*self._dims)
+        qp = proxqp.dense.QP(*self._dims)
+        apply_settings(qp, self.settings)
+        return qp
 
     def prepare(self, lin: Linearization, U: FloatArray, S: FloatArray) -> None:
         with np.errstate(over="ignore", invalid="ignore"):  # checked below: ``_valid``

@@ -21,6 +21,7 @@ from .qp_common import (
     QpSettings,
     QpStep,
     ReusableQp,
+    apply_settings,
     load_qp,
     run_qp,
 )
@@ -73,7 +74,9 @@ class SparseQp(ReusableQp):
         self.warm = None  # (y, z) of the last good solve
 
     def _new_qp(self) -> ProxQp:
-        return proxqp.sparse.QP(*self._dims)
+        qp = proxqp.sparse.QP(*self._dims)
+        apply_settings(qp, self.settings)
+        return qp
 
     def prepare(self, lin: Linearization, U: FloatArray, S: FloatArray) -> None:
         """Build H, g, A, C, l, u about (X̄, Ū, S̄) and hand them to ProxQP (b set later)."""

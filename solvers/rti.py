@@ -1,4 +1,4 @@
-"""Real-time iteration (RTI): one Gauss-Newton SQP step per control step, QPs by ProxQP.
+"""Real-time iteration (RTI): one Gauss-Newton SQP step per control step, QPs by HPIPM or ProxQP.
 
 Per control step (the two phases, also callable on their own):
   ``prepare(P)``   shift the last plan (X̄, Ū, S̄), linearize over the horizon (one mapped
@@ -18,15 +18,19 @@ QP: min sum 0.5||r_k + Jx dx_k + Ju du_k||^2 + 0.5||rN + JN dx_N||^2 + w sum s
     u box, s >= 0. At a fixed point of unshifted iterations (dx = du = 0) this is a KKT point
     of the NLP, so iterating RTI on a fixed problem reaches the Ipopt optimum.
 
-Backends (``backend=``): "sparse" (ProxQP sparse, multiple-shooting QP) or "condensed"
-(states eliminated, scaled, ProxQP dense). Measured with ``python -m hneuro.solvers.toybench``
-(Van der Pol toy, no path constraint, 30 closed-loop steps, warm start, 2 cores, medians):
-  per-QP solve  N=10: sparse 0.16 ms, condensed 0.05 ms;  N=20: 0.40 vs 0.09 ms;
-                N=40: 1.33 vs 0.18 ms  (feedback incl. step: 0.23/0.13, 0.49/0.17, 1.47/0.28 ms)
-  preparation 0.4-0.8 ms for both.  -> default "condensed".
-Known limitation: with soft path constraints (L1 slacks, weight 1e6) in CLOSED loop, ProxQP
-often needs thousands of iterations / hits max_iter, worst for the unscaled sparse backend;
-such steps are reported as failures (plan kept). Fixed-problem iteration converges.
+Backends (``backend=``):
+  "hpipm"      the multiple-shooting QP, solved by HPIPM (interior point, Riccati recursion over
+               the stages; casadi's ``conic`` plugin): O(N) per QP. The default.
+  "condensed"  states eliminated, scaled, ProxQP dense: O(N^2) condensing and a dense QP of
+               N(nu+ns) variables; fastest for short horizons and tiny models.
+  "sparse"     the multiple-shooting QP for ProxQP's sparse backend.
+On the leg (example subject, robust-relaxed, per step, N = 10 / 20 / 40 / 80): hpipm 8.2 / 13 /
+19 / 44 ms, condensed 8.8 / 18 / 91 / 426 ms; sparse needed hundreds of ProxQP iterations from
+N = 40 and failed. On the Van der Pol toy (``python -m hneuro.solvers.toybench``, no path
+constraint) the condensed QP solved in 0.05-0.18 ms at N = 10-40 against sparse's 0.16-1.33 ms.
+Known limitation of ProxQP: with soft path constraints (L1 slacks) in CLOSED loop it often
+needs thousands of iterations / hits max_iter, worst for the unscaled sparse backend; such
+steps are reported as failures (plan kept). Fixed-problem iteration converges.
 """
 
 from __future__ import annotations
@@ -40,13 +44,17 @@ import numpy.typing as npt
 
 from .description import FloatArray, Guess, OcpDescription
 from .linearization import Linearizer
-from .qp_common import QpOutcome, QpSettings
+from .qp_common import SOLVED, QpOutcome, QpSettings, ReusableQp
 from .qp_condensed import CondensedQp
+from .qp_hpipm import HpipmQp
 from .qp_sparse import SparseQp
 from .result import OcpSolution, SolveStats
 from .transcription import Transcription, shift_trajectory
 
-DEFAULT_BACKEND = "condensed"
+#: The QP backends by name (the module docstring compares them).
+BACKENDS: dict[str, type[ReusableQp]] = {
+    "condensed": CondensedQp, "sparse": SparseQp, "hpipm": HpipmQp}
+DEFAULT_BACKEND = "hpipm"
 # The first solve, and the solve after a failed QP, start from the caller's guess: a plan whose
 # QP failed is a poor linearization point, and shifting it again failed again and again on the
 # leg model (56 of 60 steps in one campaign trial, which then collided). The first solve runs 10
@@ -91,8 +99,8 @@ class RtiSolver:
         init_sqp_iters: int = DEFAULT_INIT_SQP_ITERS,
         restart_sqp_iters: int = DEFAULT_RESTART_SQP_ITERS,
     ) -> None:
-        if backend not in ("sparse", "condensed"):
-            raise ValueError(f"backend must be 'sparse' or 'condensed', got {backend!r}")
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         self.desc = desc
         self.backend = backend
         self.tr = Transcription(desc)
@@ -108,11 +116,7 @@ class RtiSolver:
             warm_start=warm_start,
             update_preconditioner=update_preconditioner,
         )
-        self.qp: SparseQp | CondensedQp = (
-            SparseQp(self.tr, settings, regularization)
-            if backend == "sparse"
-            else CondensedQp(self.tr, settings, regularization)
-        )
+        self.qp: ReusableQp = BACKENDS[backend](self.tr, settings, regularization)
         self.init_sqp_iters = int(init_sqp_iters)
         self.restart_sqp_iters = int(restart_sqp_iters)
         self.qp_result_hook: Callable[[QpOutcome], QpOutcome] | None = None
@@ -221,7 +225,7 @@ class RtiSolver:
         if self.qp_result_hook is not None:
             out = self.qp_result_hook(out)
         ok = out.ok
-        status = out.status if ok or out.status != "PROXQP_SOLVED" else "non-finite QP result"
+        status = out.status if ok or out.status not in SOLVED else "non-finite QP result"
         if ok:
             st = self.qp.step(out, dx0)
             X = Xp + st.dX

@@ -37,7 +37,7 @@ from hneuro.solvers.description import OcpDescription
 from hneuro.solvers.ipopt import IpoptSolver
 from hneuro.solvers.protocol import OcpSolver
 from hneuro.solvers.result import OcpSolution
-from hneuro.solvers.rti import DEFAULT_BACKEND, RtiSolver
+from hneuro.solvers.rti import RtiSolver
 
 # Measured on the default swing at N = 20 (warm-started steps): the monotone barrier update took
 # ~31 iterations per step, the adaptive update with the probing oracle 6-15. The Gauss-Newton
@@ -54,7 +54,8 @@ def make_solver(name: str, desc: OcpDescription, settings: ControllerSettings, *
                 rti_backend: str | None = None, rti_init_iters: int = 10,
                 rti_restart_iters: int = 1, compiled: bool = True) -> OcpSolver:
     """The solver called ``name`` (one of :data:`~hneuro.io.names.SOLVERS`) for ``desc``, set up
-    as the controller uses it (``settings``: the scenario's ``[controller]`` table)."""
+    as the controller uses it (``settings``: the scenario's ``[controller]`` table).
+    ``rti_backend`` overrides the table's ``rti_qp``."""
     if name == "ipopt":
         return IpoptSolver(desc, hessian=settings.hessian, max_iter=settings.max_iter,
                            max_cpu_time_s=settings.max_cpu_time_s, tol=1e-6,
@@ -64,7 +65,7 @@ def make_solver(name: str, desc: OcpDescription, settings: ControllerSettings, *
         # took at most 16 outer and ~200 inner iterations in all; a QP that does not converge
         # ran 200 outer x 1500 inner (~17 s) with ProxQP's inner cap. 40 x 50 bounds a failing
         # QP to ~0.1 s; it is then a fallback, not a stall.
-        return RtiSolver(desc, backend=rti_backend or DEFAULT_BACKEND, qp_max_iter=40,
+        return RtiSolver(desc, backend=rti_backend or settings.rti_qp, qp_max_iter=40,
                          qp_max_iter_in=50, compiled=compiled, init_sqp_iters=rti_init_iters,
                          restart_sqp_iters=rti_restart_iters)
     raise ValueError(f"solver must be one of {SOLVERS}, got {name!r}")

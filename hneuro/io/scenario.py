@@ -143,6 +143,7 @@ class ControllerSettings:
     max_iter: int = _CTL["max_iter"]
     max_cpu_time_s: float = _CTL["max_cpu_time_s"]
     hessian: str = _CTL["hessian"]
+    rti_qp: str = _CTL["rti_qp"]  # "hpipm" | "condensed" | "sparse": RTI's QP solver
     sampling_margin_m: float | None = None  # None: the inter-sample sagitta (controller.py)
     enforce: str = _CTL["enforce"]  # "substeps" | "nodes": where the barrier rows hold
     safety: str = _CTL["safety"]  # the form used when none is asked for

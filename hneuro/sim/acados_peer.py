@@ -15,7 +15,9 @@ the template interface reads —
 
 — and, since the dynamic loader read ``LD_LIBRARY_PATH`` when this process started, loads
 BLASFEO, HPIPM, qpOASES_e and acados with ``RTLD_GLOBAL`` so that a generated solver library
-finds them by soname. ``HNEURO_ACADOS_DIR`` overrides the folder.
+finds them by soname. ``HNEURO_ACADOS_DIR`` overrides the folder. Those sonames are also
+casadi's (its HPIPM plugin is our RTI's QP solver), with another ABI: a process that loads
+acados must not run our RTI, so the bench runs acados in a child process.
 
 The problem (:class:`AcadosRtiSolver`) is the controller's :class:`OcpDescription`, nothing
 re-derived: the model's discrete dynamics is the RK4 interval map ``Transcription.F`` (same
@@ -97,13 +99,9 @@ def skip_message(reason: str) -> str:
 _loaded: ModuleType | None = None
 
 
-def load_acados(target: Path | None = None) -> ModuleType:
-    """The shim: ``acados_template`` of the wheel in ``target`` (default :func:`acados_target`),
-    with the environment set and the libraries loaded; :class:`AcadosUnavailable` if not."""
-    global _loaded
-    if _loaded is not None:
-        return _loaded
-    target = acados_target() if target is None else Path(target)
+def check_install(target: Path) -> dict[str, str]:
+    """The shim's variables for the wheel in ``target`` if it is complete (loads nothing);
+    :class:`AcadosUnavailable` if it is not."""
     env = acados_env(target)
     template = Path(env["ACADOS_PYTHON_INTERFACE_PATH"])
     if not (template / "__init__.py").is_file():
@@ -114,6 +112,18 @@ def load_acados(target: Path | None = None) -> ModuleType:
         raise AcadosUnavailable(f"incomplete install in {target} (missing {', '.join(missing)})")
     if not os.access(env["TERA_PATH"], os.X_OK):
         raise AcadosUnavailable(f"template renderer {env['TERA_PATH']} is not executable")
+    return env
+
+
+def load_acados(target: Path | None = None) -> ModuleType:
+    """The shim: ``acados_template`` of the wheel in ``target`` (default :func:`acados_target`),
+    with the environment set and the libraries loaded; :class:`AcadosUnavailable` if not."""
+    global _loaded
+    if _loaded is not None:
+        return _loaded
+    target = acados_target() if target is None else Path(target)
+    env = check_install(target)
+    lib = Path(env["ACADOS_SOURCE_DIR"]) / "lib"
     ours = Path(cs.__file__).resolve()  # the project's casadi is imported (module top)
     os.environ.update(env)
     try:
@@ -134,9 +144,17 @@ def load_acados(target: Path | None = None) -> ModuleType:
     return acados_template
 
 
-def acados_status() -> tuple[ModuleType | None, str]:
-    """(acados_template, "") or (None, why not) — the import guard the bench and tests use."""
+def acados_status(load: bool = True) -> tuple[ModuleType | None, str]:
+    """(acados_template, "") or (None, why not) — the import guard the bench and tests use.
+
+    ``load=False`` only checks the install and returns (None, "") when it is complete: a
+    process that runs our RTI must not load acados's libraries, whose HPIPM and BLASFEO share
+    sonames with casadi's (HPIPM, our RTI's QP solver) but not their ABI; with both loaded the
+    second user's solves crashed. acados then runs in a process of its own."""
     try:
+        if not load:
+            check_install(acados_target())
+            return None, ""
         return load_acados(), ""
     except AcadosUnavailable as exc:
         return None, str(exc)

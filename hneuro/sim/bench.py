@@ -16,6 +16,9 @@ never in the test suite.
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+import tempfile
 import time
 import warnings
 from dataclasses import replace
@@ -33,7 +36,7 @@ from hneuro.model.layout import Q
 from hneuro.model.plant import Plant
 from hneuro.sim.closedloop import ClosedLoop
 
-HORIZONS = (10, 20, 40)
+HORIZONS = (10, 20, 40, 80)
 #: The first-step cross-check's tolerances against our Ipopt: largest |Δu₀| (inputs are
 #: activations in [0, 1]) and largest gap of the predicted toe path. Ipopt stops at its
 #: acceptable tolerance (controller.IPOPT_OPTIONS), so it is the loosest of the solvers: at
@@ -42,6 +45,12 @@ HORIZONS = (10, 20, 40)
 CROSS_CHECK_U0_TOL = 5e-3
 CROSS_CHECK_TOE_MM = 0.05
 ACADOS_CONDENSING = ("full", "partial")
+#: acados's full condensing is run up to this N: HPIPM's dense QP returned NaN from N = 40 on
+#: (18 failures in the swing), at ~0.5 s per step.
+ACADOS_FULL_MAX_N = 40
+#: Our runs per N: (label, solver, RTI QP backend). "rti" is the default backend (HPIPM);
+#: "rti-condensed" the dense condensed QP it replaced, for the before/after.
+RUNS = (("ipopt", "ipopt", None), ("rti", "rti", "hpipm"), ("rti-condensed", "rti", "condensed"))
 
 
 def _stats_ms(x) -> dict[str, float]:
@@ -81,7 +90,8 @@ def first_step_ipopt(loop: ClosedLoop, max_iter: int = 3000) -> dict:
     x0 = loop.initial_state()
     P, guess = ctl.parameters(0), ctl.reference_guess(0, x0)
     sol = ipopt.solve(x0, P, guess)
-    sqp = RtiSolver(desc, qp_eps_abs=1e-10, qp_max_iter=100000).initialize(
+    # ProxQP (condensed) solves QPs to 1e-10; HPIPM, RTI's default, stops near 1e-9
+    sqp = RtiSolver(desc, backend="condensed", qp_eps_abs=1e-10, qp_max_iter=100000).initialize(
         x0, P, guess=guess, sqp_iters=60)
     return {"x0": x0, "u0": np.asarray(sol.U[0]), "X": np.asarray(sol.X),
             "toe": _toe_nodes(loop, sol.X), "status": sol.stats.status,
@@ -227,26 +237,58 @@ def peer_acados(loop: ClosedLoop, condensing: str, ref: dict, log=print) -> dict
         "first_step_vs_ipopt": check, "build_s": build_s}}
 
 
+def _bench_scenario(N: int) -> Scenario:
+    base = Scenario()
+    return replace(base, controller=replace(base.controller, horizon=N))
+
+
+def acados_rows(N: int) -> dict[str, dict]:
+    """The acados rows at horizon N ({condensing: row}, each with its swing's toe path under
+    "toe"), from a fresh loop on the bench's subject and scenario. Runs in a process of its own
+    (:func:`acados_rows_in_own_process`)."""
+    loop = ClosedLoop(load_subject(subject_path("example")), _bench_scenario(N), solver="ipopt")
+    ref = first_step_ipopt(loop)
+    out = {}
+    for cond in ACADOS_CONDENSING:
+        if cond == "full" and N > ACADOS_FULL_MAX_N:
+            continue
+        res = peer_acados(loop, cond, ref)
+        out[cond] = res["row"] | {"toe": _toe(res["result"]).tolist()}
+    return out
+
+
+def acados_rows_in_own_process(N: int) -> dict[str, dict]:
+    """:func:`acados_rows` in a child process. acados's HPIPM and BLASFEO and casadi's (our RTI's
+    QP solver) are different builds with the same sonames, so one process can hold only one of
+    them: with both loaded, the second user's solves crashed (a segmentation fault)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "acados_rows.json"
+        subprocess.run([sys.executable, "-m", "hneuro.sim.bench", "--acados-rows", str(N),
+                        str(out)], check=True)
+        rows: dict[str, dict] = json.loads(out.read_text())
+    return rows
+
+
 def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_steps: int = 10,
               log=print) -> dict:
     """Run the benchmark, print the table and write ``bench.json``."""
     subject = load_subject(subject_path("example"))
-    base = Scenario()
     rows: list[dict[str, Any]] = []
     results: dict[str, Any] = {}
     acados_ok = False
     if peer:
         from hneuro.sim.acados_peer import acados_status, skip_message
 
-        acados_ok = acados_status()[0] is not None
+        why_not = acados_status(load=False)[1]  # acados loads in its own process only
+        acados_ok = not why_not
         if not acados_ok:
-            results["peer_acados"] = {"skipped": acados_status()[1]}
-            log(skip_message(acados_status()[1]))
+            results["peer_acados"] = {"skipped": why_not}
+            log(skip_message(why_not))
     for N in horizons:
-        sc = replace(base, controller=replace(base.controller, horizon=N))
+        sc = _bench_scenario(N)
         runs = {}
-        for solver in ("ipopt", "rti"):
-            loop = ClosedLoop(subject, sc, solver=solver)
+        for label, solver, qp in RUNS:
+            loop = ClosedLoop(subject, sc, solver=solver, rti_backend=qp)
             loop.run(progress=False)  # warm-up: compiled code loaded, caches filled
             r = loop.run(progress=False)
             s = r.summary
@@ -258,29 +300,34 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
                    "iterations_median": s["iterations"]["median"],
                    "feedback": _stats_ms(r["feedback_time_s"][:-1]),
                    "preparation": _stats_ms(r["preparation_time_s"][:-1])}
-            runs[solver] = (loop, r, row)
+            if solver == "rti":
+                row["qp"] = loop.controller.solver.backend
+            runs[label] = (loop, r, row)
             rows.append(row)
             log(_fmt(row))
-        gap = _path_gap(_toe(runs["rti"][1]), _toe(runs["ipopt"][1]))
-        runs["rti"][2]["toe_path_gap_to_ipopt_mm"] = 1e3 * gap
-        speedup = runs["ipopt"][2]["per_step"]["median_ms"] / runs["rti"][2]["per_step"][
-            "median_ms"]
-        runs["rti"][2]["speedup_over_ipopt"] = speedup
-        log(f"  N={N}: RTI toe path within {1e3 * gap:.2f} mm of Ipopt's; RTI {speedup:.0f}x "
-            f"faster per step")
+        for label in ("rti", "rti-condensed"):
+            gap = _path_gap(_toe(runs[label][1]), _toe(runs["ipopt"][1]))
+            runs[label][2]["toe_path_gap_to_ipopt_mm"] = 1e3 * gap
+            speedup = runs["ipopt"][2]["per_step"]["median_ms"] / runs[label][2]["per_step"][
+                "median_ms"]
+            runs[label][2]["speedup_over_ipopt"] = speedup
+            log(f"  N={N}: {label} toe path within {1e3 * gap:.3f} mm of Ipopt's; "
+                f"{speedup:.0f}x faster per step")
         ref = first_step_ipopt(runs["ipopt"][0]) if peer else None
-        if peer and acados_ok and ref is not None:
-            for cond in ACADOS_CONDENSING:
-                res_a = peer_acados(runs["ipopt"][0], cond, ref, log=log)
-                row = res_a["row"]
-                row["toe_path_gap_to_ipopt_mm"] = 1e3 * _path_gap(_toe(res_a["result"]),
-                                                                  _toe(runs["ipopt"][1]))
-                row["toe_path_gap_to_rti_mm"] = 1e3 * _path_gap(_toe(res_a["result"]),
-                                                                 _toe(runs["rti"][1]))
+        if peer and acados_ok:
+            if N > ACADOS_FULL_MAX_N:
+                log(f"  acados full condensing skipped at N = {N} (> {ACADOS_FULL_MAX_N}: "
+                    "its dense QP failed from N = 40)")
+            for cond, row in acados_rows_in_own_process(N).items():
+                toe = np.asarray(row.pop("toe"))
+                row["toe_path_gap_to_ipopt_mm"] = 1e3 * _path_gap(toe, _toe(runs["ipopt"][1]))
+                row["toe_path_gap_to_rti_mm"] = 1e3 * _path_gap(toe, _toe(runs["rti"][1]))
                 row["speedup_over_ipopt"] = runs["ipopt"][2]["per_step"]["median_ms"] / row[
                     "per_step"]["median_ms"]
-                row["ours_rti_over_acados"] = runs["rti"][2]["per_step"]["median_ms"] / row[
-                    "per_step"]["median_ms"]
+                for label, key in (("rti", "ours_rti_over_acados"),
+                                   ("rti-condensed", "ours_condensed_rti_over_acados")):
+                    row[key] = runs[label][2]["per_step"]["median_ms"] / row["per_step"][
+                        "median_ms"]
                 rows.append(row)
                 c = row["first_step_vs_ipopt"]
                 log(_fmt(row) + f" [{cond} condensing]")
@@ -316,18 +363,22 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
     results["growth"] = {}
     # acados's growth entry is its full-condensing row (like our condensed RTI); the partial one
     # is "acados-partial".
-    series = {"ipopt": ("ipopt", None), "rti": ("rti", None), "acados": ("acados", "full"),
+    series = {"ipopt": ("ipopt", None), "rti": ("rti", "hpipm"),
+              "rti-condensed": ("rti", "condensed"), "acados": ("acados", "full"),
               "acados-partial": ("acados", "partial")}
     for name, (solver, cond) in series.items():
-        sel = [r for r in rows if r["solver"] == solver and r.get("condensing") == cond]
+        sel = [r for r in rows if r["solver"] == solver
+               and r.get("condensing", r.get("qp")) == cond]
         Ns = np.array([r["N"] for r in sel], float)
         t = np.array([r["per_step"]["median_ms"] for r in sel])
         if len(Ns) >= 2:
             slope, icpt = np.polyfit(np.log(Ns), np.log(t), 1)
             results["growth"][name] = {"exponent": float(slope),
                                        "model": f"t ≈ {np.exp(icpt):.3g} ms · N^{slope:.2f}"}
-            if cond is not None:
+            if solver == "acados":
                 results["growth"][name]["condensing"] = cond
+            elif cond is not None:
+                results["growth"][name]["qp"] = cond
             log(f"  {name}: per-step time grows as N^{slope:.2f}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -338,7 +389,15 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
 
 def _fmt(row: dict) -> str:
     step = row["per_step"]
-    return (f"{row['solver']:>5} N={row['N']:>3}: per step median {step['median_ms']:8.2f} ms, p95"
+    name = row["solver"] + (f"/{row['qp']}" if "qp" in row else "")
+    return (f"{name:>13} N={row['N']:>3}: per step median {step['median_ms']:8.2f} ms, p95"
             f" {step['p95_ms']:8.2f} ms, real-time factor "
             f"{row['real_time_factor']:.3f}; collided={row['collided']} clearance "
             f"{row['min_clearance_mm']:+.2f} mm, failures {row['solver_failures']}")
+
+
+if __name__ == "__main__":  # the acados peer's own process: --acados-rows N OUT_JSON
+    if len(sys.argv) != 4 or sys.argv[1] != "--acados-rows":
+        sys.exit("usage: python -m hneuro.sim.bench --acados-rows N OUT_JSON")
+    rows = acados_rows(int(sys.argv[2]))
+    write_text_atomic(Path(sys.argv[3]), json.dumps(rows, default=float) + "\n")

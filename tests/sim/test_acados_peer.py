@@ -4,7 +4,9 @@ skip), its first-step solution is the same as ours. No timing assertions."""
 
 from __future__ import annotations
 
+import multiprocessing
 from dataclasses import replace
+from pathlib import Path
 
 import casadi as cs
 import numpy as np
@@ -54,21 +56,30 @@ def test_shim_variables_point_into_the_target(tmp_path):
 
 
 def _require_acados():
-    module, reason = acados_peer.acados_status()
-    if module is None:
+    module, reason = acados_peer.acados_status(load=False)  # loads nothing (see below)
+    if reason:
         pytest.skip(acados_peer.skip_message(reason))
 
 
-def test_first_step_agrees_with_ipopt(example_subject):
+def test_checking_the_install_loads_nothing():
+    """The bench's parent process and this suite run our RTI (casadi's HPIPM): acados's
+    libraries, with the same sonames, must be loaded only in processes of their own."""
+    _require_acados()
+    maps = Path("/proc/self/maps").read_text()
+    assert "acados/install/lib" not in maps
+
+
+def _first_step_agreement() -> None:
     """N = 5: acados's converged first step is our Gauss-Newton SQP's fixed point (to ~1e-11
     measured) and within the bench's cross-check tolerance of our Ipopt's."""
-    _require_acados()
+    from hneuro.io.bundled import subject_path
+    from hneuro.io.subject import load_subject
     from hneuro.sim.bench import CROSS_CHECK_TOE_MM, CROSS_CHECK_U0_TOL, first_step_ipopt
     from hneuro.solvers.rti import RtiSolver
 
     base = Scenario()
     sc = replace(base, controller=replace(base.controller, horizon=5))
-    loop = ClosedLoop(example_subject, sc, solver="ipopt")
+    loop = ClosedLoop(load_subject(subject_path("example")), sc, solver="ipopt")
     ctl = loop.controller
     desc = ctl.solver.desc
     ref = first_step_ipopt(loop)
@@ -84,8 +95,19 @@ def test_first_step_agrees_with_ipopt(example_subject):
     toe = np.array([np.asarray(fk(x[Q])).ravel() for x in X])
     assert 1e3 * np.max(np.linalg.norm(toe - ref["toe"], axis=1)) <= CROSS_CHECK_TOE_MM
 
-    sqp = RtiSolver(desc, qp_eps_abs=1e-12, qp_max_iter=100000)
+    # ProxQP reaches 1e-12; HPIPM (RTI's default) stops near 1e-9, too loose for a fixed point
+    sqp = RtiSolver(desc, backend="condensed", qp_eps_abs=1e-12, qp_max_iter=100000)
     ours = sqp.initialize(x0, P, guess=guess, sqp_iters=60)
     assert ours is not None
     np.testing.assert_allclose(U, ours.U, atol=1e-7)
     np.testing.assert_allclose(X, ours.X, atol=1e-7)
+
+
+def test_first_step_agrees_with_ipopt():
+    """:func:`_first_step_agreement` in a process of its own, where acados may load (its
+    traceback, if any, is printed above)."""
+    _require_acados()
+    proc = multiprocessing.get_context("spawn").Process(target=_first_step_agreement)
+    proc.start()
+    proc.join(900)
+    assert proc.exitcode == 0

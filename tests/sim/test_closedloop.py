@@ -74,6 +74,27 @@ def test_rti_keeps_ipopt_outcome_and_path(rti_loop, robust_ipopt):
     _assert_inputs_in_bounds(r, rti_loop.system)
 
 
+def test_rti_qp_backends_fly_the_same_swing(example_subject, rti_loop):
+    """``[controller] rti_qp`` picks RTI's QP solver; HPIPM (the default) and the condensed
+    ProxQP QP solve the same QPs, so their disturbed swings agree (measured: 0.002-0.05 mm)."""
+    assert rti_loop.controller.solver.backend == "hpipm"
+    sc = replace(SCENARIO, controller=replace(SCENARIO.controller, rti_qp="condensed"))
+    condensed = ClosedLoop(example_subject, sc, solver="rti", system=rti_loop.system)
+    assert condensed.controller.solver.backend == "condensed"
+    a, b = (loop.run(progress=False) for loop in (rti_loop, condensed))
+    assert a.summary["solver_failures"] == b.summary["solver_failures"] == 0
+    n = min(len(a["x_toe"]), len(b["x_toe"]))
+    gap = np.hypot(a["x_toe"][:n] - b["x_toe"][:n], a["z_toe"][:n] - b["z_toe"][:n])
+    assert gap.max() < 2e-4
+
+
+def test_rti_qp_choices_are_the_solvers_backends():
+    from hneuro.io.settings import SCENARIO as SCHEMA
+    from hneuro.solvers.rti import BACKENDS
+
+    assert set(SCHEMA["controller.rti_qp"].choices) == set(BACKENDS)
+
+
 def test_injected_qp_failure_falls_back_to_previous_plan(rti_loop):
     ctl = rti_loop.controller
     calls = {"n": 0}

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from hneuro.solvers.ipopt import IpoptSolver
+from hneuro.solvers.qp_common import SOLVED
 from hneuro.solvers.rti import RtiSolver
 from hneuro.solvers.toys import van_der_pol
 
@@ -21,7 +22,7 @@ def _fixed_iterations(rti, n):
     return sol
 
 
-@pytest.mark.parametrize("backend", ["sparse", "condensed"])
+@pytest.mark.parametrize("backend", ["sparse", "condensed", "hpipm"])
 def test_rti_fixed_problem_reaches_ipopt_optimum(backend):
     d = van_der_pol()  # input bound active on several intervals
     ref = IpoptSolver(d, hessian="exact", tol=1e-12).solve(X0, P)
@@ -33,12 +34,13 @@ def test_rti_fixed_problem_reaches_ipopt_optimum(backend):
     assert sol.stats.preparation_time_s > 0 and sol.stats.feedback_time_s > 0
 
 
-def test_rti_condensed_with_soft_path_constraint_reaches_ipopt_optimum():
+@pytest.mark.parametrize("backend", ["condensed", "hpipm"])
+def test_rti_with_soft_path_constraint_reaches_ipopt_optimum(backend):
     d = van_der_pol(x2_min=-0.6)
     ref = IpoptSolver(d, hessian="exact", tol=1e-12).solve(X0, P)
     free = IpoptSolver(van_der_pol(), hessian="exact").solve(X0, P)
     assert free.X[:, 1].min() < -0.8 and ref.X[:, 1].min() > -0.6 - 1e-6  # constraint matters
-    sol = _fixed_iterations(RtiSolver(d, backend="condensed", qp_eps_abs=1e-10), 15)
+    sol = _fixed_iterations(RtiSolver(d, backend=backend, qp_eps_abs=1e-10), 15)
     np.testing.assert_allclose(sol.X, ref.X, atol=1e-5)
     np.testing.assert_allclose(sol.U, ref.U, atol=1e-5)
     # slacks at QP tolerance (~1e-11) times slack_weight 1e6 shift the cost by ~1e-5
@@ -68,7 +70,7 @@ def test_warm_start_reduces_qp_iterations(backend):
         assert np.all(s.U <= d.u_ub) and np.all(s.U >= d.u_lb)
 
 
-@pytest.mark.parametrize("backend", ["sparse", "condensed"])
+@pytest.mark.parametrize("backend", ["sparse", "condensed", "hpipm"])
 @pytest.mark.parametrize("kind", ["status", "nan"])
 def test_injected_qp_failure_is_reported_and_plan_kept(backend, kind):
     d = van_der_pol()
@@ -84,7 +86,7 @@ def test_injected_qp_failure_is_reported_and_plan_kept(backend, kind):
     rti.prepare(P, shift=False)
     bad = rti.feedback(X0 + 0.1)
     assert not bad.success
-    assert bad.stats.status != "PROXQP_SOLVED"
+    assert bad.stats.status not in SOLVED
     np.testing.assert_array_equal(bad.X, good.X)
     np.testing.assert_array_equal(bad.U, good.U)
     assert np.all(np.isfinite(bad.X)) and np.isfinite(bad.cost)
@@ -130,3 +132,55 @@ def test_runaway_plan_never_reaches_proxqp(monkeypatch):
         sol = rti.step(X0, P)
     assert not sol.success and sol.stats.status == "non-finite QP data" and not calls
     assert np.all(np.isfinite(sol.U)) and np.all(np.abs(sol.U) <= 0.75)  # the plan kept
+
+
+def _prepared(backend, d, X, U):
+    rti = RtiSolver(d, backend=backend, qp_eps_abs=1e-10)
+    rti.initialize(X0, P, guess=(X, U))
+    rti.prepare(P, shift=False)
+    return rti
+
+
+def test_hpipm_qp_step_equals_the_condensed_one():
+    """The same QP (soft path rows active, input bounds active) solved in HPIPM's stage form and
+    in the condensed form gives the same step: the backends differ only in how they solve it."""
+    d = van_der_pol(x2_min=-0.6)
+    X = np.tile(X0, (d.N + 1, 1))  # a plan far from optimal: large steps, rows active
+    U = np.zeros((d.N, d.nu))
+    steps = {}
+    for backend in ("condensed", "hpipm"):
+        rti = _prepared(backend, d, X, U)
+        out = rti.qp.solve(np.zeros(d.nx))
+        assert out.ok, out.status
+        steps[backend] = rti.qp.step(out, np.zeros(d.nx))
+    a, b = steps["condensed"], steps["hpipm"]
+    assert np.abs(a.dU).max() > 0.1  # a real step, not a fixed point
+    np.testing.assert_allclose(b.dU, a.dU, atol=1e-6)
+    np.testing.assert_allclose(b.dX, a.dX, atol=1e-6)
+    np.testing.assert_allclose(b.S, a.S, atol=1e-6)
+
+
+def test_hpipm_solves_do_not_depend_on_earlier_ones():
+    """Solving QP A, then B, then A again gives A's solution to the bit (casadi's HPIPM
+    interface keeps state between evaluations of one buffer; the backend must not)."""
+    d = van_der_pol(x2_min=-0.6)
+    rti = _prepared("hpipm", d, np.tile(X0, (d.N + 1, 1)), np.zeros((d.N, d.nu)))
+    first = rti.qp.solve(np.zeros(d.nx))
+    other = rti.qp.solve(np.array([0.3, -0.2]))
+    again = rti.qp.solve(np.zeros(d.nx))
+    assert first.ok and other.ok and again.ok
+    assert np.abs(other.x - first.x).max() > 1e-3
+    np.testing.assert_array_equal(again.x, first.x)
+
+
+def test_runaway_plan_never_reaches_hpipm(monkeypatch):
+    rti = RtiSolver(van_der_pol(), backend="hpipm")
+    rti.initialize(X0, P)
+    assert rti.step(X0, P).success
+    rti.X[:] = 1e200
+    calls = []
+    monkeypatch.setattr(rti.qp, "_evaluate", lambda: calls.append(1))
+    with np.errstate(over="ignore", invalid="ignore"):
+        sol = rti.step(X0, P)
+    assert not sol.success and sol.stats.status == "non-finite QP data" and not calls
+    assert np.all(np.isfinite(sol.U)) and np.all(np.abs(sol.U) <= 0.75)

@@ -1,0 +1,177 @@
+"""The multiple-shooting QP solved by HPIPM (through casadi's ``conic`` plugin): O(N) per QP.
+
+The dense condensed QP costs O(N^2)-O(N^3) per step (condensing, and ProxQP's dense
+factorization of the N(nu+ns)-dimensional Hessian); ProxQP's sparse backend, on the same
+banded problem as this one, needed hundreds of iterations from N = 40. HPIPM is an interior
+point method whose Newton systems are solved by a Riccati recursion over the stages, so its
+work per iteration grows linearly with N — the solver acados uses.
+
+Variables, per stage (HPIPM's order [x0 u0 x1 u1 ... xN]): z = [dx_0, (du_0, s_0), dx_1, ...,
+(du_{N-1}, s_{N-1}), dx_N]. The L1 slacks s_k are stage *inputs* with the box s >= 0 and the
+linear cost w·s (casadi's interface has no soft constraints of its own), so the NLP is exactly
+the one the other backends solve. Constraints, per stage (casadi's required order): the gaps
+A_k dx_k + B_k du_k - dx_{k+1} = -d_k, then the path rows lo - c <= Cx dx_k + Cu du_k + M s_k
+<= hi - c. dx_0 is fixed by its box, so only the bounds change at feedback.
+
+No warm start: an interior point method gains little from one, and HPIPM's own cold start
+solved the leg's QPs in 10-25 iterations.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as cs
+import numpy as np
+
+from .description import FloatArray
+from .linearization import Linearization
+from .qp_common import HPIPM_SOLVED, CscPattern, QpOutcome, QpSettings, QpStep, ReusableQp
+from .transcription import Transcription
+
+#: What casadi gives HPIPM for an infinite bound (its ``inf`` option; every state is boxed by
+#: the interface). With its default, 1e8, HPIPM ran the toy OCP's QP to the iteration cap at
+#: tolerances of 1e-8 and below; with 1e6 it converged to 1e-9. No step, slack or row of these
+#: OCPs comes near 1e6.
+HPIPM_INF = 1e6
+#: The tightest KKT residual tolerance HPIPM is given (QpSettings.eps_abs below it is raised).
+HPIPM_MIN_TOL = 1e-9
+
+
+def _sparsity(p: CscPattern) -> cs.Sparsity:
+    return cs.Sparsity(p.shape[0], p.shape[1], p.indptr.tolist(), p.indices.tolist())
+
+
+class HpipmQp(ReusableQp):
+    """The RTI QP with HPIPM: built once per OCP (sparsity, structure), loaded per step."""
+
+    def __init__(self, tr: Transcription, settings: QpSettings, regularization: float) -> None:
+        d = tr.desc
+        self.tr, self.settings, self.reg = tr, settings, regularization
+        N, nx, nu, ns, m = d.N, d.nx, d.nu, d.n_soft, tr.rows.m
+        self.blk = blk = nx + nu + ns
+        self.n = n = N * blk + nx
+        self.rblk = rblk = nx + m  # constraint rows per stage: gaps, then path rows
+        k = np.arange(N)
+        ox, os_ = k * blk, k * blk + nx + nu
+        self._H = CscPattern(
+            (n, n), [(ox, ox, nx + nu, nx + nu), (os_, os_, ns, ns), ([N * blk], [N * blk], nx, nx)]
+        )
+        self._A = CscPattern(
+            (N * rblk, n),
+            [
+                (k * rblk, ox, nx, nx + nu),  # [A_k B_k]
+                # -I on dx_{k+1}: diagonal entries only (casadi's interface requires it)
+                ((k[:, None] * rblk + np.arange(nx)).ravel(),
+                 (ox[:, None] + blk + np.arange(nx)).ravel(), 1, 1),
+                (k * rblk + nx, ox, m, nx + nu),  # [Cx Cu]
+                (k * rblk + nx, os_, m, ns),  # M
+            ],
+        )
+        M = np.zeros((m, ns))  # slack incidence: +1 for "c + s >= lc", -1 for "c - s <= uc"
+        soft = tr.rows.slack >= 0
+        M[np.flatnonzero(soft), tr.rows.slack[soft]] = tr.rows.sign[soft]
+        self._M = np.broadcast_to(M, (N, m, ns))
+        self._minusI = np.full(N * nx, -1.0)
+        self._regs = np.broadcast_to(regularization * np.eye(ns), (N, ns, ns))
+        # HPIPM's residuals stall near 1e-10 (the toy OCP's QP ran to the iteration cap at 1e-10
+        # and converged in 18 iterations at 1e-9), so tighter tolerances are raised to 1e-9.
+        tol = max(settings.eps_abs, HPIPM_MIN_TOL)
+        self._opts: dict[str, Any] = {
+            "N": N, "nx": [nx] * (N + 1), "nu": [nu + ns] * N + [0], "ng": [m] * N + [0],
+            "inf": HPIPM_INF, "error_on_fail": False,
+            "hpipm": {"mode": "robust", "iter_max": max(min(settings.max_iter, 100), 50),
+                      "res_g_max": tol, "res_b_max": tol, "res_d_max": tol, "res_m_max": tol},
+        }
+        self.reset()
+        self.warm = None
+        # The QP goes in and out through preallocated numpy buffers: converting its ~10^5
+        # nonzeros to casadi DMs cost 3-5 ms per matrix per step at N = 40, more than HPIPM's
+        # solve.
+        self._in = {name: np.zeros(self.qp.nnz_in(i)) for i, name in enumerate(self.qp.name_in())}
+        self._out = {name: np.zeros(self.qp.nnz_out(i))
+                     for i, name in enumerate(self.qp.name_out())}
+        lbx = self._in["lbx"][: N * blk].reshape(N, blk)
+        ubx = self._in["ubx"][: N * blk].reshape(N, blk)
+        lbx[:, :nx], ubx[:, :nx] = -np.inf, np.inf  # states are free (dx_0 is set per solve)
+        lbx[:, nx + nu:], ubx[:, nx + nu:] = 0.0, np.inf
+        self._in["lbx"][N * blk:], self._in["ubx"][N * blk:] = -np.inf, np.inf
+        self._valid = False
+
+    def _new_qp(self) -> cs.Function:
+        qp = {"h": _sparsity(self._H), "a": _sparsity(self._A)}
+        return cs.conic("rti_qp", "hpipm", qp, self._opts)
+
+    def prepare(self, lin: Linearization, U: FloatArray, S: FloatArray) -> None:
+        """H, g, A and every bound but dx_0's about (X̄, Ū, S̄), into the solver's buffers."""
+        d, reg, q = self.tr.desc, self.reg, self._in
+        N, nx, nu = d.N, d.nx, d.nu
+        J = np.concatenate([lin.Jx, lin.Ju], axis=2)  # (N, nr, nx+nu)
+        Hs = np.einsum("kri,krj->kij", J, J) + reg * np.eye(nx + nu)
+        HN = lin.JN.T @ lin.JN + reg * np.eye(nx)
+        q["h"][:] = self._H.data([Hs, self._regs, HN[None]])
+        gs = np.einsum("kri,kr->ki", J, lin.r)
+        q["g"][: N * self.blk] = np.hstack([gs, np.tile(d.slack_weights, (N, 1))]).reshape(-1)
+        q["g"][N * self.blk:] = lin.JN.T @ lin.rN
+        AB = np.concatenate([lin.A, lin.B], axis=2)
+        CxCu = np.concatenate([lin.Cx, lin.Cu], axis=2)
+        q["a"][:] = self._A.data([AB, self._minusI, CxCu, self._M])
+        rows = self.tr.rows
+        q["lba"][:] = np.hstack([-lin.d, rows.lo - lin.c]).reshape(-1)
+        q["uba"][:] = np.hstack([-lin.d, rows.hi - lin.c]).reshape(-1)
+        box = q["lbx"][: N * self.blk].reshape(N, self.blk)
+        box[:, nx: nx + nu] = d.u_lb - U
+        box = q["ubx"][: N * self.blk].reshape(N, self.blk)
+        box[:, nx: nx + nu] = d.u_ub - U
+        self._valid = all(np.all(np.isfinite(q[k])) for k in ("h", "g", "a")) and not (
+            np.any(np.isnan(q["lba"])) or np.any(np.isnan(q["uba"])))
+
+    def solve(self, dx0: FloatArray) -> QpOutcome:
+        """Fix dx_0 = dx0 (nx,) by its box and solve."""
+        if not self._valid:
+            nan = np.full(self.n, np.nan)
+            return QpOutcome(status="non-finite QP data", x=nan, y=np.zeros(0),
+                             z=np.zeros(0), iterations=0, solve_time_s=0.0)
+        nx = self.tr.desc.nx
+        self._in["lbx"][:nx] = dx0
+        self._in["ubx"][:nx] = dx0
+        st = self._evaluate()
+        return QpOutcome(
+            status=HPIPM_SOLVED if st.get("success") else str(st.get("return_status", "?")),
+            x=self._out["x"].copy(),
+            y=self._out["lam_a"].copy(),
+            z=self._out["lam_x"].copy(),
+            iterations=int(st.get("iter_count", 0)),
+            solve_time_s=float(st.get("t_wall_total", 0.0)),
+        )
+
+    def _evaluate(self) -> dict[str, Any]:
+        """One HPIPM solve from ``_in`` into ``_out``; returns casadi's stats.
+
+        A casadi FunctionBuffer is made per solve (~10 µs): reusing one across solves gave
+        results that differed from casadi's ordinary call by up to 1e-3 from the second solve
+        on (its work memory keeps state between evaluations), and casadi's HPIPM interface adds
+        x and λ into its outputs rather than writing them, so they are zeroed first.
+        """
+        buf, trigger = self.qp.buffer()
+        for i, name in enumerate(self.qp.name_in()):
+            buf.set_arg(i, memoryview(self._in[name]))  # type: ignore[arg-type]
+        for i, name in enumerate(self.qp.name_out()):
+            self._out[name][:] = 0.0
+            buf.set_res(i, memoryview(self._out[name]))  # type: ignore[arg-type]
+        trigger()
+        stats: dict[str, Any] = buf.stats()
+        return stats
+
+    def accept(self, out: QpOutcome) -> None:
+        """Nothing to keep: HPIPM starts cold (module docstring)."""
+
+    def shift_duals(self) -> None:
+        """Nothing to shift: no warm start."""
+
+    def step(self, out: QpOutcome, dx0: FloatArray) -> QpStep:
+        d = self.tr.desc
+        N, nx, nu = d.N, d.nx, d.nu
+        zz = out.x[: N * self.blk].reshape(N, self.blk)
+        dX = np.vstack([zz[:, :nx], out.x[N * self.blk:][None, :]])
+        return QpStep(dX=dX, dU=zz[:, nx: nx + nu].copy(), S=zz[:, nx + nu:].copy())
