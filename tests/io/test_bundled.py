@@ -25,9 +25,9 @@ from hneuro.io.errors import ConfigError
 
 SUBJECTS = ("example", "fatigue_prone", "small")
 CAMPAIGNS = ("default", "enforce_margin", "enforce_no_margin", "enforce_nodes", "forms",
-             "forms_tunable", "horizon_gamma", "mismatch", "mismatch_forms", "mismatch_margin",
-             "slow_swing", "subjects")
-SCENARIOS = ("no_margin", "nodes", "slow_swing", "toe_error", "walking")
+             "forms_tunable", "horizon_gamma", "horizon_gamma_short", "mismatch", "mismatch_forms",
+             "mismatch_margin", "mismatch_margin_2x", "slow_swing", "subjects")
+SCENARIOS = ("no_margin", "nodes", "slow_swing", "toe_error", "toe_error_2x", "walking")
 SESSIONS = ("fatigue", "obstacles")
 
 
