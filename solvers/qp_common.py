@@ -86,9 +86,9 @@ class ReusableQp(abc.ABC):
     _initialized: bool
     warm: tuple[FloatArray, FloatArray] | None  # duals of the last good solve (backend's own)
 
-    @abc.abstractmethod
     def __init__(self, tr: Transcription, settings: QpSettings, regularization: float) -> None:
         """The QP of ``tr``'s OCP; ``regularization`` is added to the Hessian's diagonal."""
+        self.tr, self.settings, self.reg = tr, settings, regularization
 
     @abc.abstractmethod
     def _new_qp(self) -> ProxQp:
@@ -202,3 +202,22 @@ class CscPattern:
     def assemble(self, values: Sequence[FloatArray]) -> Any:
         """The CSC matrix (scipy.sparse.csc_matrix) of one array per block group."""
         return sp.csc_matrix((self.data(values), self.indices, self.indptr), shape=self.shape)
+
+
+def gauss_newton_blocks(
+    lin: Linearization, reg: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The stage-wise QP's Gauss-Newton cost: stage Hessians (N, nx+nu, nx+nu) and gradients
+    (N, nx+nu) over (dx_k, du_k), the terminal ones (nx, nx) and (nx,); ``reg`` on the diagonal."""
+    J = np.concatenate([lin.Jx, lin.Ju], axis=2)  # (N, nr, nx+nu)
+    Hs = np.einsum("kri,krj->kij", J, J) + reg * np.eye(J.shape[2])
+    HN = lin.JN.T @ lin.JN + reg * np.eye(lin.JN.shape[1])
+    return Hs, HN, np.einsum("kri,kr->ki", J, lin.r), lin.JN.T @ lin.rN
+
+
+def stagewise_step(x: FloatArray, N: int, nx: int, nu: int) -> QpStep:
+    """The step of a stage-wise QP solution x = [dx_0, du_0, s_0, ..., dx_N] (stage blocks of
+    nx + nu + n_soft)."""
+    zz = x[: x.size - nx].reshape(N, -1)
+    dX = np.vstack([zz[:, :nx], x[x.size - nx:][None, :]])
+    return QpStep(dX=dX, dU=zz[:, nx: nx + nu].copy(), S=zz[:, nx + nu:].copy())

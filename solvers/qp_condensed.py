@@ -34,17 +34,14 @@ from .transcription import Transcription, shift_blocks
 
 class CondensedQp(ReusableQp):
     def __init__(self, tr: Transcription, settings: QpSettings, regularization: float) -> None:
+        super().__init__(tr, settings, regularization)
         d = tr.desc
-        self.tr, self.settings, self.reg = tr, settings, regularization
         N, nu, ns, m = d.N, d.nu, d.n_soft, tr.rows.m
         self.blk = nu + ns
         self.nv = N * self.blk
         self.n_path = N * m
         self.n_in = N * m + self.nv  # path rows, then one identity row per variable (box)
-        M = np.zeros((m, ns))
-        soft = tr.rows.slack >= 0
-        M[np.flatnonzero(soft), tr.rows.slack[soft]] = tr.rows.sign[soft]
-        self._M = M
+        self._M = tr.rows.slack_incidence(ns)
         # column indices of du_k / s_k inside v
         k = np.arange(N)
         self._cu = (k * self.blk)[:, None] + np.arange(nu)[None, :]  # (N, nu)

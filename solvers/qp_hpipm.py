@@ -14,7 +14,7 @@ A_k dx_k + B_k du_k - dx_{k+1} = -d_k, then the path rows lo - c <= Cx dx_k + Cu
 <= hi - c. dx_0 is fixed by its box, so only the bounds change at feedback.
 
 No warm start: an interior point method gains little from one, and HPIPM's own cold start
-solved the leg's QPs in 10-25 iterations.
+solved the leg's QPs in 9-13 iterations (the Van der Pol toy's in 16-28).
 """
 
 from __future__ import annotations
@@ -26,7 +26,16 @@ import numpy as np
 
 from .description import FloatArray
 from .linearization import Linearization
-from .qp_common import HPIPM_SOLVED, CscPattern, QpOutcome, QpSettings, QpStep, ReusableQp
+from .qp_common import (
+    HPIPM_SOLVED,
+    CscPattern,
+    QpOutcome,
+    QpSettings,
+    QpStep,
+    ReusableQp,
+    gauss_newton_blocks,
+    stagewise_step,
+)
 from .transcription import Transcription
 
 #: What casadi gives HPIPM for an infinite bound (its ``inf`` option; every state is boxed by
@@ -46,8 +55,8 @@ class HpipmQp(ReusableQp):
     """The RTI QP with HPIPM: built once per OCP (sparsity, structure), loaded per step."""
 
     def __init__(self, tr: Transcription, settings: QpSettings, regularization: float) -> None:
+        super().__init__(tr, settings, regularization)
         d = tr.desc
-        self.tr, self.settings, self.reg = tr, settings, regularization
         N, nx, nu, ns, m = d.N, d.nx, d.nu, d.n_soft, tr.rows.m
         self.blk = blk = nx + nu + ns
         self.n = n = N * blk + nx
@@ -68,10 +77,7 @@ class HpipmQp(ReusableQp):
                 (k * rblk + nx, os_, m, ns),  # M
             ],
         )
-        M = np.zeros((m, ns))  # slack incidence: +1 for "c + s >= lc", -1 for "c - s <= uc"
-        soft = tr.rows.slack >= 0
-        M[np.flatnonzero(soft), tr.rows.slack[soft]] = tr.rows.sign[soft]
-        self._M = np.broadcast_to(M, (N, m, ns))
+        self._M = np.broadcast_to(tr.rows.slack_incidence(ns), (N, m, ns))
         self._minusI = np.full(N * nx, -1.0)
         self._regs = np.broadcast_to(regularization * np.eye(ns), (N, ns, ns))
         # HPIPM's residuals stall near 1e-10 (the toy OCP's QP ran to the iteration cap at 1e-10
@@ -106,13 +112,10 @@ class HpipmQp(ReusableQp):
         """H, g, A and every bound but dx_0's about (X̄, Ū, S̄), into the solver's buffers."""
         d, reg, q = self.tr.desc, self.reg, self._in
         N, nx, nu = d.N, d.nx, d.nu
-        J = np.concatenate([lin.Jx, lin.Ju], axis=2)  # (N, nr, nx+nu)
-        Hs = np.einsum("kri,krj->kij", J, J) + reg * np.eye(nx + nu)
-        HN = lin.JN.T @ lin.JN + reg * np.eye(nx)
+        Hs, HN, gs, gN = gauss_newton_blocks(lin, reg)
         q["h"][:] = self._H.data([Hs, self._regs, HN[None]])
-        gs = np.einsum("kri,kr->ki", J, lin.r)
         q["g"][: N * self.blk] = np.hstack([gs, np.tile(d.slack_weights, (N, 1))]).reshape(-1)
-        q["g"][N * self.blk:] = lin.JN.T @ lin.rN
+        q["g"][N * self.blk:] = gN
         AB = np.concatenate([lin.A, lin.B], axis=2)
         CxCu = np.concatenate([lin.Cx, lin.Cu], axis=2)
         q["a"][:] = self._A.data([AB, self._minusI, CxCu, self._M])
@@ -171,7 +174,4 @@ class HpipmQp(ReusableQp):
 
     def step(self, out: QpOutcome, dx0: FloatArray) -> QpStep:
         d = self.tr.desc
-        N, nx, nu = d.N, d.nx, d.nu
-        zz = out.x[: N * self.blk].reshape(N, self.blk)
-        dX = np.vstack([zz[:, :nx], out.x[N * self.blk:][None, :]])
-        return QpStep(dX=dX, dU=zz[:, nx: nx + nu].copy(), S=zz[:, nx + nu:].copy())
+        return stagewise_step(out.x, d.N, d.nx, d.nu)

@@ -22,16 +22,18 @@ from .qp_common import (
     QpStep,
     ReusableQp,
     apply_settings,
+    gauss_newton_blocks,
     load_qp,
     run_qp,
+    stagewise_step,
 )
 from .transcription import Transcription, shift_blocks
 
 
 class SparseQp(ReusableQp):
     def __init__(self, tr: Transcription, settings: QpSettings, regularization: float) -> None:
+        super().__init__(tr, settings, regularization)
         d = tr.desc
-        self.tr, self.settings, self.reg = tr, settings, regularization
         N, nx, nu, ns, m = d.N, d.nx, d.nu, d.n_soft, tr.rows.m
         self.blk = blk = nx + nu + ns
         self.n = n = N * blk + nx
@@ -60,10 +62,7 @@ class SparseQp(ReusableQp):
                 (k * mi + m + nu, os_, ns, ns),
             ],
         )
-        M = np.zeros((m, ns))  # slack incidence: +1 for "c + s >= lc", -1 for "c - s <= uc"
-        soft = tr.rows.slack >= 0
-        M[np.flatnonzero(soft), tr.rows.slack[soft]] = tr.rows.sign[soft]
-        self._M = np.broadcast_to(M, (N, m, ns))
+        self._M = np.broadcast_to(tr.rows.slack_incidence(ns), (N, m, ns))
         self._Iu = np.broadcast_to(np.eye(nu), (N, nu, nu))
         self._Is = np.broadcast_to(np.eye(ns), (N, ns, ns))
         self._Ix = np.broadcast_to(np.eye(nx), (N + 1, nx, nx))
@@ -81,16 +80,10 @@ class SparseQp(ReusableQp):
     def prepare(self, lin: Linearization, U: FloatArray, S: FloatArray) -> None:
         """Build H, g, A, C, l, u about (X̄, Ū, S̄) and hand them to ProxQP (b set later)."""
         d, reg = self.tr.desc, self.reg
-        N, nx, nu, ns = d.N, d.nx, d.nu, d.n_soft
-        J = np.concatenate([lin.Jx, lin.Ju], axis=2)  # (N, nr, nx+nu)
-        Hs = np.einsum("kri,krj->kij", J, J) + reg * np.eye(nx + nu)
-        HN = lin.JN.T @ lin.JN + reg * np.eye(nx)
+        N, nx, ns = d.N, d.nx, d.n_soft
+        Hs, HN, gs, gN = gauss_newton_blocks(lin, reg)
         H = self._H.assemble([Hs, np.broadcast_to(reg * np.eye(ns), (N, ns, ns)), HN])
-        gs = np.einsum("kri,kr->ki", J, lin.r)  # (N, nx+nu)
-        g = np.concatenate(
-            [np.hstack([gs, np.tile(d.slack_weights, (N, 1))]).reshape(-1),
-             lin.JN.T @ lin.rN]
-        )
+        g = np.concatenate([np.hstack([gs, np.tile(d.slack_weights, (N, 1))]).reshape(-1), gN])
         A = self._A.assemble([self._Ix, -lin.A, -lin.B])
         self._b = np.concatenate([np.zeros(nx), lin.d.reshape(-1)])
         C = self._C.assemble([lin.Cx, lin.Cu, self._M, self._Iu, self._Is])
@@ -123,7 +116,4 @@ class SparseQp(ReusableQp):
 
     def step(self, out: QpOutcome, dx0: FloatArray) -> QpStep:
         d = self.tr.desc
-        N, nx, nu = d.N, d.nx, d.nu
-        zz = out.x[: N * self.blk].reshape(N, self.blk)
-        dX = np.vstack([zz[:, :nx], out.x[N * self.blk :][None, :]])
-        return QpStep(dX=dX, dU=zz[:, nx : nx + nu].copy(), S=zz[:, nx + nu :].copy())
+        return stagewise_step(out.x, d.N, d.nx, d.nu)

@@ -41,6 +41,13 @@ class RowMap:
         """Solver rows per interval."""
         return int(self.src.size)
 
+    def slack_incidence(self, n_soft: int) -> FloatArray:
+        """(m, n_soft): +1 where row i reads "c + s >= lc", -1 for "c - s <= uc", else 0."""
+        M = np.zeros((self.m, n_soft))
+        soft = self.slack >= 0
+        M[np.flatnonzero(soft), self.slack[soft]] = self.sign[soft]
+        return M
+
 
 def build_row_map(desc: OcpDescription) -> RowMap:
     """The solver rows of one interval (see the module docstring)."""
