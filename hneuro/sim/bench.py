@@ -35,6 +35,7 @@ from hneuro.io.subject import load_subject
 from hneuro.model.layout import Q
 from hneuro.model.plant import Plant
 from hneuro.sim.closedloop import ClosedLoop
+from hneuro.solvers.transcription import Transcription
 
 HORIZONS = (10, 20, 40, 80)
 #: The first-step cross-check's tolerances against our Ipopt: largest |Δu₀| (inputs are
@@ -130,19 +131,33 @@ def peer_do_mpc(loop: ClosedLoop, n_steps: int, ref: dict | None = None) -> dict
     if path is None:  # the controller's OCP always has its barrier rows
         raise ValueError("peer_do_mpc needs an OCP with path constraints")
     F = ctl.solver.integrator  # the very discretization our solvers plan with
+    rows = Transcription(desc).rows
+    ns = desc.n_soft
     model = do_mpc.model.Model("discrete", "SX")
     x = model.set_variable("_x", "x", (desc.nx, 1))
-    u = model.set_variable("_u", "u", (desc.nu, 1))
+    # Our L1 slacks are one per soft row and interval, shared by its sub-steps; do-mpc's soft
+    # constraints have one slack per row and sub-step (a sum of violations, not their maximum:
+    # another NLP once a slack is active, as the robust rows' often are). So, as in the acados
+    # peer, the slacks are extra inputs σ >= 0 with the linear cost w·σ and the rows are hard.
+    u = model.set_variable("_u", "u", (desc.nu + ns, 1))
     p = model.set_variable("_tvp", "p", (desc.np_, 1))
-    x_end, X_sub = F(x, u, p)
+    ua, sigma = u[:desc.nu], u[desc.nu:]
+    x_end, X_sub = F(x, ua, p)
     model.set_rhs("x", x_end)
-    r = desc.stage_residual(x, u, p, x_end)
-    model.set_expression("lterm", 0.5 * cs.sumsqr(r))
+    r = desc.stage_residual(x, ua, p, x_end)
+    model.set_expression("lterm", 0.5 * cs.sumsqr(r) + cs.dot(desc.slack_weights, sigma))
     model.set_expression("mterm", 0.5 * cs.sumsqr(desc.terminal_residual(x, p)))
     prev = [x] + [X_sub[:, j] for j in range(desc.n_sub - 1)]
-    c = cs.vertcat(*[desc.path_at(X_sub[:, j], u, p, (j + 1) / desc.n_sub, prev[j])
+    c = cs.vertcat(*[desc.path_at(X_sub[:, j], ua, p, (j + 1) / desc.n_sub, prev[j])
                      for j in range(desc.n_sub)])
-    model.set_expression("cbf", -c)
+    # the solver rows: lo <= c[src] + sign σ[slack] <= hi, as -(...) <= -lo for finite lo and
+    # (...) <= hi for finite hi
+    M = rows.slack_incidence(ns)
+    g = c[rows.src.tolist()] + cs.mtimes(M, sigma)
+    lo_rows, hi_rows = np.isfinite(rows.lo), np.isfinite(rows.hi)
+    cons = cs.vertcat(-g[np.flatnonzero(lo_rows).tolist()], g[np.flatnonzero(hi_rows).tolist()])
+    ub = np.concatenate([-rows.lo[lo_rows], rows.hi[hi_rows]])
+    model.set_expression("rows", cons)
     model.setup()
     mpc = do_mpc.controller.MPC(model)
     mpc.settings.n_horizon = desc.N
@@ -151,15 +166,10 @@ def peer_do_mpc(loop: ClosedLoop, n_steps: int, ref: dict | None = None) -> dict
     mpc.settings.nlpsol_opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes",
                                 "ipopt.max_iter": 100, "ipopt.tol": 1e-6}
     mpc.set_objective(lterm=model.aux["lterm"], mterm=model.aux["mterm"])
-    mpc.set_rterm(u=np.zeros(desc.nu))
-    mpc.bounds["lower", "_u", "u"] = desc.u_lb
-    mpc.bounds["upper", "_u", "u"] = desc.u_ub
-    # do-mpc gives every row its own slack: the rows' weights, per sub-step (rows are sub-step
-    # major, like ours); a scalar weight no longer fits the backed forms' two weights.
-    weights = np.zeros(desc.nc)
-    weights[desc.path_bounds()[2]] = desc.slack_weights
-    mpc.set_nl_cons("cbf", model.aux["cbf"], ub=np.zeros(c.numel()), soft_constraint=True,
-                    penalty_term_cons=np.tile(weights, desc.n_sub))
+    mpc.set_rterm(u=np.zeros(desc.nu + ns))
+    mpc.bounds["lower", "_u", "u"] = np.concatenate([desc.u_lb, np.zeros(ns)])
+    mpc.bounds["upper", "_u", "u"] = np.concatenate([desc.u_ub, np.full(ns, np.inf)])
+    mpc.set_nl_cons("rows", model.aux["rows"], ub=ub)
     tvp = mpc.get_tvp_template()
 
     def tvp_fun(t_now):
@@ -184,6 +194,8 @@ def peer_do_mpc(loop: ClosedLoop, n_steps: int, ref: dict | None = None) -> dict
             X = np.array([np.asarray(mpc.opt_x_num["_x", j, 0, -1]).ravel()
                           for j in range(desc.N + 1)])
             check = _cross_check(loop, ref, u0, X)
+            check["peer_status"] = str(mpc.solver_stats.get("return_status", "?"))
+            check["peer_iterations"] = int(mpc.solver_stats.get("iter_count", -1))
         plant.step(np.clip(u0[:loop.system.u_min.size], loop.system.u_min, loop.system.u_max),
                    desc.dt)
     out = {"per_step": _stats_ms(times), "n_steps": n_steps,
@@ -358,7 +370,8 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
                 if c is not None:
                     verdict = "agrees" if c["agrees"] else "DISAGREES"
                     log(f"  do-mpc first step vs Ipopt: |du0| {c['u0_max_abs_diff']:.1e}, toe "
-                        f"{c['toe_path_gap_mm']:.4f} mm ({verdict})")
+                        f"{c['toe_path_gap_mm']:.4f} mm ({verdict}; do-mpc's Ipopt: "
+                        f"{c['peer_status']}, {c['peer_iterations']} iterations)")
     results["rows"] = rows
     results["growth"] = {}
     # acados's growth entry is its full-condensing row (like our condensed RTI); the partial one
