@@ -1,0 +1,25 @@
+"""The bench's do-mpc peer solves our NLP: its first step agrees with our Ipopt's. do-mpc is in
+the ``bench`` extra (``make bench``), not in CI's ``test`` one: there this skips. No timing."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from hneuro.io.scenario import Scenario
+from hneuro.sim.closedloop import ClosedLoop
+
+
+def test_do_mpc_first_step_agrees_with_ipopt(example_subject):
+    pytest.importorskip("do_mpc")
+    from hneuro.sim.bench import first_step_ipopt, peer_do_mpc
+
+    base = Scenario()
+    sc = replace(base, controller=replace(base.controller, horizon=5))
+    loop = ClosedLoop(example_subject, sc, solver="ipopt")
+    res = peer_do_mpc(loop, 1, first_step_ipopt(loop))
+    assert res is not None
+    check = res["first_step_vs_ipopt"]
+    assert check["peer_status"] == "Solve_Succeeded"
+    assert check["agrees"], check  # |Δu₀| <= 5e-3 and the toe path within 0.05 mm
