@@ -45,6 +45,10 @@ from .transcription import Transcription
 HPIPM_INF = 1e6
 #: The tightest KKT residual tolerance HPIPM is given (QpSettings.eps_abs below it is raised).
 HPIPM_MIN_TOL = 1e-9
+#: HPIPM's iteration cap (QpSettings.max_iter counts ProxQP's outer iterations, another unit).
+#: The leg's QPs take 9-13 iterations, up to 75 at γ₁ = 30 on the small subject, where a cap of
+#: 50 made 2-4 fallbacks per swing; 150 bounds a failing QP to ~0.1 s at N = 20.
+HPIPM_MAX_ITER = 150
 
 
 def _sparsity(p: CscPattern) -> cs.Sparsity:
@@ -86,7 +90,7 @@ class HpipmQp(ReusableQp):
         self._opts: dict[str, Any] = {
             "N": N, "nx": [nx] * (N + 1), "nu": [nu + ns] * N + [0], "ng": [m] * N + [0],
             "inf": HPIPM_INF, "error_on_fail": False,
-            "hpipm": {"mode": "robust", "iter_max": max(min(settings.max_iter, 100), 50),
+            "hpipm": {"mode": "robust", "iter_max": HPIPM_MAX_ITER,
                       "res_g_max": tol, "res_b_max": tol, "res_d_max": tol, "res_m_max": tol},
         }
         self.reset()
