@@ -204,20 +204,41 @@ class CscPattern:
         return sp.csc_matrix((self.data(values), self.indices, self.indptr), shape=self.shape)
 
 
-def gauss_newton_blocks(
-    lin: Linearization, reg: float
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """The stage-wise QP's Gauss-Newton cost: stage Hessians (N, nx+nu, nx+nu) and gradients
-    (N, nx+nu) over (dx_k, du_k), the terminal ones (nx, nx) and (nx,); ``reg`` on the diagonal."""
-    J = np.concatenate([lin.Jx, lin.Ju], axis=2)  # (N, nr, nx+nu)
-    Hs = np.einsum("kri,krj->kij", J, J) + reg * np.eye(J.shape[2])
-    HN = lin.JN.T @ lin.JN + reg * np.eye(lin.JN.shape[1])
-    return Hs, HN, np.einsum("kri,kr->ki", J, lin.r), lin.JN.T @ lin.rN
+class StagewiseQp(ReusableQp):
+    """A QP that keeps the states (ProxQP sparse, HPIPM): the variables z = [dx_0, du_0, s_0,
+    ..., dx_{N-1}, du_{N-1}, s_{N-1}, dx_N] in stage blocks of ``blk`` = nx + nu + n_soft, and
+    what the backends share on them — the Gauss-Newton Hessian's block pattern and values, the
+    slack incidence, the step. Subclasses add their constraints and solver."""
 
+    def __init__(self, tr: Transcription, settings: QpSettings, regularization: float, *,
+                 upper_hessian: bool = False) -> None:
+        super().__init__(tr, settings, regularization)
+        d = tr.desc
+        N, nx, nu, ns, m = d.N, d.nx, d.nu, d.n_soft, tr.rows.m
+        self.blk = blk = nx + nu + ns
+        self.n = n = N * blk + nx
+        k = np.arange(N)
+        self._ox, self._ou, self._os = k * blk, k * blk + nx, k * blk + nx + nu  # block offsets
+        self._H = CscPattern(
+            (n, n), [(self._ox, self._ox, nx + nu, nx + nu), (self._os, self._os, ns, ns),
+                     ([N * blk], [N * blk], nx, nx)], upper_only=upper_hessian)
+        self._H_slack = np.broadcast_to(regularization * np.eye(ns), (N, ns, ns))
+        # +1 for "c + s >= lc", -1 for "c - s <= uc", per interval
+        self._M = np.broadcast_to(tr.rows.slack_incidence(ns), (N, m, ns))
 
-def stagewise_step(x: FloatArray, N: int, nx: int, nu: int) -> QpStep:
-    """The step of a stage-wise QP solution x = [dx_0, du_0, s_0, ..., dx_N] (stage blocks of
-    nx + nu + n_soft)."""
-    zz = x[: x.size - nx].reshape(N, -1)
-    dX = np.vstack([zz[:, :nx], x[x.size - nx:][None, :]])
-    return QpStep(dX=dX, dU=zz[:, nx: nx + nu].copy(), S=zz[:, nx + nu:].copy())
+    def _cost(self, lin: Linearization) -> tuple[list[FloatArray], FloatArray, FloatArray]:
+        """The Gauss-Newton cost about the plan: the Hessian's block values for ``_H``, the
+        stage gradients (N, nx+nu) over (dx_k, du_k) and the terminal one (nx,); the
+        regularization on the diagonal (the slacks' linear cost is the subclass's)."""
+        J = np.concatenate([lin.Jx, lin.Ju], axis=2)  # (N, nr, nx+nu)
+        Hs = np.einsum("kri,krj->kij", J, J) + self.reg * np.eye(J.shape[2])
+        HN = lin.JN.T @ lin.JN + self.reg * np.eye(lin.JN.shape[1])
+        gs = np.einsum("kri,kr->ki", J, lin.r)
+        return [Hs, self._H_slack, HN[None]], gs, lin.JN.T @ lin.rN
+
+    def step(self, out: QpOutcome, dx0: FloatArray) -> QpStep:
+        d = self.tr.desc
+        N, nx, nu = d.N, d.nx, d.nu
+        zz = out.x[: N * self.blk].reshape(N, self.blk)
+        dX = np.vstack([zz[:, :nx], out.x[N * self.blk:][None, :]])
+        return QpStep(dX=dX, dU=zz[:, nx: nx + nu].copy(), S=zz[:, nx + nu:].copy())

@@ -26,16 +26,7 @@ import numpy as np
 
 from .description import FloatArray
 from .linearization import Linearization
-from .qp_common import (
-    HPIPM_SOLVED,
-    CscPattern,
-    QpOutcome,
-    QpSettings,
-    QpStep,
-    ReusableQp,
-    gauss_newton_blocks,
-    stagewise_step,
-)
+from .qp_common import HPIPM_SOLVED, CscPattern, QpOutcome, QpSettings, StagewiseQp
 from .transcription import Transcription
 
 #: What casadi gives HPIPM for an infinite bound (its ``inf`` option; every state is boxed by
@@ -55,21 +46,16 @@ def _sparsity(p: CscPattern) -> cs.Sparsity:
     return cs.Sparsity(p.shape[0], p.shape[1], p.indptr.tolist(), p.indices.tolist())
 
 
-class HpipmQp(ReusableQp):
+class HpipmQp(StagewiseQp):
     """The RTI QP with HPIPM: built once per OCP (sparsity, structure), loaded per step."""
 
     def __init__(self, tr: Transcription, settings: QpSettings, regularization: float) -> None:
-        super().__init__(tr, settings, regularization)
+        super().__init__(tr, settings, regularization)  # casadi's conic: the full Hessian
         d = tr.desc
         N, nx, nu, ns, m = d.N, d.nx, d.nu, d.n_soft, tr.rows.m
-        self.blk = blk = nx + nu + ns
-        self.n = n = N * blk + nx
-        self.rblk = rblk = nx + m  # constraint rows per stage: gaps, then path rows
+        n, blk, ox, os_ = self.n, self.blk, self._ox, self._os
+        rblk = nx + m  # constraint rows per stage: gaps, then path rows
         k = np.arange(N)
-        ox, os_ = k * blk, k * blk + nx + nu
-        self._H = CscPattern(
-            (n, n), [(ox, ox, nx + nu, nx + nu), (os_, os_, ns, ns), ([N * blk], [N * blk], nx, nx)]
-        )
         self._A = CscPattern(
             (N * rblk, n),
             [
@@ -81,9 +67,7 @@ class HpipmQp(ReusableQp):
                 (k * rblk + nx, os_, m, ns),  # M
             ],
         )
-        self._M = np.broadcast_to(tr.rows.slack_incidence(ns), (N, m, ns))
         self._minusI = np.full(N * nx, -1.0)
-        self._regs = np.broadcast_to(regularization * np.eye(ns), (N, ns, ns))
         # HPIPM's residuals stall near 1e-10 (the toy OCP's QP ran to the iteration cap at 1e-10
         # and converged in 18 iterations at 1e-9), so tighter tolerances are raised to 1e-9.
         tol = max(settings.eps_abs, HPIPM_MIN_TOL)
@@ -94,17 +78,19 @@ class HpipmQp(ReusableQp):
                       "res_g_max": tol, "res_b_max": tol, "res_d_max": tol, "res_m_max": tol},
         }
         self.reset()
-        self.warm = None
         # The QP goes in and out through preallocated numpy buffers: converting its ~10^5
         # nonzeros to casadi DMs cost 3-5 ms per matrix per step at N = 40, more than HPIPM's
-        # solve.
-        self._in = {name: np.zeros(self.qp.nnz_in(i)) for i, name in enumerate(self.qp.name_in())}
-        self._out = {name: np.zeros(self.qp.nnz_out(i))
-                     for i, name in enumerate(self.qp.name_out())}
-        lbx = self._in["lbx"][: N * blk].reshape(N, blk)
-        ubx = self._in["ubx"][: N * blk].reshape(N, blk)
-        lbx[:, :nx], ubx[:, :nx] = -np.inf, np.inf  # states are free (dx_0 is set per solve)
-        lbx[:, nx + nu:], ubx[:, nx + nu:] = 0.0, np.inf
+        # solve. What never changes (the state and slack boxes, the slacks' linear cost) is
+        # written once here; ``prepare`` writes the rest through the per-stage views.
+        self._names_in, self._names_out = self.qp.name_in(), self.qp.name_out()
+        self._in = {name: np.zeros(self.qp.nnz_in(i)) for i, name in enumerate(self._names_in)}
+        self._out = {name: np.zeros(self.qp.nnz_out(i)) for i, name in enumerate(self._names_out)}
+        self._g = self._in["g"][: N * blk].reshape(N, blk)
+        self._lbx = self._in["lbx"][: N * blk].reshape(N, blk)
+        self._ubx = self._in["ubx"][: N * blk].reshape(N, blk)
+        self._g[:, nx + nu:] = d.slack_weights
+        self._lbx[:, :nx], self._ubx[:, :nx] = -np.inf, np.inf  # free (dx_0: set per solve)
+        self._lbx[:, nx + nu:], self._ubx[:, nx + nu:] = 0.0, np.inf
         self._in["lbx"][N * blk:], self._in["ubx"][N * blk:] = -np.inf, np.inf
         self._valid = False
 
@@ -114,11 +100,11 @@ class HpipmQp(ReusableQp):
 
     def prepare(self, lin: Linearization, U: FloatArray, S: FloatArray) -> None:
         """H, g, A and every bound but dx_0's about (X̄, Ū, S̄), into the solver's buffers."""
-        d, reg, q = self.tr.desc, self.reg, self._in
+        d, q = self.tr.desc, self._in
         N, nx, nu = d.N, d.nx, d.nu
-        Hs, HN, gs, gN = gauss_newton_blocks(lin, reg)
-        q["h"][:] = self._H.data([Hs, self._regs, HN[None]])
-        q["g"][: N * self.blk] = np.hstack([gs, np.tile(d.slack_weights, (N, 1))]).reshape(-1)
+        H_blocks, gs, gN = self._cost(lin)
+        q["h"][:] = self._H.data(H_blocks)
+        self._g[:, : nx + nu] = gs
         q["g"][N * self.blk:] = gN
         AB = np.concatenate([lin.A, lin.B], axis=2)
         CxCu = np.concatenate([lin.Cx, lin.Cu], axis=2)
@@ -126,10 +112,8 @@ class HpipmQp(ReusableQp):
         rows = self.tr.rows
         q["lba"][:] = np.hstack([-lin.d, rows.lo - lin.c]).reshape(-1)
         q["uba"][:] = np.hstack([-lin.d, rows.hi - lin.c]).reshape(-1)
-        box = q["lbx"][: N * self.blk].reshape(N, self.blk)
-        box[:, nx: nx + nu] = d.u_lb - U
-        box = q["ubx"][: N * self.blk].reshape(N, self.blk)
-        box[:, nx: nx + nu] = d.u_ub - U
+        self._lbx[:, nx: nx + nu] = d.u_lb - U
+        self._ubx[:, nx: nx + nu] = d.u_ub - U
         self._valid = all(np.all(np.isfinite(q[k])) for k in ("h", "g", "a")) and not (
             np.any(np.isnan(q["lba"])) or np.any(np.isnan(q["uba"])))
 
@@ -161,9 +145,9 @@ class HpipmQp(ReusableQp):
         x and λ into its outputs rather than writing them, so they are zeroed first.
         """
         buf, trigger = self.qp.buffer()
-        for i, name in enumerate(self.qp.name_in()):
+        for i, name in enumerate(self._names_in):
             buf.set_arg(i, memoryview(self._in[name]))  # type: ignore[arg-type]
-        for i, name in enumerate(self.qp.name_out()):
+        for i, name in enumerate(self._names_out):
             self._out[name][:] = 0.0
             buf.set_res(i, memoryview(self._out[name]))  # type: ignore[arg-type]
         trigger()
@@ -175,7 +159,3 @@ class HpipmQp(ReusableQp):
 
     def shift_duals(self) -> None:
         """Nothing to shift: no warm start."""
-
-    def step(self, out: QpOutcome, dx0: FloatArray) -> QpStep:
-        d = self.tr.desc
-        return stagewise_step(out.x, d.N, d.nx, d.nu)

@@ -19,38 +19,29 @@ from .qp_common import (
     ProxQp,
     QpOutcome,
     QpSettings,
-    QpStep,
-    ReusableQp,
+    StagewiseQp,
     apply_settings,
-    gauss_newton_blocks,
     load_qp,
     run_qp,
-    stagewise_step,
 )
 from .transcription import Transcription, shift_blocks
 
 
-class SparseQp(ReusableQp):
+class SparseQp(StagewiseQp):
     def __init__(self, tr: Transcription, settings: QpSettings, regularization: float) -> None:
-        super().__init__(tr, settings, regularization)
+        super().__init__(tr, settings, regularization, upper_hessian=True)  # ProxQP: upper
         d = tr.desc
         N, nx, nu, ns, m = d.N, d.nx, d.nu, d.n_soft, tr.rows.m
-        self.blk = blk = nx + nu + ns
-        self.n = n = N * blk + nx
+        n, ox, ou, os_ = self.n, self._ox, self._ou, self._os
         self.n_eq = (N + 1) * nx
         self.mi = mi = m + nu + ns
         self.n_in = N * mi
         k = np.arange(N)
-        ox, ou, os_ = k * blk, k * blk + nx, k * blk + nx + nu
-        self._H = CscPattern(
-            (n, n),
-            [(ox, ox, nx + nu, nx + nu), (os_, os_, ns, ns), ([N * blk], [N * blk], nx, nx)],
-            upper_only=True,
-        )
         kk = np.arange(N + 1)
         self._A = CscPattern(
             (self.n_eq, n),
-            [(kk * nx, kk * blk, nx, nx), ((k + 1) * nx, ox, nx, nx), ((k + 1) * nx, ou, nx, nu)],
+            [(kk * nx, kk * self.blk, nx, nx), ((k + 1) * nx, ox, nx, nx),
+             ((k + 1) * nx, ou, nx, nu)],
         )
         self._C = CscPattern(
             (self.n_in, n),
@@ -62,7 +53,6 @@ class SparseQp(ReusableQp):
                 (k * mi + m + nu, os_, ns, ns),
             ],
         )
-        self._M = np.broadcast_to(tr.rows.slack_incidence(ns), (N, m, ns))
         self._Iu = np.broadcast_to(np.eye(nu), (N, nu, nu))
         self._Is = np.broadcast_to(np.eye(ns), (N, ns, ns))
         self._Ix = np.broadcast_to(np.eye(nx), (N + 1, nx, nx))
@@ -79,10 +69,10 @@ class SparseQp(ReusableQp):
 
     def prepare(self, lin: Linearization, U: FloatArray, S: FloatArray) -> None:
         """Build H, g, A, C, l, u about (X̄, Ū, S̄) and hand them to ProxQP (b set later)."""
-        d, reg = self.tr.desc, self.reg
+        d = self.tr.desc
         N, nx, ns = d.N, d.nx, d.n_soft
-        Hs, HN, gs, gN = gauss_newton_blocks(lin, reg)
-        H = self._H.assemble([Hs, np.broadcast_to(reg * np.eye(ns), (N, ns, ns)), HN])
+        H_blocks, gs, gN = self._cost(lin)
+        H = self._H.assemble(H_blocks)
         g = np.concatenate([np.hstack([gs, np.tile(d.slack_weights, (N, 1))]).reshape(-1), gN])
         A = self._A.assemble([self._Ix, -lin.A, -lin.B])
         self._b = np.concatenate([np.zeros(nx), lin.d.reshape(-1)])
@@ -113,7 +103,3 @@ class SparseQp(ReusableQp):
         if self.warm is not None:
             d = self.tr.desc
             self.warm = (shift_blocks(self.warm[0], d.N + 1), shift_blocks(self.warm[1], d.N))
-
-    def step(self, out: QpOutcome, dx0: FloatArray) -> QpStep:
-        d = self.tr.desc
-        return stagewise_step(out.x, d.N, d.nx, d.nu)

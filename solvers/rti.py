@@ -24,10 +24,11 @@ Backends (``backend=``):
   "condensed"  states eliminated, scaled, ProxQP dense: O(N^2) condensing and a dense QP of
                N(nu+ns) variables; fastest for short horizons and tiny models.
   "sparse"     the multiple-shooting QP for ProxQP's sparse backend.
-On the leg (example subject, robust-relaxed, per step, N = 10 / 20 / 40 / 80): hpipm 8.2 / 13 /
-19 / 44 ms, condensed 8.8 / 18 / 91 / 426 ms; sparse needed hundreds of ProxQP iterations from
-N = 40 and failed. On the Van der Pol toy (``python -m hneuro.solvers.toybench``, no path
-constraint) the condensed QP solved in 0.05-0.18 ms at N = 10-40 against sparse's 0.16-1.33 ms.
+On the leg (``hneuro bench``, example subject, robust-relaxed, median per step, N = 10 / 20 /
+40 / 80): hpipm 6.4 / 9.3 / 19.1 / 39.8 ms, condensed 5.5 / 16.1 / 63.6 / 521 ms (README,
+Speed); sparse needed hundreds of ProxQP iterations from N = 40 and failed. On the Van der
+Pol toy (``python -m hneuro.solvers.toybench``, no path constraint) the condensed QP solved in
+0.05-0.18 ms at N = 10-40 against sparse's 0.16-1.33 ms.
 Known limitation of ProxQP: with soft path constraints (L1 slacks) in CLOSED loop it often
 needs thousands of iterations / hits max_iter, worst for the unscaled sparse backend; such
 steps are reported as failures (plan kept). Fixed-problem iteration converges.
@@ -100,7 +101,7 @@ class RtiSolver:
         restart_sqp_iters: int = DEFAULT_RESTART_SQP_ITERS,
     ) -> None:
         if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+            raise ValueError(f"backend must be one of {tuple(BACKENDS)}, got {backend!r}")
         self.desc = desc
         self.backend = backend
         self.tr = Transcription(desc)

@@ -416,9 +416,9 @@ SCENARIO = Schema("scenario", "Scenario file", (
             POSITIVE),
     Setting("controller.hessian", "choice", "-", "Ipopt Hessian", "gauss-newton",
             choices=("gauss-newton", "exact")),
-    # RTI per step on the example swing (robust-relaxed), N = 10 / 20 / 40 / 80: HPIPM 8.2 / 13 /
-    # 19 / 44 ms, the condensed QP 8.8 / 18 / 91 / 426 ms, the same toe path to 0.05 mm. HPIPM's
-    # Riccati recursion is linear in N; condensing and a dense QP are not.
+    # RTI per step (hneuro bench, N = 10 / 20 / 40 / 80): HPIPM 6.4 / 9.3 / 19.1 / 39.8 ms, the
+    # condensed QP 5.5 / 16.1 / 63.6 / 521 ms, the same toe path to 0.05 mm. HPIPM's Riccati
+    # recursion is linear in N; condensing and a dense QP are not. (solvers.rti.BACKENDS)
     Setting("controller.rti_qp", "choice", "-",
             "RTI's QP solver: HPIPM on the stage-wise QP, or ProxQP on the condensed (dense) "
             "or the sparse QP", "hpipm", choices=("hpipm", "condensed", "sparse")),

@@ -144,20 +144,24 @@ def load_acados(target: Path | None = None) -> ModuleType:
     return acados_template
 
 
-def acados_status(load: bool = True) -> tuple[ModuleType | None, str]:
-    """(acados_template, "") or (None, why not) — the import guard the bench and tests use.
-
-    ``load=False`` only checks the install and returns (None, "") when it is complete: a
-    process that runs our RTI must not load acados's libraries, whose HPIPM and BLASFEO share
-    sonames with casadi's (HPIPM, our RTI's QP solver) but not their ABI; with both loaded the
-    second user's solves crashed. acados then runs in a process of its own."""
+def acados_status() -> tuple[ModuleType | None, str]:
+    """(acados_template, "") or (None, why not) — the import guard of acados's own process."""
     try:
-        if not load:
-            check_install(acados_target())
-            return None, ""
         return load_acados(), ""
     except AcadosUnavailable as exc:
         return None, str(exc)
+
+
+def why_unavailable() -> str:
+    """Why acados cannot run here ("" if it can), from its files alone: nothing is loaded. A
+    process that runs our RTI must not load acados's libraries, whose HPIPM and BLASFEO share
+    sonames with casadi's (HPIPM is our RTI's QP solver) but not their ABI; with both loaded
+    the second user's solves crashed. acados then runs in a process of its own."""
+    try:
+        check_install(acados_target())
+    except AcadosUnavailable as exc:
+        return str(exc)
+    return ""
 
 
 def _sha(path: Path) -> str:

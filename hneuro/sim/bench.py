@@ -16,6 +16,7 @@ never in the test suite.
 from __future__ import annotations
 
 import json
+import pickle
 import subprocess
 import sys
 import tempfile
@@ -35,7 +36,7 @@ from hneuro.io.subject import load_subject
 from hneuro.model.layout import Q
 from hneuro.model.plant import Plant
 from hneuro.sim.closedloop import ClosedLoop
-from hneuro.solvers.transcription import Transcription
+from hneuro.solvers.transcription import build_row_map
 
 HORIZONS = (10, 20, 40, 80)
 #: The first-step cross-check's tolerances against our Ipopt: largest |Δu₀| (inputs are
@@ -131,7 +132,7 @@ def peer_do_mpc(loop: ClosedLoop, n_steps: int, ref: dict | None = None) -> dict
     if path is None:  # the controller's OCP always has its barrier rows
         raise ValueError("peer_do_mpc needs an OCP with path constraints")
     F = ctl.solver.integrator  # the very discretization our solvers plan with
-    rows = Transcription(desc).rows
+    rows = build_row_map(desc)
     ns = desc.n_soft
     model = do_mpc.model.Model("discrete", "SX")
     x = model.set_variable("_x", "x", (desc.nx, 1))
@@ -254,12 +255,12 @@ def _bench_scenario(N: int) -> Scenario:
     return replace(base, controller=replace(base.controller, horizon=N))
 
 
-def acados_rows(N: int) -> dict[str, dict]:
+def acados_rows(N: int, ref: dict) -> dict[str, dict]:
     """The acados rows at horizon N ({condensing: row}, each with its swing's toe path under
-    "toe"), from a fresh loop on the bench's subject and scenario. Runs in a process of its own
+    "toe"), cross-checked against ``ref`` (:func:`first_step_ipopt`), from a fresh loop on the
+    bench's subject and scenario. Runs in a process of its own
     (:func:`acados_rows_in_own_process`)."""
     loop = ClosedLoop(load_subject(subject_path("example")), _bench_scenario(N), solver="ipopt")
-    ref = first_step_ipopt(loop)
     out = {}
     for cond in ACADOS_CONDENSING:
         if cond == "full" and N > ACADOS_FULL_MAX_N:
@@ -269,14 +270,16 @@ def acados_rows(N: int) -> dict[str, dict]:
     return out
 
 
-def acados_rows_in_own_process(N: int) -> dict[str, dict]:
+def acados_rows_in_own_process(N: int, ref: dict) -> dict[str, dict]:
     """:func:`acados_rows` in a child process. acados's HPIPM and BLASFEO and casadi's (our RTI's
     QP solver) are different builds with the same sonames, so one process can hold only one of
-    them: with both loaded, the second user's solves crashed (a segmentation fault)."""
+    them: with both loaded, the second user's solves crashed (a segmentation fault). The
+    parent's ``ref`` goes along, so Ipopt's reference solve is not repeated."""
     with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "acados_rows.json"
+        ref_file, out = Path(tmp) / "ref.pickle", Path(tmp) / "acados_rows.json"
+        ref_file.write_bytes(pickle.dumps(ref))
         subprocess.run([sys.executable, "-m", "hneuro.sim.bench", "--acados-rows", str(N),
-                        str(out)], check=True)
+                        str(ref_file), str(out)], check=True)
         rows: dict[str, dict] = json.loads(out.read_text())
     return rows
 
@@ -289,9 +292,9 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
     results: dict[str, Any] = {}
     acados_ok = False
     if peer:
-        from hneuro.sim.acados_peer import acados_status, skip_message
+        from hneuro.sim.acados_peer import skip_message, why_unavailable
 
-        why_not = acados_status(load=False)[1]  # acados loads in its own process only
+        why_not = why_unavailable()  # acados loads in its own process only
         acados_ok = not why_not
         if not acados_ok:
             results["peer_acados"] = {"skipped": why_not}
@@ -325,12 +328,13 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
             runs[label][2]["speedup_over_ipopt"] = speedup
             log(f"  N={N}: {label} toe path within {1e3 * gap:.3f} mm of Ipopt's; "
                 f"{speedup:.0f}x faster per step")
-        ref = first_step_ipopt(runs["ipopt"][0]) if peer else None
-        if peer and acados_ok:
+        # the peers' first-step reference: the acados peer's at every N, do-mpc's at N = 20
+        ref = first_step_ipopt(runs["ipopt"][0]) if peer and (acados_ok or N == 20) else None
+        if ref is not None and acados_ok:
             if N > ACADOS_FULL_MAX_N:
                 log(f"  acados full condensing skipped at N = {N} (> {ACADOS_FULL_MAX_N}: "
                     "its dense QP failed from N = 40)")
-            for cond, row in acados_rows_in_own_process(N).items():
+            for cond, row in acados_rows_in_own_process(N, ref).items():
                 toe = np.asarray(row.pop("toe"))
                 row["toe_path_gap_to_ipopt_mm"] = 1e3 * _path_gap(toe, _toe(runs["ipopt"][1]))
                 row["toe_path_gap_to_rti_mm"] = 1e3 * _path_gap(toe, _toe(runs["rti"][1]))
@@ -409,8 +413,8 @@ def _fmt(row: dict) -> str:
             f"{row['min_clearance_mm']:+.2f} mm, failures {row['solver_failures']}")
 
 
-if __name__ == "__main__":  # the acados peer's own process: --acados-rows N OUT_JSON
-    if len(sys.argv) != 4 or sys.argv[1] != "--acados-rows":
-        sys.exit("usage: python -m hneuro.sim.bench --acados-rows N OUT_JSON")
-    rows = acados_rows(int(sys.argv[2]))
-    write_text_atomic(Path(sys.argv[3]), json.dumps(rows, default=float) + "\n")
+if __name__ == "__main__":  # the acados peer's own process: --acados-rows N REF_PICKLE OUT_JSON
+    if len(sys.argv) != 5 or sys.argv[1] != "--acados-rows":
+        sys.exit("usage: python -m hneuro.sim.bench --acados-rows N REF_PICKLE OUT_JSON")
+    rows = acados_rows(int(sys.argv[2]), pickle.loads(Path(sys.argv[3]).read_bytes()))
+    write_text_atomic(Path(sys.argv[4]), json.dumps(rows, default=float) + "\n")

@@ -52,6 +52,7 @@ PLANT_CACHE_SIZE = 4  # plant systems kept by set_plant
 # (31 vs 6 ms per step) and a session 2.5× slower; with one thread the swing runs at the same
 # speed as alone. Every swing runs with one BLAS thread (the caller's setting is restored).
 BLAS_THREADS = 1
+STOP_TOLERANCE_M2 = 1e-4  # the paper's stopping rule ‖z − z_d‖² ≤ 1e-4, at the landing point
 
 
 def _one_blas_thread(method):
@@ -61,7 +62,6 @@ def _one_blas_thread(method):
         with threadpool_limits(limits=BLAS_THREADS, user_api="blas"):
             return method(*args, **kwargs)
     return limited
-STOP_TOLERANCE_M2 = 1e-4  # the paper's stopping rule ‖z − z_d‖² ≤ 1e-4, at the landing point
 
 
 @dataclass

@@ -56,7 +56,7 @@ def test_shim_variables_point_into_the_target(tmp_path):
 
 
 def _require_acados():
-    module, reason = acados_peer.acados_status(load=False)  # loads nothing (see below)
+    reason = acados_peer.why_unavailable()  # loads nothing (see below)
     if reason:
         pytest.skip(acados_peer.skip_message(reason))
 

@@ -90,9 +90,10 @@ def test_rti_qp_backends_fly_the_same_swing(example_subject, rti_loop):
 
 def test_rti_qp_choices_are_the_solvers_backends():
     from hneuro.io.settings import SCENARIO as SCHEMA
-    from hneuro.solvers.rti import BACKENDS
+    from hneuro.solvers.rti import BACKENDS, DEFAULT_BACKEND
 
     assert set(SCHEMA["controller.rti_qp"].choices) == set(BACKENDS)
+    assert SCHEMA["controller.rti_qp"].default == DEFAULT_BACKEND
 
 
 def test_injected_qp_failure_falls_back_to_previous_plan(rti_loop):
