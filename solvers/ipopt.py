@@ -6,20 +6,20 @@ F(x_k,u_k,p_k) - x_{k+1}; path rows (see transcription.RowMap)]. The NLP and bot
 instances (cold and warm start) are built once in the constructor.
 
 Hessian options:
-* ``"exact"``: casadi's exact Hessian of the Lagrangian.
+* ``"exact"``: the exact Hessian of the Lagrangian, assembled from compiled per-sub-step blocks
+  (:mod:`~hneuro.solvers.hessian`).
 * ``"gauss-newton"``: custom ``hess_lag`` = sigma * J_r^T J_r of the stacked residuals
   (constraint curvature ignored; the slack cost is linear and contributes nothing).
   casadi's Ipopt interface expects ``hess_lag`` with inputs (x, p, lam_f, lam_g) and one output,
   the UPPER triangular part of the Hessian ("triu:hess:gamma:x:x").
 
-Default: Gauss-Newton, the Hessian the MPC controller uses (scenario key ``hessian``, default
-``gauss-newton``). It needs first derivatives only, so its functions can be compiled to C
-(``compiled=True``); the exact Hessian's second derivatives stay an SX graph. On a toy the exact
-Hessian is the faster one: measured on the Van der Pol toy (``toys.van_der_pol``, N=20, n_sub=2,
-tol 1e-10, cold start, 2 cores, ``python -m hneuro.solvers.toybench``): exact 10 iterations /
-2.6 ms, Gauss-Newton 19 iterations / 3.4 ms, identical optimum (cost 22.8923116531); re-run on
-the current code (machine shared with other jobs): exact 10 / 3.3 ms, Gauss-Newton 16 / 6.6 ms,
-the same cost. On the linear double integrator both take 8 iterations.
+Default: Gauss-Newton (scenario key ``hessian``; the controller's ``auto`` picks the exact
+Hessian for the OCPs that need it). Both Hessians' functions are compiled to C (``compiled=True``).
+On the Van der Pol toy (``toys.van_der_pol``, N=20, n_sub=2, tol 1e-10, cold start,
+``python -m hneuro.solvers.toybench``) the exact Hessian takes 10 iterations, Gauss-Newton 16,
+to the same optimum (cost 22.8923116531); their times vary 2x between runs on the 2-core machine
+(exact 6.5-11 ms, Gauss-Newton 9-16 ms, 2026-12-17). On the linear double integrator both take
+8 iterations.
 
 Initial guess of a solve: the shifted previous primal-dual solution (warm start) if there is one,
 else the caller's ``guess=(X, U)``, else a rollout with u = clip(0). ``reset`` forgets the warm
@@ -38,6 +38,7 @@ import numpy.typing as npt
 
 from .codegen import codegen_enabled, compile_function
 from .description import FloatArray, Guess, OcpDescription
+from .hessian import exact_hessian
 from .result import OcpSolution, SolveStats
 from .transcription import Transcription, shift_blocks, shift_trajectory
 
@@ -50,6 +51,10 @@ class IpoptSolver:
     Implements :class:`~hneuro.solvers.protocol.OcpSolver`; ``prepare`` has nothing to do (every
     part of an Ipopt solve needs the measured state).
 
+    ``max_iter`` and ``max_cpu_time_s`` [s, CPU] bound each solve; ``start_max_iter`` and
+    ``start_max_cpu_time_s`` (None: the same) bound a cold one, which has no previous solution
+    to start from.
+
     Attributes after a solve: ``last_primal`` (w), ``last_lam_g``, ``last_lam_x`` (Ipopt duals,
     casadi sign convention) and ``last_solution`` (:class:`OcpSolution`).
     """
@@ -61,6 +66,8 @@ class IpoptSolver:
         hessian: str = DEFAULT_HESSIAN,
         max_iter: int = 100,
         max_cpu_time_s: float = 1e4,
+        start_max_iter: int | None = None,
+        start_max_cpu_time_s: float | None = None,
         tol: float = 1e-8,
         print_level: int = 0,
         warm_start: bool = True,
@@ -74,11 +81,11 @@ class IpoptSolver:
         self.hessian = hessian
         self.warm_start = warm_start
         N, nx, nu, ns, npar, nsub = d.N, d.nx, d.nu, d.n_soft, d.np_, d.n_sub
-        # Gauss-Newton needs first derivatives only: the RK4 sub-step and its Jacobian are then
-        # compiled to C (cached on disk) and called from an MX graph; the exact Hessian needs
-        # second derivatives and stays a fully expanded SX graph.
+        # The RK4 sub-step, the path constraint and the stage residual are compiled to C with
+        # their Jacobians (cached on disk) and called from an MX graph; the exact Hessian comes
+        # from compiled blocks of its own (hessian.exact_hessian), never through these calls.
         substep, path, stage = tr.substep, d.path_constraint, d.stage_residual
-        self.compiled = bool(compiled and hessian == "gauss-newton" and codegen_enabled())
+        self.compiled = bool(compiled and codegen_enabled())
         if self.compiled:
             substep = compile_function(tr.substep, with_jacobian=True)
             stage = compile_function(stage.expand(), with_jacobian=True)
@@ -174,8 +181,17 @@ class IpoptSolver:
                 ["x", "p", "lam_f", "lam_g"],
                 ["triu_hess_gamma_x_x"],
             )
+        else:
+            base["hess_lag"] = exact_hessian(d, tr, compiled=self.compiled)
         base.update(ipopt_options or {})
-        self._cold = cs.nlpsol("ocp_cold", "ipopt", nlp, base)
+        # A cold solve has no plan to start from (a swing's first, computed before the swing
+        # starts, as RTI's start-up iterations are); it may get more room than a warm one.
+        cold = dict(base)
+        if start_max_iter is not None:
+            cold["ipopt.max_iter"] = int(start_max_iter)
+        if start_max_cpu_time_s is not None:
+            cold["ipopt.max_cpu_time"] = float(start_max_cpu_time_s)
+        self._cold = cs.nlpsol("ocp_cold", "ipopt", nlp, cold)
         # Interior-point warm start: start close to the old active set with small mu and pushes.
         warm = dict(base)
         warm.update(

@@ -163,7 +163,9 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     terminal = cs.Function("terminal_residual", [s, p], [rN], ["x", "p"], ["rN"])
 
     # Path constraints at the sub-step times frac ∈ (0, 1] of the interval; the discrete form
-    # also needs every row's h and ξ one sub-step earlier.
+    # also needs every row's h and ξ one sub-step earlier. Every form pays for that evaluation,
+    # and it is not worth a structure of its own: with a 4-input path constraint for the other
+    # forms, RTI at N = 20 took 8.01 against 8.03 ms per step (robust-relaxed, HPIPM).
     fk, J = system.leg.casadi()["fk"], system.leg.casadi()["J"]
     fat = system.fatigue
     radius = P["radius"]

@@ -142,6 +142,8 @@ class ControllerSettings:
     slack_weight: float = _CTL["slack_weight"]  # exact L1 penalty; why 1e3: see settings.py
     max_iter: int = _CTL["max_iter"]
     max_cpu_time_s: float = _CTL["max_cpu_time_s"]
+    start_max_iter: int = _CTL["start_max_iter"]
+    start_max_cpu_time_s: float = _CTL["start_max_cpu_time_s"]
     hessian: str = _CTL["hessian"]
     rti_qp: str = _CTL["rti_qp"]  # "hpipm" | "condensed" | "sparse": RTI's QP solver
     sampling_margin_m: float | None = None  # None: the inter-sample sagitta (controller.py)

@@ -414,8 +414,17 @@ SCENARIO = Schema("scenario", "Scenario file", (
             Bounds(1, None)),
     Setting("controller.max_cpu_time_s", "number", "s", "Ipopt CPU time per solve", 2.0,
             POSITIVE),
-    Setting("controller.hessian", "choice", "-", "Ipopt Hessian", "gauss-newton",
-            choices=("gauss-newton", "exact")),
+    Setting("controller.start_max_iter", "integer", "1",
+            "Ipopt iterations of a swing's first (cold) solve, computed before the swing", 3000,
+            Bounds(1, None)),
+    Setting("controller.start_max_cpu_time_s", "number", "s",
+            "Ipopt CPU time of a swing's first (cold) solve", 60.0, POSITIVE),
+    # Ipopt on the backed OCPs (robust-relaxed, robust-tunable), default swing: Gauss-Newton took
+    # 60-100 iterations per step on the approach, the exact Hessian 7-19 at about the same cost
+    # per iteration (~25 ms compiled); on nominal the two take 3.4 and 3.7 s of CPU per swing.
+    Setting("controller.hessian", "choice", "-",
+            "Ipopt Hessian; auto: exact for the backed robust forms, else Gauss-Newton", "auto",
+            choices=("auto", "gauss-newton", "exact")),
     # RTI per step (hneuro bench, N = 10 / 20 / 40 / 80): HPIPM 6.4 / 9.3 / 19.1 / 39.8 ms, the
     # condensed QP 5.5 / 16.1 / 63.6 / 521 ms, the same toe path to 0.05 mm. HPIPM's Riccati
     # recursion is linear in N; condensing and a dense QP are not. (solvers.rti.BACKENDS)

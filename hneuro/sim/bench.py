@@ -78,7 +78,7 @@ def _toe_nodes(loop: ClosedLoop, X) -> np.ndarray:
 def first_step_ipopt(loop: ClosedLoop, max_iter: int = 3000) -> dict:
     """Our Ipopt's solution of the first step's OCP (x0 = the swing's initial state, the
     reference as guess): what the peers are cross-checked against. The controller's Ipopt
-    stops at ``controller.max_iter`` (its cold first step at N = 10 did), so this one is the
+    stops at ``controller.start_max_iter`` or its CPU limit, so this one is the
     same solver with ``max_iter`` iterations and no time limit. Also our Gauss-Newton SQP's
     fixed point (RTI's SQP iterations with QPs to 1e-10), the point acados's SQP must reach
     if the problem is the same."""
@@ -87,8 +87,9 @@ def first_step_ipopt(loop: ClosedLoop, max_iter: int = 3000) -> dict:
 
     ctl = loop.controller
     desc = ctl.solver.desc
-    settings = replace(ctl.settings, max_iter=max_iter, max_cpu_time_s=1e6)
-    ipopt = make_solver("ipopt", desc, settings)
+    settings = replace(ctl.settings, max_iter=max_iter, max_cpu_time_s=1e6,
+                       start_max_iter=max_iter, start_max_cpu_time_s=1e6)
+    ipopt = make_solver("ipopt", desc, settings, backed=ctl.problem.backed)
     x0 = loop.initial_state()
     P, guess = ctl.parameters(0), ctl.reference_guess(0, x0)
     sol = ipopt.solve(x0, P, guess)

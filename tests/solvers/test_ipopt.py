@@ -1,8 +1,11 @@
 """Ipopt multiple-shooting solver against independent references."""
 
+import casadi as cs
 import numpy as np
 import pytest
 
+from hneuro.solvers.description import OcpDescription
+from hneuro.solvers.hessian import exact_hessian
 from hneuro.solvers.ipopt import IpoptSolver
 from hneuro.solvers.toys import double_integrator, van_der_pol
 from hneuro.solvers.transcription import Transcription
@@ -99,11 +102,68 @@ def test_warm_start_and_guess():
     np.testing.assert_allclose(g.U, cold.U, atol=1e-6)
 
 
-def test_default_hessian_is_the_controllers():
+def test_default_hessian_is_the_controllers_on_unbacked_ocps():
+    from hneuro.control.controller import ipopt_hessian
     from hneuro.io.scenario import ControllerSettings
 
     s = IpoptSolver(double_integrator())
-    assert s.hessian == "gauss-newton" == ControllerSettings().hessian
+    assert s.hessian == "gauss-newton" == ipopt_hessian(ControllerSettings().hessian, False)
+    assert ipopt_hessian(ControllerSettings().hessian, True) == "exact"
+    assert ipopt_hessian("gauss-newton", True) == "gauss-newton"
+
+
+def _curved_ocp():
+    """A toy whose every Lagrangian term is curved: a pendulum-like ODE, a residual in sin(x),
+    and soft and hard path rows that use the previous sub-step's state (the fifth input)."""
+    x, u, p, s = cs.SX.sym("x", 2), cs.SX.sym("u", 2), cs.SX.sym("p", 1), cs.SX.sym("s")
+    xp, xe = cs.SX.sym("xp", 2), cs.SX.sym("xe", 2)
+    ode = cs.Function("ode", [x, u, p, s], [cs.vertcat(x[1], -p[0] * cs.sin(x[0]) + u[0] * u[1]
+                                                       + s * x[1] ** 2)])
+    stage = cs.Function("r", [x, u, p, xe],
+                        [cs.vertcat(cs.sin(xe[0]) - p[0], x[1] * u[0], u[0], u[1])])
+    term = cs.Function("rN", [x, p], [cs.vertcat(x[0] ** 2 - p[0], cs.exp(x[1]))])
+    path = cs.Function("c", [x, u, p, s, xp], [cs.vertcat(x[0] * xp[1] + u[0] ** 2,
+                                                          cs.cos(x[1]) * u[1] - s * xp[0] ** 2)])
+    return OcpDescription(ode=ode, dt=0.1, N=4, n_sub=3, stage_residual=stage,
+                          terminal_residual=term, u_lb=-np.ones(2), u_ub=np.ones(2),
+                          path_constraint=path, lc=np.array([-1.0, -np.inf]),
+                          uc=np.array([2.0, 0.5]), soft=np.array([True, False]))
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_exact_hessian_equals_casadis_of_the_whole_nlp(compiled):
+    d = _curved_ocp()
+    s = IpoptSolver(d, hessian="exact", compiled=compiled, tol=1e-10)
+    plain = s if not compiled else IpoptSolver(d, compiled=False)  # an SX NLP, twice derivable
+    f, g = plain._cold.get_function("nlp_f"), plain._cold.get_function("nlp_g")
+    w, p = cs.SX.sym("w", s._nw), cs.SX.sym("p", s._np)
+    sigma, lam = cs.SX.sym("sigma"), cs.SX.sym("lam", s._ng)
+    lag = sigma * f(w, p) + cs.dot(lam, g(w, p))
+    ref = cs.Function("ref", [w, p, sigma, lam], [cs.triu(cs.hessian(lag, w)[0])])
+    ours = exact_hessian(d, s.tr, compiled=compiled)
+    rng = np.random.default_rng(3)
+    args = [rng.normal(size=s._nw), rng.normal(size=s._np), 0.7, rng.normal(size=s._ng)]
+    H_ref, H = ref(*args).full(), ours(*args).full()
+    assert np.abs(H_ref).max() > 1.0 and np.abs(np.tril(H_ref, -1)).max() == 0.0
+    np.testing.assert_allclose(H, H_ref, rtol=1e-12, atol=1e-12)
+    # and Ipopt converges on it, to the Gauss-Newton solver's point
+    x0, P = np.array([0.3, -0.2]), np.full((4, 1), 0.5)
+    a = s.solve(x0, P)
+    b = IpoptSolver(d, hessian="gauss-newton", compiled=compiled, tol=1e-10).solve(x0, P)
+    assert a.success and b.success
+    np.testing.assert_allclose(a.U, b.U, atol=1e-6)
+
+
+def test_a_cold_solve_has_its_own_limits():
+    d = van_der_pol()
+    x0 = np.array([1.0, 0.0])
+    capped = IpoptSolver(d, max_iter=500, start_max_iter=2)
+    first = capped.solve(x0, [0.0])
+    assert first.stats.iterations == 2 and not first.success
+    second = capped.solve(x0, [0.0])  # warm: the per-solve limit
+    assert second.success and second.stats.iterations > 2
+    free = IpoptSolver(d, max_iter=500).solve(x0, [0.0])
+    assert free.success and free.stats.iterations > 2
 
 
 def test_non_finite_result_is_a_failure(monkeypatch):
