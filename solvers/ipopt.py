@@ -13,8 +13,8 @@ Hessian options:
   casadi's Ipopt interface expects ``hess_lag`` with inputs (x, p, lam_f, lam_g) and one output,
   the UPPER triangular part of the Hessian ("triu:hess:gamma:x:x").
 
-Default: Gauss-Newton (scenario key ``hessian``; the controller's ``auto`` picks the exact
-Hessian for the OCPs that need it). Both Hessians' functions are compiled to C (``compiled=True``).
+Default: exact (the controller's too, scenario key ``hessian``). Both Hessians' functions are
+compiled to C (``compiled=True``).
 On the Van der Pol toy (``toys.van_der_pol``, N=20, n_sub=2, tol 1e-10, cold start,
 ``python -m hneuro.solvers.toybench``) the exact Hessian takes 10 iterations, Gauss-Newton 16,
 to the same optimum (cost 22.8923116531); their times vary 2x between runs on the 2-core machine
@@ -42,7 +42,7 @@ from .hessian import exact_hessian
 from .result import OcpSolution, SolveStats
 from .transcription import Transcription, shift_blocks, shift_trajectory
 
-DEFAULT_HESSIAN = "gauss-newton"
+DEFAULT_HESSIAN = "exact"
 
 
 class IpoptSolver:

@@ -50,24 +50,14 @@ IPOPT_OPTIONS = {"ipopt.mu_strategy": "adaptive", "ipopt.mu_oracle": "probing",
                  "ipopt.acceptable_constr_viol_tol": 1e-6}
 
 
-def ipopt_hessian(setting: str, backed: bool) -> str:
-    """The Ipopt Hessian for a ``[controller] hessian`` setting: ``auto`` is the exact Hessian on
-    the backed OCPs, whose robust rows Gauss-Newton's missing constraint curvature leaves Ipopt
-    60-100 iterations per step to find, and Gauss-Newton elsewhere."""
-    if setting == "auto":
-        return "exact" if backed else "gauss-newton"
-    return setting
-
-
 def make_solver(name: str, desc: OcpDescription, settings: ControllerSettings, *,
-                backed: bool = False, rti_backend: str | None = None, rti_init_iters: int = 10,
+                rti_backend: str | None = None, rti_init_iters: int = 10,
                 rti_restart_iters: int = 1, compiled: bool = True) -> OcpSolver:
     """The solver called ``name`` (one of :data:`~hneuro.io.names.SOLVERS`) for ``desc``, set up
-    as the controller uses it (``settings``: the scenario's ``[controller]`` table; ``backed``:
-    the OCP carries nominal rows beneath robust ones). ``rti_backend`` overrides the table's
-    ``rti_qp``."""
+    as the controller uses it (``settings``: the scenario's ``[controller]`` table).
+    ``rti_backend`` overrides the table's ``rti_qp``."""
     if name == "ipopt":
-        return IpoptSolver(desc, hessian=ipopt_hessian(settings.hessian, backed),
+        return IpoptSolver(desc, hessian=settings.hessian,
                            max_iter=settings.max_iter, max_cpu_time_s=settings.max_cpu_time_s,
                            start_max_iter=settings.start_max_iter,
                            start_max_cpu_time_s=settings.start_max_cpu_time_s, tol=1e-6,
@@ -141,8 +131,7 @@ class MpcController:
             given = problem is not None and (problem.relaxed, problem.backed) == structure
             prob = problem if given else build_problem(system, c, self.mu_d, relaxed=relaxed,
                                                        backed=backed)
-            return prob, make_solver(solver, prob.description, c, backed=backed,
-                                     rti_backend=rti_backend,
+            return prob, make_solver(solver, prob.description, c, rti_backend=rti_backend,
                                      rti_init_iters=rti_init_iters,
                                      rti_restart_iters=rti_restart_iters, compiled=compiled)
 

@@ -419,12 +419,13 @@ SCENARIO = Schema("scenario", "Scenario file", (
             Bounds(1, None)),
     Setting("controller.start_max_cpu_time_s", "number", "s",
             "Ipopt CPU time of a swing's first (cold) solve", 60.0, POSITIVE),
-    # Ipopt on the backed OCPs (robust-relaxed, robust-tunable), default swing: Gauss-Newton took
-    # 60-100 iterations per step on the approach, the exact Hessian 7-19 at about the same cost
-    # per iteration (~25 ms compiled); on nominal the two take 3.4 and 3.7 s of CPU per swing.
-    Setting("controller.hessian", "choice", "-",
-            "Ipopt Hessian; auto: exact for the backed robust forms, else Gauss-Newton", "auto",
-            choices=("auto", "gauss-newton", "exact")),
+    # Ipopt, default swing: on the backed OCPs (robust-relaxed, robust-tunable) Gauss-Newton took
+    # 60-100 iterations per step on the approach, the exact Hessian 7-19, at about the same cost
+    # per iteration (~25 ms, both compiled); on the paper's robust form at γ = 30 Gauss-Newton
+    # failed 17 of 30 solves and the toe entered the disc by 25 mm, the exact Hessian none
+    # (+55 mm). Gauss-Newton drops the barrier rows' curvature, which those rows live on.
+    Setting("controller.hessian", "choice", "-", "Ipopt Hessian", "exact",
+            choices=("exact", "gauss-newton")),
     # RTI per step (hneuro bench, N = 10 / 20 / 40 / 80): HPIPM 6.4 / 9.3 / 19.1 / 39.8 ms, the
     # condensed QP 5.5 / 16.1 / 63.6 / 521 ms, the same toe path to 0.05 mm. HPIPM's Riccati
     # recursion is linear in N; condensing and a dense QP are not. (solvers.rti.BACKENDS)

@@ -89,7 +89,7 @@ def first_step_ipopt(loop: ClosedLoop, max_iter: int = 3000) -> dict:
     desc = ctl.solver.desc
     settings = replace(ctl.settings, max_iter=max_iter, max_cpu_time_s=1e6,
                        start_max_iter=max_iter, start_max_cpu_time_s=1e6)
-    ipopt = make_solver("ipopt", desc, settings, backed=ctl.problem.backed)
+    ipopt = make_solver("ipopt", desc, settings)
     x0 = loop.initial_state()
     P, guess = ctl.parameters(0), ctl.reference_guess(0, x0)
     sol = ipopt.solve(x0, P, guess)

@@ -102,14 +102,11 @@ def test_warm_start_and_guess():
     np.testing.assert_allclose(g.U, cold.U, atol=1e-6)
 
 
-def test_default_hessian_is_the_controllers_on_unbacked_ocps():
-    from hneuro.control.controller import ipopt_hessian
+def test_default_hessian_is_the_controllers():
     from hneuro.io.scenario import ControllerSettings
 
     s = IpoptSolver(double_integrator())
-    assert s.hessian == "gauss-newton" == ipopt_hessian(ControllerSettings().hessian, False)
-    assert ipopt_hessian(ControllerSettings().hessian, True) == "exact"
-    assert ipopt_hessian("gauss-newton", True) == "gauss-newton"
+    assert s.hessian == "exact" == ControllerSettings().hessian
 
 
 def _curved_ocp():
