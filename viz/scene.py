@@ -32,6 +32,7 @@ import meshcat.geometry as mg
 import numpy as np
 import pinocchio as pin
 from meshcat.animation import Animation
+from meshcat.commands import SetAnimation
 
 from hneuro.io.atomic import write_text_atomic
 from hneuro.io.sessionfolder import SessionFolder
@@ -383,6 +384,32 @@ def build_session_animation(scene: LegScene, swings: list[SessionSwing]) -> Anim
     return anim
 
 
+class _SetAnimationLast(SetAnimation):
+    """meshcat's set_animation, stored on a scene-tree node of its own instead of the root.
+
+    The server hands its scene to the static HTML (and to a browser that connects later) by
+    walking its tree depth-first from the root. An animation stored at the root therefore loaded
+    before the meshes whose materials it animates: their colour tracks bound to placeholder
+    groups that the meshes then replaced ("THREE.PropertyBinding: Can not bind to objectName of
+    node undefined"), and the fatigue colours never moved while the poses, bound to persistent
+    nodes, did. A node created after the scene sits after it in the walk. The viewer itself
+    ignores the command's path."""
+
+    __slots__ = ["path"]
+
+    def __init__(self, animation: Animation, path: str) -> None:
+        super().__init__(animation, play=True, repetitions=1)
+        self.path = path
+
+    def lower(self) -> dict:
+        return {**super().lower(), "path": self.path}
+
+
+def _set_animation(vis: meshcat.Visualizer, animation: Animation) -> None:
+    """Play ``animation`` once, loaded after everything already in the scene."""
+    vis.window.send(_SetAnimationLast(animation, vis.path.append("animation").lower()))
+
+
 def _replay(build: Callable[[meshcat.Visualizer], None], html_path: str | Path | None,
             open_server: bool) -> Replay:
     """Start meshcat, ``build`` the scene and its animation, write the HTML file if asked."""
@@ -417,7 +444,7 @@ def replay(run: RunData, html_path: str | Path | None = None,
         scene.set_line(ACTUAL, _toe_path(run), ACTUAL_RGB)
         _add_prediction_markers(vis, [run])
         scene.show(run.q[0], _fresh_mu(run))
-        vis.set_animation(build_animation(scene, run), play=True, repetitions=1)
+        _set_animation(vis, build_animation(scene, run))
 
     return _replay(build, html_path, open_server)
 
@@ -446,6 +473,6 @@ def replay_session(session: SessionFolder, html_path: str | Path | None = None,
             vis[node].set_property("visible", sw is swings[0])
         _add_prediction_markers(vis, [sw.run for sw in swings])
         scene.show(first.q[0], _fresh_mu(first))
-        vis.set_animation(build_session_animation(scene, swings), play=True, repetitions=1)
+        _set_animation(vis, build_session_animation(scene, swings))
 
     return _replay(build, html_path, open_server)

@@ -62,9 +62,21 @@ def test_screenshot_draws_the_leg(html, tmp_path):
     assert off.mean() > 0.01, "nothing drawn over the background"
     colours = {tuple(c) for c in (img[off] * 8).astype(int)}
     assert len(colours) >= 6, f"too few distinct colours in the drawing: {colours}"
-    # the fresh (green) shank/foot are drawn: many distinctly green pixels
+    # the replay has played to its end (4 s of virtual time, a 0.7 s swing): shank and foot wear
+    # the last frame's fatigue colour. The synthetic μ_pf ends a quarter of the way from μ₀ to
+    # fresh, fatigue_rgb(0.25) = (0.69, 0.25, 0.15): red, not the fresh green they start in
+    # (while the colour tracks did not bind, they stayed green)
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    assert ((g > 0.5) & (g > r + 0.2) & (g > b + 0.2)).sum() > 500
+    assert ((r > 0.4) & (r > g + 0.2) & (r > b + 0.2)).sum() > 500
+    assert ((g > 0.5) & (g > r + 0.2) & (g > b + 0.2)).sum() < 50
+
+
+def test_every_animation_track_binds(html, tmp_path):
+    proc = _chromium(tmp_path, "--enable-logging=stderr", "--v=0", "--dump-dom",
+                     html.resolve().as_uri())
+    log = proc.stderr.decode()
+    assert "CONSOLE" in log  # the page's console is in the log at all (WebGL notes, at least)
+    assert "PropertyBinding" not in log, [ln for ln in log.splitlines() if "PropertyBinding" in ln]
 
 
 def test_dom_scene_tree_has_leg_and_obstacle(html, tmp_path):
