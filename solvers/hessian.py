@@ -20,7 +20,7 @@ import numpy as np
 
 from .codegen import compile_function
 from .description import OcpDescription
-from .transcription import Transcription
+from .transcription import Transcription, substep_grid
 
 # The sub-step's Hessian is ~1e5 SX instructions on the leg: gcc -O1 compiles it in ~90 s (cached
 # on disk); -O3 adds minutes of compilation for a block that is a fraction of an iteration.
@@ -85,16 +85,7 @@ def exact_hessian(desc: OcpDescription, tr: Transcription, compiled: bool) -> cs
     U = cs.reshape(w[a:a + b], nu, N)
     Z = cs.reshape(w[a + b + c:], nx, N * (nsub - 1))
     P = cs.reshape(p[nx:], npar, N)
-    cols_s, cols_e = [], []
-    for k in range(N):
-        zk = [Z[:, k * (nsub - 1) + i] for i in range(nsub - 1)]
-        cols_s += [X[:, k]] + zk
-        cols_e += zk + [X[:, k + 1]]
-    Ys, Ye = cs.horzcat(*cols_s), cs.horzcat(*cols_e)
-    Urep = cs.horzcat(*[cs.repmat(U[:, k], 1, nsub) for k in range(N)])
-    Prep = cs.horzcat(*[cs.repmat(P[:, k], 1, nsub) for k in range(N)])
-    s0 = cs.DM(np.tile(np.arange(nsub) / nsub, N)).T
-    s1 = cs.DM(np.tile(np.arange(1, nsub + 1) / nsub, N)).T
+    grid = substep_grid(X, U, Z, P, nsub)
 
     def build(f: cs.Function) -> cs.Function:
         return compile_function(f, flags=HESSIAN_FLAGS) if compiled else f
@@ -115,7 +106,7 @@ def exact_hessian(desc: OcpDescription, tr: Transcription, compiled: bool) -> cs
     fd, r, cc = _block_hessian("hess_substep", tr.substep, [0, 1], ("lam", nx))
     Lam_d = cs.reshape(lam[nx:ng_dyn], nx, K)
     add(fd, r, cc, [np.concatenate([start[j], u_of[j]]) for j in range(K)],
-        [Ys, Urep, Prep, s0, Lam_d])
+        [grid.start, grid.u, grid.p, grid.s_start, Lam_d])
     # path rows: each solver row reads one entry of the sub-step values c_sub (+ a slack)
     if d.path_constraint is not None and rows.m:
         prev = d.path_uses_prev
@@ -126,7 +117,8 @@ def exact_hessian(desc: OcpDescription, tr: Transcription, compiled: bool) -> cs
         Lam_c = cs.reshape(cs.mtimes(cs.DM(A), cs.reshape(lam[ng_dyn:], rows.m, N)), d.nc, K)
         local = [np.concatenate([end[j], u_of[j]] + ([start[j]] if prev else []))
                  for j in range(K)]
-        add(fp, r, cc, local, [Ye, Urep, Prep, s1] + ([Ys] if prev else []) + [Lam_c])
+        add(fp, r, cc, local,
+            [grid.end, grid.u, grid.p, grid.s_end] + ([grid.start] if prev else []) + [Lam_c])
     # cost: σ ½‖r(x_k, u_k, p_k, x_{k+1})‖² and σ ½‖r_N(x_N, p_{N-1})‖²
     fs, r, cc = _block_hessian("hess_stage", d.stage_residual, [0, 1, 3], None)
     add(fs, r, cc, [np.concatenate([var_x(k), var_u(k), var_x(k + 1)]) for k in range(N)],

@@ -40,7 +40,7 @@ from .codegen import codegen_enabled, compile_function
 from .description import FloatArray, Guess, OcpDescription
 from .hessian import exact_hessian
 from .result import OcpSolution, SolveStats
-from .transcription import Transcription, shift_blocks, shift_trajectory
+from .transcription import Transcription, shift_blocks, shift_trajectory, substep_grid
 
 DEFAULT_HESSIAN = "exact"
 
@@ -111,31 +111,18 @@ class IpoptSolver:
         self._nw, self._np = w.numel(), p.numel()
         self._sizes = ((N + 1) * nx, N * nu, N * ns, nz * nx)
 
-        # Sub-step grid: columns k*n_sub + j, j = 0..n_sub-1 (start states and end states).
-        starts, ends = [], []
-        for k in range(N):
-            zk = [Z[:, k * (nsub - 1) + j] for j in range(nsub - 1)]
-            starts += [X[:, k]] + zk
-            ends += zk + [X[:, k + 1]]
-        Ystart, Yend = cs.horzcat(*starts), cs.horzcat(*ends)
-        Urep = cs.repmat(U, 1, 1) if nsub == 1 else cs.horzcat(
-            *[cs.repmat(U[:, k], 1, nsub) for k in range(N)])
-        Prep = P if nsub == 1 else cs.horzcat(*[cs.repmat(P[:, k], 1, nsub) for k in range(N)])
-        s0 = cs.DM(np.tile(np.arange(nsub) / nsub, N)).T
-        Yint = substep.map(N * nsub)(Ystart, Urep, Prep, s0)
-        g = [X[:, 0] - x0, cs.vec(Yint - Yend)]
+        grid = substep_grid(X, U, Z, P, nsub)
+        Yint = substep.map(N * nsub)(grid.start, grid.u, grid.p, grid.s_start)
+        g = [X[:, 0] - x0, cs.vec(Yint - grid.end)]
         rows = tr.rows
         lbg = [np.zeros(nx), np.zeros(N * nsub * nx)]
         ubg = [np.zeros(nx), np.zeros(N * nsub * nx)]
         if rows.m and path is not None:  # path rows exist only with a path constraint
-            s_end = cs.DM(np.tile(np.arange(1, nsub + 1) / nsub, N)).T
-            # Ystart holds each sub-step's previous state (the node for the first sub-step).
-            prev = (Ystart,) if d.path_uses_prev else ()
-            Csub = path.map(N * nsub)(Yend, Urep, Prep, s_end, *prev)  # (nc, N*n_sub)
+            # a sub-step's start is its previous state (the node for the first sub-step)
+            prev = (grid.start,) if d.path_uses_prev else ()
+            Csub = path.map(N * nsub)(grid.end, grid.u, grid.p, grid.s_end, *prev)  # (nc, N*n_sub)
             C = cs.reshape(Csub, d.nc * nsub, N)  # sub-step major within each interval
-            M = np.zeros((rows.m, ns))  # slack incidence: +1 (c + s), -1 (c - s)
-            soft = rows.slack >= 0
-            M[np.flatnonzero(soft), rows.slack[soft]] = rows.sign[soft]
+            M = rows.slack_incidence(ns)
             G = C[rows.src.tolist(), :] + cs.mtimes(cs.DM(M), S) if ns else C[rows.src.tolist(), :]
             g.append(cs.vec(G))
             lbg.append(np.tile(rows.lo, N))

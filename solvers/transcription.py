@@ -15,6 +15,7 @@ Rows with both bounds infinite are dropped.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as cs
 import numpy as np
@@ -160,6 +161,36 @@ class Transcription:
         if not np.all(np.isfinite(X)):
             X = np.tile(x0, (d.N + 1, 1))
         return X, U
+
+
+@dataclass(frozen=True)
+class SubstepGrid:
+    """The lifted NLP's sub-steps as symbolic columns j = k*n_sub + i (interval k, sub-step i):
+    each one's start and end state (nodes X or lifted states Z), its interval's input and
+    parameters, and its normalized start and end time in the interval."""
+
+    start: Any
+    end: Any
+    u: Any
+    p: Any
+    s_start: Any
+    s_end: Any
+
+
+def substep_grid(X: Any, U: Any, Z: Any, P: Any, n_sub: int) -> SubstepGrid:
+    """The :class:`SubstepGrid` of nodes X (nx, N+1), inputs U (nu, N), lifted sub-step states
+    Z (nx, N*(n_sub-1), interval-major) and parameters P (np, N), symbolic (SX or MX)."""
+    N = U.shape[1]
+    starts, ends = [], []
+    for k in range(N):
+        zk = [Z[:, k * (n_sub - 1) + j] for j in range(n_sub - 1)]
+        starts += [X[:, k]] + zk
+        ends += zk + [X[:, k + 1]]
+    def held(A: Any) -> Any:  # each interval's column, once per sub-step
+        return A if n_sub == 1 else cs.horzcat(*[cs.repmat(A[:, k], 1, n_sub) for k in range(N)])
+    return SubstepGrid(cs.horzcat(*starts), cs.horzcat(*ends), held(U), held(P),
+                       cs.DM(np.tile(np.arange(n_sub) / n_sub, N)).T,
+                       cs.DM(np.tile(np.arange(1, n_sub + 1) / n_sub, N)).T)
 
 
 def shift_trajectory(
