@@ -27,17 +27,33 @@ from .transcription import Transcription, substep_grid
 HESSIAN_FLAGS = ("-O1", "-march=native")
 
 
+def _used_entries(fn: cs.Function, i: int) -> np.ndarray:
+    """The entries of fn's input i that its outputs depend on (structurally)."""
+    fn = fn if fn.is_a("SXFunction") else fn.expand()
+    args = [cs.SX.sym(fn.name_in(k), fn.size1_in(k), fn.size2_in(k)) for k in range(fn.n_in())]
+    J = cs.jacobian(cs.vertcat(*[cs.vec(o) for o in fn.call(args)]), args[i])
+    return np.unique(np.asarray(J.sparsity().get_triplet()[1], dtype=int))
+
+
 def _block_hessian(name: str, fn: cs.Function, wrt: list[int],
-                   weights: tuple[str, int] | None) -> tuple[cs.Function, np.ndarray, np.ndarray]:
+                   weights: tuple[str, int] | None, keep: dict[int, np.ndarray] | None = None
+                   ) -> tuple[cs.Function, np.ndarray, np.ndarray]:
     """Hessian Function of weightsᵀ fn(...) (or ½‖fn‖² without weights) in the inputs ``wrt``.
 
     Its inputs are fn's inputs followed by the weights; its output is the full symmetric Hessian
-    in the stacked ``wrt`` inputs. Returns (function, rows, cols) of the output's structural
+    in the stacked ``wrt`` inputs. ``keep[i]``: input i reduced to these entries (the others
+    zero), so a function of fewer inputs generates the same code as the one without them and
+    shares its compiled object. Returns (function, rows, cols) of the output's structural
     nonzeros (casadi's column-major order).
     """
     fn = fn if fn.is_a("SXFunction") else fn.expand()
     args = [cs.SX.sym(fn.name_in(i), fn.size1_in(i), fn.size2_in(i)) for i in range(fn.n_in())]
-    out = fn(*args)
+    full = list(args)
+    for i, idx in (keep or {}).items():
+        args[i] = cs.SX.sym(fn.name_in(i), idx.size)
+        full[i] = cs.SX.zeros(fn.size1_in(i))
+        full[i][idx.tolist()] = args[i]
+    out = fn(*full)
     if weights is None:
         lag = 0.5 * cs.sumsqr(out)
         lam = []
@@ -102,11 +118,13 @@ def exact_hessian(desc: OcpDescription, tr: Transcription, compiled: bool) -> cs
         idx = np.stack(local)  # (n, n_local) global index of each local variable
         triplets.append((idx[:, r].reshape(-1), idx[:, cc].reshape(-1)))
 
-    # continuity rows: λ_jᵀ substep(start_j, u_j, p_j, s0_j)
-    fd, r, cc = _block_hessian("hess_substep", tr.substep, [0, 1], ("lam", nx))
+    # continuity rows: λ_jᵀ substep(start_j, u_j, p_j, s0_j), in the inputs that move the state
+    # (robust-relaxed's ω do not: its dynamics' block is the other forms', compiled once)
+    moves = _used_entries(tr.substep, 1)
+    fd, r, cc = _block_hessian("hess_substep", tr.substep, [0, 1], ("lam", nx), {1: moves})
     Lam_d = cs.reshape(lam[nx:ng_dyn], nx, K)
-    add(fd, r, cc, [np.concatenate([start[j], u_of[j]]) for j in range(K)],
-        [grid.start, grid.u, grid.p, grid.s_start, Lam_d])
+    add(fd, r, cc, [np.concatenate([start[j], u_of[j][moves]]) for j in range(K)],
+        [grid.start, grid.u[moves.tolist(), :], grid.p, grid.s_start, Lam_d])
     # path rows: each solver row reads one entry of the sub-step values c_sub (+ a slack)
     if d.path_constraint is not None and rows.m:
         prev = d.path_uses_prev

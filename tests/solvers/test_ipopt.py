@@ -111,18 +111,19 @@ def test_default_hessian_is_the_controllers():
 
 def _curved_ocp():
     """A toy whose every Lagrangian term is curved: a pendulum-like ODE, a residual in sin(x),
-    and soft and hard path rows that use the previous sub-step's state (the fifth input)."""
-    x, u, p, s = cs.SX.sym("x", 2), cs.SX.sym("u", 2), cs.SX.sym("p", 1), cs.SX.sym("s")
+    and soft and hard path rows that use the previous sub-step's state (the fifth input). The
+    third input does not move the state (like robust-relaxed's ω)."""
+    x, u, p, s = cs.SX.sym("x", 2), cs.SX.sym("u", 3), cs.SX.sym("p", 1), cs.SX.sym("s")
     xp, xe = cs.SX.sym("xp", 2), cs.SX.sym("xe", 2)
     ode = cs.Function("ode", [x, u, p, s], [cs.vertcat(x[1], -p[0] * cs.sin(x[0]) + u[0] * u[1]
                                                        + s * x[1] ** 2)])
     stage = cs.Function("r", [x, u, p, xe],
-                        [cs.vertcat(cs.sin(xe[0]) - p[0], x[1] * u[0], u[0], u[1])])
+                        [cs.vertcat(cs.sin(xe[0]) - p[0], x[1] * u[0], u[0], u[1], u[2] - 0.3)])
     term = cs.Function("rN", [x, p], [cs.vertcat(x[0] ** 2 - p[0], cs.exp(x[1]))])
-    path = cs.Function("c", [x, u, p, s, xp], [cs.vertcat(x[0] * xp[1] + u[0] ** 2,
+    path = cs.Function("c", [x, u, p, s, xp], [cs.vertcat(x[0] * xp[1] + u[0] ** 2 * u[2],
                                                           cs.cos(x[1]) * u[1] - s * xp[0] ** 2)])
     return OcpDescription(ode=ode, dt=0.1, N=4, n_sub=3, stage_residual=stage,
-                          terminal_residual=term, u_lb=-np.ones(2), u_ub=np.ones(2),
+                          terminal_residual=term, u_lb=-np.ones(3), u_ub=np.ones(3),
                           path_constraint=path, lc=np.array([-1.0, -np.inf]),
                           uc=np.array([2.0, 0.5]), soft=np.array([True, False]))
 
