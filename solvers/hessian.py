@@ -22,8 +22,9 @@ from .codegen import compile_function
 from .description import OcpDescription
 from .transcription import Transcription, substep_grid
 
-# The sub-step's Hessian is ~1e5 SX instructions on the leg: gcc -O1 compiles it in ~90 s (cached
-# on disk); -O3 adds minutes of compilation for a block that is a fraction of an iteration.
+# The sub-step's Hessian is ~1e5 SX instructions on the leg: gcc -O1 compiles it in 60-90 s
+# (cached on disk; one per subject, shared by every form); -O3 would add minutes of compilation
+# for a block that is about half of an Ipopt iteration (80 calls of ~0.15 ms at N = 20).
 HESSIAN_FLAGS = ("-O1", "-march=native")
 
 

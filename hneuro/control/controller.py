@@ -44,7 +44,8 @@ from hneuro.solvers.rti import RtiSolver
 # Hessian leaves a dual-infeasibility floor (~1e-2, scaled) at points whose cost and constraints
 # have converged; accepting after 5 such iterations with constraints met to 1e-6 removed the
 # robust run's one 100-iteration failure and cut the cold start from 71 to 20 iterations, with
-# identical clearances.
+# identical clearances. Kept for the exact Hessian, the default since, whose solves mostly end
+# converged in 6-20 iterations.
 IPOPT_OPTIONS = {"ipopt.mu_strategy": "adaptive", "ipopt.mu_oracle": "probing",
                  "ipopt.acceptable_tol": 1e-1, "ipopt.acceptable_iter": 5,
                  "ipopt.acceptable_constr_viol_tol": 1e-6}
