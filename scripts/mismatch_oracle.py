@@ -1,13 +1,16 @@
 """Would a controller that knew the plant have avoided the mismatch campaign's collisions?
 
-    .venv/bin/python scripts/mismatch_oracle.py out/mismatch_margin --out OUT.md
+    .venv/bin/python scripts/mismatch_oracle.py out/mismatch_margin --out OUT.md [--ipopt]
 
 For every trial in which some variant of the campaign in FOLDER collided, the trial is run again
 (same subject, obstacle, disturbance, FES delay and sensing) for each collided variant, twice:
 as the campaign ran it (the controller on the subject's model, the plant mismatched), and with
 an *oracle* controller whose model is the plant itself (the mismatched subject, no mismatch
 left; the same FES delay and sensing). A collision the oracle also has is not the model error's
-doing: the obstacle, the disturbance and the actuators make it so. Prints a markdown table.
+doing: the obstacle, the disturbance and the actuators make it so. ``--ipopt`` adds a third
+run: the campaign's controller (the subject's model) solved to convergence by Ipopt with the
+exact Hessian instead of RTI, which separates what the model gets wrong from what RTI's one
+Gauss-Newton step per control step does not reach. Prints a markdown table.
 """
 
 from __future__ import annotations
@@ -36,17 +39,23 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("folder", type=Path, help="a campaign folder (spec.toml, trials.csv)")
     ap.add_argument("--out", type=Path, help="also write the table here")
+    ap.add_argument("--ipopt", action="store_true",
+                    help="also run the campaign's controller with Ipopt (exact Hessian)")
     a = ap.parse_args()
     spec = load_campaign(json.loads((a.folder / "campaign.json").read_text())["spec"])
     rows = list(csv.DictReader((a.folder / "trials.csv").open()))
     collided = sorted({(int(r["trial"]), r["safety"], r["full_state"] == "true") for r in rows
                        if r["collided"] == "true"})
     scenario = load_scenario(spec.scenario_file)
+    runs = ["campaign"] + (["Ipopt"] if a.ipopt else []) + ["oracle"]
     lines = [f"Oracle check of `{a.folder.name}` (scenario `{scenario.file}`): each collided "
-             "(trial, form) run as the campaign ran it and with the controller's model set to "
-             "the plant.", "",
-             "| trial | form | campaign: clearance [mm] | slack steps | reached | oracle: "
-             "clearance [mm] | slack steps | reached |", "|---" * 8 + "|"]
+             "(trial, form) run as the campaign ran it"
+             + (", with Ipopt (exact Hessian) on the same model" if a.ipopt else "")
+             + " and with the controller's model set to the plant.", "",
+             "| trial | form | " + " | ".join(f"{r}: clearance [mm] | slack steps | reached"
+                                              for r in runs) + " |",
+             "|---" * (2 + 3 * len(runs)) + "|"]
+    ipopt_loops: dict = {}  # one Ipopt controller per subject (its compiled functions)
     for trial, safety, full_state in collided:
         setting = sample_trial(spec, trial)
         subject = load_subject(setting.subject_file)
@@ -58,12 +67,17 @@ def main() -> None:
         center = path_point(model.reference, setting.along_swing, setting.below_path_m)
         oracle = ClosedLoop(mismatched_subject(subject, mismatch), scenario, solver="rti",
                             rti_backend="condensed", compiled=False)
-        for loop, mm in ((model, mismatch), (oracle, Mismatch())):
+        loops = [(model, mismatch)]
+        if a.ipopt:
+            if setting.subject_file not in ipopt_loops:
+                ipopt_loops[setting.subject_file] = ClosedLoop(subject, scenario, solver="ipopt")
+            loops.append((ipopt_loops[setting.subject_file], mismatch))
+        for loop, mm in loops + [(oracle, Mismatch())]:
             loop.set_plant(mm, fes_delay_s=setting.fes_delay_s, sensing=sensing)
             s = _run(loop, setting, safety, center)
             out.append(f"{1e3 * s['min_clearance_m']:+.2f} | {s['slack_steps']} | "
                        f"{'yes' if s['reached_target'] else 'no'}")
-        lines.append(f"| {trial} | {safety} | {out[0]} | {out[1]} |")
+        lines.append(f"| {trial} | {safety} | " + " | ".join(out) + " |")
         print(lines[-1], flush=True)
     text = "\n".join(lines) + "\n"
     print(text)
