@@ -33,7 +33,9 @@ Forms (:data:`~hneuro.io.names.SAFETY_FORMS`), each a row g ≥ 0 at every const
 Never less safe than nominal. Neither robust-relaxed nor robust-tunable alone kept the toe out
 of the disc at γ = 300 (single runs, both subjects, RTI): on the boundary both still demand
 ḣ ≥ ξ ≥ 2R², and ξ grows with ‖ė‖² as the toe leaves its path to avoid the disc, so the rows
-went infeasible, their slack let the toe in, while the nominal ZCBF cleared. The two forms are
+went infeasible, their slack let the toe in, while the nominal ZCBF cleared. (What RTI's one
+Gauss-Newton step per control step linearizes, that is: Ipopt with the exact Hessian finds a safe
+optimum of every form, the paper's too, at every γ of the sweep.) The two forms are
 therefore *backed*: beneath their robust rows the OCP keeps the nominal rows ḣ + γh ≥ 0, and
 the robust rows' slacks cost ``[controller] robust_slack_weight`` (default 10) against the
 nominal rows' ``slack_weight`` (1e3). With exact L1 penalties this is a priority order: the
