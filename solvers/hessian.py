@@ -78,31 +78,22 @@ def exact_hessian(desc: OcpDescription, tr: Transcription, compiled: bool) -> cs
     nw, ng_dyn = a + b + c + N * (nsub - 1) * nx, nx + K * nx
     rows = tr.rows
 
-    def var_x(k: int) -> np.ndarray:
-        return k * nx + np.arange(nx)
-
-    def var_z(z: int) -> np.ndarray:
-        return a + b + c + z * nx + np.arange(nx)
-
-    def var_u(k: int) -> np.ndarray:
-        return a + k * nu + np.arange(nu)
-
-    start, end = [], []  # global indices of each sub-step's start and end state
-    for k in range(N):
-        for i in range(nsub):
-            start.append(var_x(k) if i == 0 else var_z(k * (nsub - 1) + i - 1))
-            end.append(var_z(k * (nsub - 1) + i) if i < nsub - 1 else var_x(k + 1))
-    u_of = [var_u(j // nsub) for j in range(K)]
+    def split(v: Any) -> tuple[Any, Any, Any]:
+        """X, U, Z of a vector in the NLP's layout: its symbols, or the indices of its entries."""
+        return (cs.reshape(v[:a], nx, N + 1), cs.reshape(v[a:a + b], nu, N),
+                cs.reshape(v[a + b + c:], nx, N * (nsub - 1)))
 
     w = cs.MX.sym("x", nw)
     p = cs.MX.sym("p", nx + N * npar)
     sigma = cs.MX.sym("lam_f")
     lam = cs.MX.sym("lam_g", ng_dyn + (rows.m * N if d.path_constraint is not None else 0))
-    X = cs.reshape(w[:a], nx, N + 1)
-    U = cs.reshape(w[a:a + b], nu, N)
-    Z = cs.reshape(w[a + b + c:], nx, N * (nsub - 1))
+    X, U, Z = split(w)
     P = cs.reshape(p[nx:], npar, N)
     grid = substep_grid(X, U, Z, P, nsub)
+    # the same grid over the entries' indices: which variables each block's Hessian touches
+    iX, iU, iZ = (np.asarray(m.full(), dtype=int) for m in split(cs.DM(np.arange(nw))))
+    ig = substep_grid(cs.DM(iX), cs.DM(iU), cs.DM(iZ), cs.DM.zeros(1, N), nsub)
+    start, end, u_of = (np.asarray(m.full(), dtype=int).T for m in (ig.start, ig.end, ig.u))
 
     def build(f: cs.Function) -> cs.Function:
         return compile_function(f, flags=HESSIAN_FLAGS) if compiled else f
@@ -112,9 +103,7 @@ def exact_hessian(desc: OcpDescription, tr: Transcription, compiled: bool) -> cs
 
     def add(f: cs.Function, r: np.ndarray, cc: np.ndarray, local: list[np.ndarray],
             inputs: list[Any], scale: Any = None) -> None:
-        n = len(local)
-        out = build(f).map(n)(*inputs) if n > 1 else build(f)(*inputs)
-        v = out.nz[:]
+        v = build(f).map(len(local))(*inputs).nz[:]
         values.append(v if scale is None else scale * v)
         idx = np.stack(local)  # (n, n_local) global index of each local variable
         triplets.append((idx[:, r].reshape(-1), idx[:, cc].reshape(-1)))
@@ -140,10 +129,10 @@ def exact_hessian(desc: OcpDescription, tr: Transcription, compiled: bool) -> cs
             [grid.end, grid.u, grid.p, grid.s_end] + ([grid.start] if prev else []) + [Lam_c])
     # cost: σ ½‖r(x_k, u_k, p_k, x_{k+1})‖² and σ ½‖r_N(x_N, p_{N-1})‖²
     fs, r, cc = _block_hessian("hess_stage", d.stage_residual, [0, 1, 3], None)
-    add(fs, r, cc, [np.concatenate([var_x(k), var_u(k), var_x(k + 1)]) for k in range(N)],
+    add(fs, r, cc, [np.concatenate([iX[:, k], iU[:, k], iX[:, k + 1]]) for k in range(N)],
         [X[:, :N], U, P, X[:, 1:]], sigma)
     ft, r, cc = _block_hessian("hess_terminal", d.terminal_residual, [0], None)
-    add(ft, r, cc, [var_x(N)], [X[:, N], P[:, N - 1]], sigma)
+    add(ft, r, cc, [iX[:, N]], [X[:, N], P[:, N - 1]], sigma)
 
     gr = np.concatenate([t[0] for t in triplets])
     gc = np.concatenate([t[1] for t in triplets])
