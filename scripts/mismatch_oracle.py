@@ -55,23 +55,29 @@ def main() -> None:
              "| trial | form | " + " | ".join(f"{r}: clearance [mm] | slack steps | reached"
                                               for r in runs) + " |",
              "|---" * (2 + 3 * len(runs)) + "|"]
-    ipopt_loops: dict = {}  # one Ipopt controller per subject (its compiled functions)
+    # the controllers on the subject's model, built once per subject like a campaign worker's:
+    # RTI on the campaign's QP solver (so the first run is the campaign's swing), and Ipopt
+    models: dict[tuple, ClosedLoop] = {}
+
+    def model_loop(subject, solver: str) -> ClosedLoop:
+        key = (subject.file, solver)
+        if key not in models:
+            models[key] = (ClosedLoop(subject, scenario, solver="rti", rti_backend="condensed")
+                           if solver == "rti" else ClosedLoop(subject, scenario, solver=solver))
+        return models[key]
+
     for trial, safety, full_state in collided:
         setting = sample_trial(spec, trial)
         subject = load_subject(setting.subject_file)
         mismatch = setting.plant_mismatch()
         sensing = setting.sensing(full_state)
         out = []
-        # the campaign's QP solver, so the first run is the campaign's swing
-        model = ClosedLoop(subject, scenario, solver="rti", rti_backend="condensed")
+        model = model_loop(subject, "rti")
         center = path_point(model.reference, setting.along_swing, setting.below_path_m)
         oracle = ClosedLoop(mismatched_subject(subject, mismatch), scenario, solver="rti",
                             rti_backend="condensed", compiled=False)
-        loops = [(model, mismatch)]
-        if a.ipopt:
-            if setting.subject_file not in ipopt_loops:
-                ipopt_loops[setting.subject_file] = ClosedLoop(subject, scenario, solver="ipopt")
-            loops.append((ipopt_loops[setting.subject_file], mismatch))
+        loops = [(model, mismatch)] + ([(model_loop(subject, "ipopt"), mismatch)] if a.ipopt
+                                       else [])
         for loop, mm in loops + [(oracle, Mismatch())]:
             loop.set_plant(mm, fes_delay_s=setting.fes_delay_s, sensing=sensing)
             s = _run(loop, setting, safety, center)
