@@ -26,7 +26,8 @@ campaign: $(STAMP)
 # Issue 12's experiments: each campaign resumes where it stopped; reports land in out/<name>/.
 EXPERIMENTS := forms forms_tunable mismatch_forms mismatch_margin enforce_margin \
                enforce_no_margin enforce_nodes slow_swing horizon_gamma horizon_gamma_short \
-               mismatch_margin_2x forms_discrete mismatch_margin_ipopt
+               mismatch_margin_2x forms_discrete mismatch_margin_ipopt mismatch_observer \
+               mismatch_observer_tau
 experiments: $(STAMP)
 	for c in $(EXPERIMENTS); do $(BIN)/hneuro campaign $$c --out out/$$c --resume || exit 1; done
 	$(BIN)/python scripts/robust_forms_check.py --solver rti --out out/forms_check_rti.md

@@ -109,6 +109,7 @@ class Variant:
     full_state: bool = False  # the idealized loop: a and μ measured instead of estimated
     horizon: int | None = None  # None: the scenario's
     gamma_obstacle: float | None = None  # None: the scenario's
+    observer_time_constant_s: float | None = None  # None: the scenario's; 0: off
 
     @property
     def name(self) -> str:
@@ -118,7 +119,9 @@ class Variant:
         base = f"{base}/full-state" if self.full_state else base
         if self.horizon is not None:
             base += f"/N{self.horizon}"
-        return base + (f"/g{self.gamma_obstacle:g}" if self.gamma_obstacle is not None else "")
+        base += f"/g{self.gamma_obstacle:g}" if self.gamma_obstacle is not None else ""
+        tau = self.observer_time_constant_s
+        return base + (f"/observer{tau:g}s" if tau is not None else "")
 
 
 @dataclass(frozen=True)
@@ -264,16 +267,17 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     t.done()
 
     t = root.sub("variants")
-    safety, fatigue, solver, full, horizons, gammas = (
+    safety, fatigue, solver, full, horizons, gammas, taus = (
         t.get(k) for k in ("safety", "fatigue_cbf", "solver", "full_state", "horizon",
-                           "gamma_obstacle"))
+                           "gamma_obstacle", "observer_time_constant_s"))
     t.done()
     root.done()
     full = full or (sens.full_state,)
     horizons = tuple(int(n) for n in horizons) if horizons else (None,)
     gammas = tuple(float(g) for g in gammas) if gammas else (None,)
+    taus = tuple(float(x) for x in taus) if taus else (None,)
     variants = tuple(Variant(*v) for v in itertools.product(safety, fatigue, solver, full,
-                                                             horizons, gammas))
+                                                             horizons, gammas, taus))
     return CampaignSpec(trials=trials, seed=seed, subject_files=subject_files, height_m=height,
                         mass_kg=mass, along_swing=along, below_path_m=below, radius_m=radius,
                         accel_amplitude_deg_s2=accel, activation_amplitude=act,

@@ -83,6 +83,7 @@ def run_trial(spec: CampaignSpec, variant: Variant, index: int, attempt: int = 1
     loop.set_obstacle(ObstacleShape.disc(center, setting.radius_m))
     result = loop.run(safety=variant.safety, fatigue_cbf=variant.fatigue_cbf,
                       gamma_obstacle=variant.gamma_obstacle,
+                      observer_time_constant_s=variant.observer_time_constant_s,
                       disturbance=setting.disturbance(), progress=False)
     if result.summary["status"] != "ok":
         raise RuntimeError(result.summary["error"])

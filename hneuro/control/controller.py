@@ -237,6 +237,11 @@ class MpcController:
         P[:, sl["mu0_pf"]] = self.scenario.fatigue.mu0["pf"]
         P[:, sl["mu0_df"]] = self.scenario.fatigue.mu0["df"]
 
+    def set_accel_bias(self, k: int, bias: np.ndarray) -> None:
+        """The model's joint-acceleration bias [rad/s²] (:mod:`hneuro.control.observer`) for
+        every step from k on; :meth:`reset` sets it back to 0."""
+        self.P_all[k:, LAYOUT.slices["accel_bias"]] = bias
+
     def parameters(self, k: int) -> np.ndarray:
         """P (N, np) for the horizon starting at control step k."""
         k = min(k, len(self.P_all) - self.N)
@@ -248,6 +253,7 @@ class MpcController:
             solver.reset()
         self._plan: np.ndarray | None = None
         self._plan_age = 0
+        self.set_accel_bias(0, 0.0)
 
     # ------------------------------------------------------------ guesses
     def reference_guess(self, k: int, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

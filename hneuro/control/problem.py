@@ -40,7 +40,7 @@ from hneuro.control.barriers import (
 from hneuro.control.coordinates import error_coordinates, task_space_inertia_sqrt
 from hneuro.io.names import ANKLE_MUSCLES
 from hneuro.io.scenario import ControllerSettings
-from hneuro.model.layout import MUSCLE, NA, NS, Q, V, activation_of, fatigue_of
+from hneuro.model.layout import MUSCLE, NA, NQ, NS, Q, V, activation_of, fatigue_of
 from hneuro.model.system import Neuroprosthesis
 from hneuro.solvers.description import OcpDescription, rk4_step
 
@@ -48,16 +48,17 @@ FATIGUE_ROW_SCALE = 100.0  # h₂, h₃ live on a 0.002 scale; bring their rows 
 
 
 class ParamLayout:
-    """Names and slices of the per-interval parameter vector p (np = 36).
+    """Names and slices of the per-interval parameter vector p (np = 39).
 
     The obstacle is (zc, radius ρ, shape P = [[p₁₁, p₁₂], [p₁₂, p₂₂]] stored as (p₁₁, p₁₂,
     p₂₂)): a disc has P = I (:mod:`hneuro.model.obstacle`); ``obstacle_on`` 0 turns its row
-    into 1 ≥ 0, a swing without an obstacle."""
+    into 1 ≥ 0, a swing without an obstacle. ``accel_bias`` (rad/s², per joint) is added to
+    the model's q̈: the bias observer's estimate of the model error (0: the paper's model)."""
 
     FIELDS = (("zd0", 2), ("dzd0", 2), ("ad0", 6), ("zd1", 2), ("dzd1", 2), ("ad1", 6),
               ("zc", 2), ("radius", 1), ("gamma1", 1), ("gamma23", 1), ("beta", 1),
               ("rho", 1), ("fatigue_on", 1), ("mu0_pf", 1), ("mu0_df", 1), ("xi_decay", 1),
-              ("discrete", 1), ("shape", 3), ("obstacle_on", 1))
+              ("discrete", 1), ("shape", 3), ("obstacle_on", 1), ("accel_bias", NQ))
 
     def __init__(self):
         self.slices: dict[str, slice] = {}
@@ -141,7 +142,8 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
         return error_coordinates(system, state, zd, dzd, ad, mu_d, c.alpha, c.k1)
 
     ode = system.function("ode")
-    ode_fn = cs.Function("ode", [s, u_all, p, frac], [ode(s, u)], ["x", "u", "p", "s"],
+    bias = cs.vertcat(cs.DM.zeros(NQ), P["accel_bias"], cs.DM.zeros(NS - 2 * NQ))
+    ode_fn = cs.Function("ode", [s, u_all, p, frac], [ode(s, u) + bias], ["x", "u", "p", "s"],
                          ["xdot"])
 
     # Stage cost: x̄ at the interval start, ν from e_x at both ends.

@@ -444,6 +444,12 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("controller.toe_error_m", "number", "m",
             "bound on the model's toe position error ‖z̄ − z‖ (segment lengths), added to the "
             "disc the OCP avoids", 0.0, NONNEG),
+    # Offset-free MPC (Pannocchia & Rawlings 2003; Maeder, Borrelli & Morari 2009): the model
+    # error the device sees in its joint rates, fed back into the prediction as a joint-
+    # acceleration bias held over the horizon (hneuro.control.observer).
+    Setting("controller.observer_time_constant_s", "number", "s",
+            "time constant of the joint-acceleration bias observer (0: off, the paper's MPC)",
+            0.0, NONNEG),
     # The only form without a collision in campaigns/forms.toml (0/1000 against nominal's
     # 2/1000); on the mismatch campaigns no form differs from another (README: Safety forms).
     Setting("controller.safety", "choice", "-",
@@ -582,6 +588,9 @@ CAMPAIGN = Schema("campaign", "Campaign file", (
             bounds=SCENARIO["controller.horizon"].bounds, note="the scenario's"),
     Setting("variants.gamma_obstacle", "numbers", "1", "obstacle ZCBF gains γ₁ to run",
             bounds=POSITIVE, note="the scenario's"),
+    Setting("variants.observer_time_constant_s", "numbers", "s",
+            "bias observer time constants τ to run (0: off)", bounds=NONNEG,
+            note="the scenario's"),
 ), renamed=(
     Renamed(Setting("disturbance.phase_rad", "range", "rad", "old: phase_deg in radians",
                     (0.0, 6.283185307179586)),

@@ -22,6 +22,8 @@ from tqdm import tqdm
 
 from hneuro.control.controller import Decision, MpcController, place_obstacle
 from hneuro.control.estimator import ActivationFatigueEstimator
+from hneuro.control.observer import AccelerationBiasObserver
+from hneuro.control.problem import LAYOUT
 from hneuro.control.reference import Reference, ReferenceSamples
 from hneuro.io.errors import ConfigError
 from hneuro.io.mismatch import Mismatch, mismatched_subject
@@ -156,7 +158,11 @@ class ClosedLoop:
         # measuring (a, μ, from the inputs it sent): built once, reset per swing.
         self.sensor = Sensor(sc.sensing, sc.plant_dt_s)
         self.estimator = ActivationFatigueEstimator(self.system, desc.n_sub)
-        self.omega = OmegaMeter(self.system.leg, self.controller.problem.model_integrator(),
+        model = self.controller.problem.model_integrator()
+        self.observer = AccelerationBiasObserver(model, LAYOUT.slices["accel_bias"],
+                                                 sc.controller.dt_s,
+                                                 sc.controller.observer_time_constant_s)
+        self.omega = OmegaMeter(self.system.leg, model,
                                 desc.n_sub, self.scenario.controller.alpha,
                                 true_leg=self.plant_system.leg)
 
@@ -240,12 +246,15 @@ class ClosedLoop:
             disturbance: bool | Disturbance = True, seed: int | None = None,
             gamma_obstacle: float | None = None, gamma_fatigue: float | None = None,
             accel_scale: float = 1.0, progress: bool | None = None, on_step=None,
-            start: SwingStart | None = None) -> RunResult:
+            start: SwingStart | None = None,
+            observer_time_constant_s: float | None = None) -> RunResult:
         """One swing. ``on_step(k, state, decision, toe_prediction)`` is called after each
         solve (for live views). ``disturbance``: on/off for the scenario's, or a
         :class:`Disturbance` to use instead; ``accel_scale`` multiplies both its amplitudes.
         ``start``: a and μ at toe-off, true and estimated (default: the reference's a and the
-        scenario's μ(t₀), known exactly).
+        scenario's μ(t₀), known exactly). ``observer_time_constant_s``: τ [s] of the joint-
+        acceleration bias observer, 0 off (:mod:`hneuro.control.observer`; default the
+        scenario's ``[controller] observer_time_constant_s``).
 
         If the plant's state becomes non-finite the swing stops there: the result holds the
         trajectory so far, ``run_summary.status == "diverged"`` and ``run_summary.error`` says
@@ -257,6 +266,10 @@ class ClosedLoop:
                         gamma_obstacle, gamma_fatigue)
         ctl.reset()
         self.omega.reset()
+        self.observer.set_time_constant(sc.controller.observer_time_constant_s
+                                        if observer_time_constant_s is None
+                                        else observer_time_constant_s)
+        self.observer.reset()
         dist = disturbance if isinstance(disturbance, Disturbance) else sc.disturbance
         disturbed = bool(disturbance is not False and dist.enabled)
         if seed is not None:
@@ -294,12 +307,17 @@ class ClosedLoop:
                    unit="step", disable=(None if progress is None else not progress),
                    leave=False)
         u_ok = True
+        last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         k = 0
         for k in range(n_max):
             s = plant.state.copy()  # the truth
             s_ctl = self._belief()  # what the controller knows of it
+            if last is not None:  # the last step's model error, in the plans from step k + 1
+                # on (RTI prepared step k while the plant moved, before s_ctl was measured)
+                ctl.set_accel_bias(k + 1, self.observer.update(*last, s_ctl))
             t = k * ctl.dt
             d = ctl.step(k, s_ctl)
+            last = (s_ctl, d.u, ctl.parameters(k)[0])  # what the model predicted the step from
             u_ok &= bool(np.all(np.isfinite(d.u)) and np.all(d.u >= sys.u_min)
                          and np.all(d.u <= sys.u_max))
             z = leg.fk(s[Q])
@@ -387,6 +405,8 @@ class ClosedLoop:
             solver_failures=n_fail,
             max_consecutive_failures=_longest_run([d.fallback for d in decisions]),
             toe_error_m=float(sc.controller.toe_error_m),
+            observer_time_constant_s=self.observer.time_constant_s,
+            accel_bias_inf_rad_s2=self.observer.d_inf,
             gamma=Gammas(obstacle=ctl.gamma_obstacle, fatigue=ctl.gamma_fatigue),
             obstacle=_obstacle_record(obstacle),
             sampling_margin_m=float(ctl.margin),

@@ -159,3 +159,15 @@ def test_grid_variants_run_their_horizon_and_gamma(tmp_path):
     rows = [run_trial(spec, v, 0) for v in spec.variants]
     assert [(r["horizon"], r["gamma_obstacle"]) for r in rows] == [(5, 300.0), (8, 300.0)]
     assert rows[0]["min_clearance_m"] != rows[1]["min_clearance_m"]  # two OCPs, not one
+
+
+def test_observer_variants_run_their_time_constant(tmp_path):
+    path = write_spec(tmp_path, trials=1, safety=("nominal",))
+    path.write_text(path.read_text().replace(
+        'solver = ["rti"]', 'solver = ["rti"]\nhorizon = [5]\nobserver_time_constant_s = [0.0, 0.05]'))
+    spec = load_campaign(path)
+    assert [v.name for v in spec.variants] == ["nominal/fcbf/rti/N5/observer0s",
+                                               "nominal/fcbf/rti/N5/observer0.05s"]
+    off, on = (run_trial(spec, v, 0) for v in spec.variants)
+    assert (off["observer_time_constant_s"], on["observer_time_constant_s"]) == (0.0, 0.05)
+    assert off["accel_bias_inf_rad_s2"] == 0.0 < on["accel_bias_inf_rad_s2"]

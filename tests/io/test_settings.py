@@ -164,6 +164,8 @@ CAMPAIGN_LANDS = {  # campaign keys whose CampaignSpec field is named otherwise
     "variants.full_state": lambda c: sorted({v.full_state for v in c.variants}),
     "variants.horizon": lambda c: sorted({v.horizon for v in c.variants}),
     "variants.gamma_obstacle": lambda c: sorted({v.gamma_obstacle for v in c.variants}),
+    "variants.observer_time_constant_s":
+        lambda c: sorted({v.observer_time_constant_s for v in c.variants}),
 }
 
 
