@@ -20,7 +20,8 @@ physiological and Riener's passive moments stiffen steeply at the ends of the ra
 joint per sub-step tripled the QP's inequality count for constraints that never became active.
 
 Per-interval parameters (:class:`ParamLayout`) carry the reference at both ends of the interval,
-the obstacle, γ, and the safety-form flags, so one built solver serves every variant and sweep.
+the obstacle, γ, the safety-form flags and the bias observer's estimate of the model's q̈ error
+(:mod:`hneuro.control.observer`), so one built solver serves every variant and sweep.
 """
 
 from __future__ import annotations
