@@ -164,7 +164,8 @@ def test_grid_variants_run_their_horizon_and_gamma(tmp_path):
 def test_observer_variants_run_their_time_constant(tmp_path):
     path = write_spec(tmp_path, trials=1, safety=("nominal",))
     path.write_text(path.read_text().replace(
-        'solver = ["rti"]', 'solver = ["rti"]\nhorizon = [5]\nobserver_time_constant_s = [0.0, 0.05]'))
+        'solver = ["rti"]',
+        'solver = ["rti"]\nhorizon = [5]\nobserver_time_constant_s = [0.0, 0.05]'))
     spec = load_campaign(path)
     assert [v.name for v in spec.variants] == ["nominal/fcbf/rti/N5/observer0s",
                                                "nominal/fcbf/rti/N5/observer0.05s"]
