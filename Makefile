@@ -27,7 +27,7 @@ campaign: $(STAMP)
 EXPERIMENTS := forms forms_tunable mismatch_forms mismatch_margin enforce_margin \
                enforce_no_margin enforce_nodes slow_swing horizon_gamma horizon_gamma_short \
                mismatch_margin_2x forms_discrete mismatch_margin_ipopt mismatch_observer \
-               mismatch_observer_fresh mismatch_observer_tau forms_observer
+               mismatch_observer_fresh mismatch_observer_tau forms_observer forms_hpipm
 experiments: $(STAMP)
 	for c in $(EXPERIMENTS); do $(BIN)/hneuro campaign $$c --out out/$$c --resume || exit 1; done
 	$(BIN)/python scripts/robust_forms_check.py --solver rti --out out/forms_check_rti.md

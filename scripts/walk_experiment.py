@@ -51,8 +51,9 @@ def main() -> None:
     subject, scenario = load_subject("example"), load_scenario("walking")
     session = load_session("fatigue", steps=a.steps)
     lines = [f"# Walking: {session.steps} swings of the default subject", "",
-             "Scenario `walking` (μ(t₀) = 1, μ₀ = 0.95), session `fatigue`, RTI, robust-relaxed, "
-             f"random disturbance phases per swing from seed {a.seed}.", ""]
+             "Scenario `walking` (μ(t₀) = 1, μ₀ = 0.95), session `fatigue`, RTI, "
+             f"{scenario.controller.safety}, random disturbance phases per swing from seed "
+             f"{a.seed}.", ""]
     runs = {}
     for label, fcbf in (("without fatigue ZCBFs", False), ("with fatigue ZCBFs", True)):
         walk = Walk(subject, scenario, session, solver="rti", fatigue_cbf=fcbf)

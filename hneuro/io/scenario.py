@@ -230,8 +230,9 @@ def load_scenario(path: str | Path | None) -> Scenario:
     ctl = ControllerSettings(**{f.name: t.get(f.name) for f in fields(ControllerSettings)})
     t.done()
     if ctl.safety == "discrete" and ctl.enforce == "nodes" and ctl.substeps > 1:
-        raise root.error("controller.safety", "the discrete form compares consecutive "
-                         "sub-steps; with enforce = \"nodes\" it needs substeps = 1")
+        raise root.error("controller.safety", "the discrete form (the default) compares "
+                         "consecutive sub-steps; with enforce = \"nodes\" set substeps = 1 or "
+                         "another safety form")
 
     t = root.sub("disturbance")
     if t.has("accel_fraction") and t.has("accel_amplitude_deg_s2"):

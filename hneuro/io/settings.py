@@ -450,10 +450,11 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("controller.observer_time_constant_s", "number", "s",
             "time constant of the joint-acceleration bias observer (0: off, the paper's MPC)",
             0.0, NONNEG),
-    # The only form without a collision in campaigns/forms.toml (0/1000 against nominal's
-    # 2/1000); on the mismatch campaigns no form differs from another (README: Safety forms).
+    # On RTI's default QP (HPIPM) the only form without a collision in forms.toml's 1000 trials
+    # (0/1000, against nominal's 2 and robust-relaxed's 3) and in the RTI γ sweep; on the
+    # mismatch campaigns no form differs from another (README: Safety forms).
     Setting("controller.safety", "choice", "-",
-            "safety form when no --safety is given (hneuro.control.barriers)", "robust-relaxed",
+            "safety form when no --safety is given (hneuro.control.barriers)", "discrete",
             choices=SAFETY_FORMS),
     # λ = 5 in a single-run trial (issue 12): ξ₁ at e⁻⁵ once h₁ = R², i.e. the toe 0.41 R out
     Setting("controller.tunable_lambda", "number", "1",

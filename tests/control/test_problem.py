@@ -291,7 +291,8 @@ def test_the_node_only_setup_runs_with_no_margin(example_subject, tmp_path):
     from hneuro.sim.closedloop import ClosedLoop
 
     path = tmp_path / "nodes.toml"
-    path.write_text('[controller]\nenforce = "nodes"\nsampling_margin_m = 0.0\nhorizon = 5\n')
+    path.write_text('[controller]\nenforce = "nodes"\nsampling_margin_m = 0.0\nhorizon = 5\n'
+                    'safety = "robust-relaxed"\n')  # the default, discrete, needs every sub-step
     sc = load_scenario(path)
     assert sc.controller.enforce == "nodes" and sc.controller.sampling_margin_m == 0.0
     loop = ClosedLoop(example_subject, sc, solver="rti", compiled=False)
@@ -306,14 +307,17 @@ def test_discrete_at_the_nodes_only_is_one_clear_error(tmp_path, capsys):
     from hneuro.cli import main
 
     path = tmp_path / "nodes.toml"
-    path.write_text('[controller]\nenforce = "nodes"\nhorizon = 5\n')
+    path.write_text('[controller]\nenforce = "nodes"\nhorizon = 5\nsafety = "nominal"\n')
     out = tmp_path / "out"
     assert main(["run", "example", "--safety", "discrete", "--scenario", str(path), "--solver",
                  "rti", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert f"{path}: controller.enforce:" in err and "substeps = 1" in err
     assert len(err.strip().splitlines()) == 1 and not out.exists()
-    # the same setting in the scenario itself is refused when the file is read
-    path.write_text('[controller]\nenforce = "nodes"\nsafety = "discrete"\n')
-    assert main(["run", "example", "--scenario", str(path), "--out", str(out)]) == 2
-    assert "controller.safety" in capsys.readouterr().err
+    # the same setting in the scenario itself — discrete named, or the default form — is
+    # refused when the file is read
+    for text in ('safety = "discrete"\n', ""):
+        path.write_text('[controller]\nenforce = "nodes"\n' + text)
+        assert main(["run", "example", "--scenario", str(path), "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert "controller.safety" in err and "another safety form" in err

@@ -25,7 +25,7 @@ from hneuro.io.errors import ConfigError
 
 SUBJECTS = ("example", "fatigue_prone", "small")
 CAMPAIGNS = ("default", "enforce_margin", "enforce_no_margin", "enforce_nodes", "forms",
-             "forms_discrete", "forms_observer", "forms_tunable", "horizon_gamma",
+             "forms_discrete", "forms_hpipm", "forms_observer", "forms_tunable", "horizon_gamma",
              "horizon_gamma_short", "mismatch", "mismatch_forms", "mismatch_margin",
              "mismatch_margin_2x", "mismatch_margin_ipopt", "mismatch_observer",
              "mismatch_observer_fresh", "mismatch_observer_tau", "slow_swing", "subjects")

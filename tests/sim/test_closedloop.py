@@ -81,7 +81,9 @@ def test_rti_qp_backends_fly_the_same_swing(example_subject, rti_loop):
     sc = replace(SCENARIO, controller=replace(SCENARIO.controller, rti_qp="condensed"))
     condensed = ClosedLoop(example_subject, sc, solver="rti", system=rti_loop.system)
     assert condensed.controller.solver.backend == "condensed"
-    a, b = (loop.run(progress=False) for loop in (rti_loop, condensed))
+    # the form named: a reused loop keeps the form of its last run (robust, above)
+    form = SCENARIO.controller.safety
+    a, b = (loop.run(safety=form, progress=False) for loop in (rti_loop, condensed))
     assert a.summary["solver_failures"] == b.summary["solver_failures"] == 0
     n = min(len(a["x_toe"]), len(b["x_toe"]))
     gap = np.hypot(a["x_toe"][:n] - b["x_toe"][:n], a["z_toe"][:n] - b["z_toe"][:n])
