@@ -14,7 +14,8 @@ with the input it sent and its own d̂, and compared with the joint rates measur
     d̂ ← d̂ + (Δt/τ) · (q̇_measured − q̇_predicted)/Δt,
 
 a first-order filter of the rate innovation with time constant τ
-(``[controller] observer_time_constant_s``; τ ≥ Δt, so the gain is at most 1). The estimate is
+(``[controller] observer_time_constant_s``; the gain Δt/τ is capped at 1, a τ below Δt
+trusting each step's innovation whole). The estimate is
 clipped to ±:data:`BIAS_LIMIT_RAD_S2`: a sensor fault may bend the prediction, not break it. It
 acts on the prediction only: the inputs sent stay within their bounds whatever d̂ is.
 """
