@@ -28,10 +28,13 @@ EXPERIMENTS := forms forms_tunable mismatch_forms mismatch_margin enforce_margin
                enforce_no_margin enforce_nodes slow_swing horizon_gamma horizon_gamma_short \
                mismatch_margin_2x forms_discrete mismatch_margin_ipopt mismatch_observer \
                mismatch_observer_fresh mismatch_observer_tau forms_observer forms_hpipm
+FORMS := robust nominal euclidean robust-relaxed robust-tunable discrete
 experiments: $(STAMP)
 	for c in $(EXPERIMENTS); do $(BIN)/hneuro campaign $$c --out out/$$c --resume || exit 1; done
-	$(BIN)/python scripts/robust_forms_check.py --solver rti --out out/forms_check_rti.md
-	$(BIN)/python scripts/robust_forms_check.py --solver ipopt --out out/forms_check_ipopt.md
+	$(BIN)/python scripts/robust_forms_check.py --solver rti --forms $(FORMS) \
+	    --out out/forms_check_rti.md
+	$(BIN)/python scripts/robust_forms_check.py --solver ipopt --forms $(FORMS) \
+	    --out out/forms_check_ipopt.md
 
 # Issue 13's session experiment (about 10 minutes): out/walk/{report.md,no_fcbf,fcbf,shape_*}.
 walk: $(STAMP)
