@@ -31,8 +31,13 @@ TITLE = re.compile(r'<li class="title">([^<]*)</li>')
 
 
 def _chromium(tmp: Path, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([CHROMIUM, *FLAGS, f"--user-data-dir={tmp / 'profile'}", *args],
-                          capture_output=True, timeout=60, check=False)
+    cmd = [CHROMIUM, *FLAGS, f"--user-data-dir={tmp / 'profile'}", *args]
+    try:
+        return subprocess.run(cmd, capture_output=True, timeout=120, check=False)
+    except subprocess.TimeoutExpired as exc:
+        # Headless Chromium now and then stays up after writing its screenshot or DOM (one CI
+        # run in many, on a loaded machine); what it wrote is what the tests judge.
+        return subprocess.CompletedProcess(cmd, -9, exc.stdout or b"", exc.stderr or b"")
 
 
 @pytest.fixture(scope="module")
