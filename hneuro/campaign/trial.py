@@ -33,7 +33,7 @@ _LOOP_CACHE_SIZE = 8  # a grid over 5 horizons cycles through 5 loops per trial
 
 
 def _closed_loop(spec: CampaignSpec, setting: TrialSetting, solver: str,
-                 horizon: int | None = None):
+                 horizon: int | None = None, safety: str | None = None):
     rescaled = setting.height_m is not None or setting.mass_kg is not None
     key = (str(setting.subject_file), str(spec.scenario_file), solver, horizon)
     if not rescaled and key in _LOOPS:
@@ -47,7 +47,9 @@ def _closed_loop(spec: CampaignSpec, setting: TrialSetting, solver: str,
         scenario = replace(scenario, controller=replace(scenario.controller, horizon=horizon))
     # A rescaled subject is used by one trial only: compiling its derivatives (~35 s) would
     # cost far more than the interpreted swing (~1 s) saves.
-    loop = ClosedLoop(subject, scenario, solver=solver, compiled=not rescaled)
+    # built on the form it runs first (the scenario's default may not suit its settings: discrete
+    # with enforce = "nodes"); later variants switch form on the same loop
+    loop = ClosedLoop(subject, scenario, solver=solver, safety=safety, compiled=not rescaled)
     if not rescaled:
         _LOOPS[key] = loop
         while len(_LOOPS) > _LOOP_CACHE_SIZE:
@@ -76,7 +78,7 @@ def run_trial(spec: CampaignSpec, variant: Variant, index: int, attempt: int = 1
     """
     _inject_fault(index, attempt)
     setting = sample_trial(spec, index)
-    loop = _closed_loop(spec, setting, variant.solver, variant.horizon)
+    loop = _closed_loop(spec, setting, variant.solver, variant.horizon, variant.safety)
     loop.set_plant(setting.plant_mismatch(), fes_delay_s=setting.fes_delay_s,
                    sensing=setting.sensing(variant.full_state))
     center = path_point(loop.reference, setting.along_swing, setting.below_path_m)

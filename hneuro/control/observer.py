@@ -50,8 +50,11 @@ class AccelerationBiasObserver:
     def set_time_constant(self, time_constant_s: float) -> None:
         """τ [s] of the next swings (0: off); nothing is rebuilt."""
         self.time_constant_s = float(time_constant_s)
-        self.enabled = self.time_constant_s > 0.0
         self.gain = min(1.0, self.dt / self.time_constant_s) if self.enabled else 0.0
+
+    @property
+    def enabled(self) -> bool:
+        return self.time_constant_s > 0.0
 
     def reset(self) -> None:
         """Forget the estimate (before a new swing)."""

@@ -227,12 +227,14 @@ def load_scenario(path: str | Path | None) -> Scenario:
     fatigue = FatigueSpec(mu_initial=mu_init, mu0=mu0)
 
     t = root.sub("controller")
+    # a file that names both is refused here; the default form meets enforce = "nodes" in the
+    # controller, which knows the form a run uses (MpcController._flags)
+    names_safety = t.has("safety")
     ctl = ControllerSettings(**{f.name: t.get(f.name) for f in fields(ControllerSettings)})
     t.done()
-    if ctl.safety == "discrete" and ctl.enforce == "nodes" and ctl.substeps > 1:
-        raise root.error("controller.safety", "the discrete form (the default) compares "
-                         "consecutive sub-steps; with enforce = \"nodes\" set substeps = 1 or "
-                         "another safety form")
+    if names_safety and ctl.safety == "discrete" and ctl.enforce == "nodes" and ctl.substeps > 1:
+        raise root.error("controller.safety", "the discrete form compares consecutive "
+                         "sub-steps; with enforce = \"nodes\" it needs substeps = 1")
 
     t = root.sub("disturbance")
     if t.has("accel_fraction") and t.has("accel_amplitude_deg_s2"):

@@ -312,8 +312,8 @@ class ClosedLoop:
         for k in range(n_max):
             s = plant.state.copy()  # the truth
             s_ctl = self._belief()  # what the controller knows of it
-            if last is not None:  # the last step's model error, in the plans from step k + 1
-                # on (RTI prepared step k while the plant moved, before s_ctl was measured)
+            if last is not None and self.observer.enabled:  # the last step's model error, in
+                # the plans from step k + 1 on (RTI prepared step k while the plant moved)
                 ctl.set_accel_bias(k + 1, self.observer.update(*last, s_ctl))
             t = k * ctl.dt
             d = ctl.step(k, s_ctl)

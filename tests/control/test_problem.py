@@ -314,10 +314,15 @@ def test_discrete_at_the_nodes_only_is_one_clear_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert f"{path}: controller.enforce:" in err and "substeps = 1" in err
     assert len(err.strip().splitlines()) == 1 and not out.exists()
-    # the same setting in the scenario itself — discrete named, or the default form — is
-    # refused when the file is read
-    for text in ('safety = "discrete"\n', ""):
-        path.write_text('[controller]\nenforce = "nodes"\n' + text)
-        assert main(["run", "example", "--scenario", str(path), "--out", str(out)]) == 2
-        err = capsys.readouterr().err
-        assert "controller.safety" in err and "another safety form" in err
+    # the same setting in the scenario itself is refused when the file is read
+    path.write_text('[controller]\nenforce = "nodes"\nsafety = "discrete"\n')
+    assert main(["run", "example", "--scenario", str(path), "--out", str(out)]) == 2
+    assert "controller.safety" in capsys.readouterr().err
+    # a file that leaves the form to the run reads; a run on the default form (discrete) is
+    # refused, one line naming enforce, nothing written
+    path.write_text('[controller]\nenforce = "nodes"\nhorizon = 5\n')
+    assert main(["run", "example", "--scenario", str(path), "--solver", "rti", "--out",
+                 str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: controller.enforce:" in err and "substeps = 1" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
