@@ -75,6 +75,19 @@ class Mismatch:
                 out[f"muscles.{g}.{name}"] = float(getattr(self.muscles[g], name))
         return out
 
+    def split(self, keys) -> tuple[Mismatch, Mismatch]:
+        """(known, rest): the factors under the flat ``keys`` (as :meth:`flat` names them) and
+        all the others, each with 1 elsewhere. Factors multiply, so the two applied one after
+        the other make this mismatch: a controller whose model is the subject times ``known``
+        faces a plant that is that model times ``rest``."""
+        keys = set(keys)
+        unknown = keys - set(MISMATCH_KEYS)
+        if unknown:
+            raise ValueError(f"no mismatch factor {sorted(unknown)}")
+        flat = self.flat()
+        return (_from_flat({k: v for k, v in flat.items() if k in keys}),
+                _from_flat({k: v for k, v in flat.items() if k not in keys}))
+
     @property
     def is_identity(self) -> bool:
         """True when every factor is 1: the plant is the subject itself."""
@@ -83,6 +96,19 @@ class Mismatch:
 
 NO_MISMATCH = Mismatch()
 MISMATCH_KEYS: tuple[str, ...] = tuple(NO_MISMATCH.flat())
+
+
+def _from_flat(flat: dict[str, float]) -> Mismatch:
+    """The :class:`Mismatch` with these flat factors (:meth:`Mismatch.flat`'s keys), 1 elsewhere."""
+    own: dict[str, dict[str, float]] = {g: {} for g in FES_MUSCLES}
+    top = {}
+    for k, v in flat.items():
+        if k.startswith("muscles."):
+            _, g, name = k.split(".")
+            own[g][name] = v
+        else:
+            top[k] = v
+    return Mismatch(**top, muscles={g: MuscleMismatch(**own[g]) for g in FES_MUSCLES})
 
 
 def read_mismatch(tab: Table) -> Mismatch:

@@ -167,3 +167,25 @@ def test_a_bad_plant_subject_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "nobody.toml" in err and err.count("\n") == 1
 
+
+
+def test_split_hands_each_factor_to_one_side_and_the_product_is_the_whole(example_subject):
+    m = Mismatch(mass_scale=1.1, length_scale=0.97, tau_max_scale=0.9,
+                 muscles={**Mismatch().muscles, "df": MuscleMismatch(tau_max_scale=0.6,
+                                                                      T_f_scale=2.0)})
+    known, rest = m.split(["length_scale", "muscles.df.tau_max_scale"])
+    assert known.length_scale == 0.97 and known.muscles["df"].tau_max_scale == 0.6
+    assert known.mass_scale == 1.0 and known.muscles["df"].T_f_scale == 1.0
+    assert rest.length_scale == 1.0 and rest.muscles["df"].tau_max_scale == 1.0
+    assert rest.mass_scale == 1.1 and rest.tau_max_scale == 0.9
+    assert rest.muscles["df"].T_f_scale == 2.0
+    a, b = known.flat(), rest.flat()
+    assert all(a[k] * b[k] == v for k, v in m.flat().items())
+    # the model that knows part, times the rest, is the plant
+    two = mismatched_subject(mismatched_subject(example_subject, known, name="k"), rest)
+    one = mismatched_subject(example_subject, m)
+    assert two.muscles["df"].tau_max_Nm == pytest.approx(one.muscles["df"].tau_max_Nm)
+    assert two.segments["shank"].length_m == pytest.approx(one.segments["shank"].length_m)
+    assert two.segments["thigh"].mass_kg == pytest.approx(one.segments["thigh"].mass_kg)
+    with pytest.raises(ValueError, match="no mismatch factor"):
+        m.split(["lenght_scale"])
