@@ -105,6 +105,25 @@ def obstacle_barrier(z, dz, z_c, radius, shape=None):
     return d.T @ Pd - radius**2, 2.0 * (Pd.T @ dz)
 
 
+def worst_length_scale(z, z_c, lo, hi, shape=None):
+    """The scale s* ∈ [lo, hi] of the toe z [m, from the hip] closest to the obstacle: the toe
+    the controller must guard when the person's segments are s× the model's, s ∈ [lo, hi].
+
+    Uniform scaling of thigh, shank and foot about the hip (what
+    :attr:`~hneuro.io.mismatch.Mismatch.length_scale` does) moves the toe at the same joint
+    angles from z to s z. s* minimizes the convex quadratic (s z − z_c)ᵀP(s z − z_c) over the
+    interval: s* = clip(zᵀP z_c / zᵀP z, lo, hi). h₁(s* z) is then the smallest h₁ over the
+    whole length range, and it is C¹ in z (Danskin: the interval does not depend on z), with
+    ∂h₁/∂z = 2 s* P(s* z − z_c): :func:`obstacle_barrier` at (s* z, s* ż) is that value and
+    that derivative. lo = hi = 1 returns 1, and 1·z is z to the bit.
+
+    This replaces a margin ε₁ sized by hand (``toe_error_m``: the bound ‖z̄ − z‖ of Theorem
+    1's ε) by the exact set of toes the length range allows, per state.
+    """
+    Pz = z if shape is None else shape @ z
+    return cs.fmin(hi, cs.fmax(lo, (Pz.T @ z_c) / (Pz.T @ z)))
+
+
 def obstacle_robust_term(z, de, z_c, shape=None):
     """ξ₁ = 2(‖P (z_c − z̄)‖² + ‖P ė‖²) [m²/s] (P = I for a disc: Theorem 1's ξ₁).
 

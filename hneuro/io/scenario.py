@@ -150,6 +150,7 @@ class ControllerSettings:
     enforce: str = _CTL["enforce"]  # "substeps" | "nodes": where the barrier rows hold
     safety: str = _CTL["safety"]  # the form used when none is asked for
     toe_error_m: float = _CTL["toe_error_m"]  # [m] model-error margin on the disc
+    length_uncertainty: float = _CTL["length_uncertainty"]  # ε: lengths within (1 ± ε)×
     observer_time_constant_s: float = _CTL["observer_time_constant_s"]  # [s]; 0: no observer
     tunable_lambda: float = _CTL["tunable_lambda"]
     relaxed_weight: float = _CTL["relaxed_weight"]

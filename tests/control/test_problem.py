@@ -326,3 +326,53 @@ def test_discrete_at_the_nodes_only_is_one_clear_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert f"{path}: controller.enforce:" in err and "substeps = 1" in err
     assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+@pytest.mark.parametrize("shape", [None, "ellipse"])
+def test_length_uncertainty_guards_the_worst_toe_of_the_range(problem, shape):
+    """With ε > 0 the Euclidean row is h₁ of the closest toe among s z, s ∈ [1 − ε, 1 + ε] (a
+    person whose segments are s × the model's, :func:`worst_length_scale`): a brute-force
+    minimum over s, on and off the radial line through the obstacle; ε = 0 is the model's toe."""
+    from hneuro.model.obstacle import ObstacleShape
+
+    obstacle = (ObstacleShape.disc((0.2, -0.82), 0.04) if shape is None
+                else ObstacleShape((0.2, -0.82), (0.06, 0.025), 0.3))
+    P = _ellipse_params(obstacle, "euclidean")
+    eps = 0.03
+    for toe in ([0.2, -0.875], [0.21, -0.76], [0.12, -0.81], [0.3, -0.8]):
+        s = _state_with_toe_at(problem, np.array(toe))
+        P[LAYOUT.slices["length_uncertainty"]] = 0.0
+        model = float(problem.description.path_at(s, np.zeros(6), P, 1.0, s)[0])
+        assert model == pytest.approx(float(obstacle.barrier(np.array(toe))[0])
+                                      / obstacle.radius**2, rel=1e-12)
+        P[LAYOUT.slices["length_uncertainty"]] = eps
+        row = float(problem.description.path_at(s, np.zeros(6), P, 1.0, s)[0])
+        worst = min(float(obstacle.barrier(k * np.array(toe))[0])
+                    for k in np.linspace(1 - eps, 1 + eps, 20001))
+        assert row == pytest.approx(worst / obstacle.radius**2, abs=1e-6)
+        assert row <= model + 1e-12
+
+
+def test_length_uncertainty_rate_is_the_worst_toes_rate(problem):
+    """ḣ₁ of the nominal row is the time derivative of min_s h₁(s z) (Danskin), checked by a
+    finite difference along a joint-velocity direction."""
+    from hneuro.model.obstacle import ObstacleShape
+
+    obstacle = ObstacleShape.disc((0.2, -0.82), 0.04)
+    P_n, P_e = _ellipse_params(obstacle, "nominal"), _ellipse_params(obstacle, "euclidean")
+    for P in (P_n, P_e):
+        P[LAYOUT.slices["length_uncertainty"]] = 0.03
+    s = _state_with_toe_at(problem, np.array([0.21, -0.875]))
+    v = np.array([0.4, -0.7, 0.3])
+    s[3:6] = v
+    u = np.zeros(6)
+    h_dot = (float(problem.description.path_at(s, u, P_n, 1.0, s)[0])
+             - 1500.0 * float(problem.description.path_at(s, u, P_e, 1.0, s)[0]))
+    dt = 1e-6
+    sp, sm = s.copy(), s.copy()
+    sp[:3] += dt * v
+    sm[:3] -= dt * v
+    fd = (float(problem.description.path_at(sp, u, P_e, 1.0, sp)[0])
+          - float(problem.description.path_at(sm, u, P_e, 1.0, sm)[0])) / (2 * dt)
+    assert abs(h_dot) > 1e-2  # the toe moves relative to the disc
+    assert h_dot == pytest.approx(fd, rel=1e-5)
