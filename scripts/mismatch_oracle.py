@@ -27,6 +27,7 @@ from pathlib import Path
 
 from hneuro.campaign.spec import load_campaign, sample_trial
 from hneuro.control.controller import path_point
+from hneuro.io.errors import ConfigError
 from hneuro.io.mismatch import MISMATCH_KEYS, Mismatch, mismatched_subject
 from hneuro.io.scenario import load_scenario
 from hneuro.io.subject import load_subject
@@ -56,11 +57,15 @@ def _run(loop: ClosedLoop, setting, variant, center) -> dict:
                     disturbance=setting.disturbance(), progress=False).summary
 
 
-def _knowing(subject, known: Mismatch, scenario, variant) -> ClosedLoop:
+def _knowing(subject, known: Mismatch, scenario, variant) -> ClosedLoop | str:
     """A controller whose model is ``subject`` times ``known`` (the oracle: the whole
-    mismatch), built for this trial only."""
-    return ClosedLoop(mismatched_subject(subject, known, name="known"), scenario,
-                      solver=variant.solver, safety=variant.safety, compiled=False)
+    mismatch), built for this trial only — or why it cannot be: a leg too weak for the
+    scenario's swing fails its reference check, and the campaign's controller never met it."""
+    try:
+        return ClosedLoop(mismatched_subject(subject, known, name="known"), scenario,
+                          solver=variant.solver, safety=variant.safety, compiled=False)
+    except ConfigError as e:
+        return f"— ({e.problem.split(' — ')[0]})"
 
 
 def main() -> None:
@@ -114,6 +119,9 @@ def main() -> None:
             known, rest = mismatch.split(GROUPS[g])
             loops.append((_knowing(subject, known, scenario, variant), rest))
         for loop, mm in loops + [(_knowing(subject, mismatch, scenario, variant), Mismatch())]:
+            if isinstance(loop, str):
+                out.append(f"{loop} | | ")
+                continue
             loop.set_plant(mm, fes_delay_s=setting.fes_delay_s, sensing=sensing)
             s = _run(loop, setting, variant, center)
             out.append(f"{1e3 * s['min_clearance_m']:+.2f} | {s['slack_steps']} | "

@@ -96,32 +96,38 @@ def form_flags(form: str, *, tunable_lambda: float = 0.0,
     }[form]
 
 
-def obstacle_barrier(z, dz, z_c, radius, shape=None):
+def obstacle_barrier(z, dz, z_c, radius, shape=None, length_uncertainty=0.0):
     """(h₁, ḣ₁) for toe position z, velocity dz [m, m/s] and an obstacle (z_c, ρ): a disc of
     radius ρ, or with ``shape`` P (2×2 symmetric, det 1) the ellipse
-    h₁ = (z − z_c)ᵀ P (z − z_c) − ρ², ḣ₁ = 2 (z − z_c)ᵀ P ż (:mod:`hneuro.model.obstacle`)."""
+    h₁ = (z − z_c)ᵀ P (z − z_c) − ρ², ḣ₁ = 2 (z − z_c)ᵀ P ż (:mod:`hneuro.model.obstacle`).
+
+    ``length_uncertainty`` ε: the person's thigh, shank and foot are (1 ± ε) × the model's.
+    Scaled uniformly about the hip (what :attr:`~hneuro.io.mismatch.Mismatch.length_scale`
+    does) they put the toe at s z, s ∈ [1 − ε, 1 + ε], at the same joint angles, so the true
+    toe is within ε‖z‖ of the model's — Theorem 1's ε, bounded per state. ρ becomes
+    ρ + √λ_max(P) ε‖z‖, which keeps every such toe out (‖v‖_P ≤ √λ_max ‖v‖), and ḣ₁ gains
+    its rate. ε = 0 is the model's barrier, numerically exact.
+    (The exact set — the closest of the toes s z — was tried first: inside the band its h₁
+    depends on the toe's angle only, RTI's linearization saw nothing to gain in lifting the
+    toe, and it collided more often than a fixed margin; see the git history.)
+    """
     d = z - z_c
     Pd = d if shape is None else shape @ d
-    return d.T @ Pd - radius**2, 2.0 * (Pd.T @ dz)
+    h, h_dot = d.T @ Pd - radius**2, 2.0 * (Pd.T @ dz)
+    if isinstance(length_uncertainty, (int, float)) and length_uncertainty == 0.0:
+        return h, h_dot
+    k = 1.0 if shape is None else _sqrt_lambda_max(shape)
+    r = cs.sqrt(z.T @ z)
+    grow = k * length_uncertainty  # ρ_eff = ρ + grow ‖z‖
+    rho = radius + grow * r
+    return (d.T @ Pd - rho**2,
+            h_dot - 2.0 * rho * grow * (z.T @ dz) / r)
 
 
-def worst_length_scale(z, z_c, lo, hi, shape=None):
-    """The scale s* ∈ [lo, hi] of the toe z [m, from the hip] closest to the obstacle: the toe
-    the controller must guard when the person's segments are s× the model's, s ∈ [lo, hi].
-
-    Uniform scaling of thigh, shank and foot about the hip (what
-    :attr:`~hneuro.io.mismatch.Mismatch.length_scale` does) moves the toe at the same joint
-    angles from z to s z. s* minimizes the convex quadratic (s z − z_c)ᵀP(s z − z_c) over the
-    interval: s* = clip(zᵀP z_c / zᵀP z, lo, hi). h₁(s* z) is then the smallest h₁ over the
-    whole length range, and it is C¹ in z (Danskin: the interval does not depend on z), with
-    ∂h₁/∂z = 2 s* P(s* z − z_c): :func:`obstacle_barrier` at (s* z, s* ż) is that value and
-    that derivative. lo = hi = 1 returns 1, and 1·z is z to the bit.
-
-    This replaces a margin ε₁ sized by hand (``toe_error_m``: the bound ‖z̄ − z‖ of Theorem
-    1's ε) by the exact set of toes the length range allows, per state.
-    """
-    Pz = z if shape is None else shape @ z
-    return cs.fmin(hi, cs.fmax(lo, (Pz.T @ z_c) / (Pz.T @ z)))
+def _sqrt_lambda_max(P):
+    """√λ_max of a symmetric 2×2 P with det 1 (casadi): λ_max = t + √(t² − 1), t = tr P / 2."""
+    t = 0.5 * (P[0, 0] + P[1, 1])
+    return cs.sqrt(t + cs.sqrt(cs.fmax(t**2 - 1.0, 0.0)))
 
 
 def obstacle_robust_term(z, de, z_c, shape=None):

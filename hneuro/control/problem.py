@@ -37,7 +37,6 @@ from hneuro.control.barriers import (
     fatigue_robust_term,
     obstacle_barrier,
     obstacle_robust_term,
-    worst_length_scale,
 )
 from hneuro.control.coordinates import error_coordinates, task_space_inertia_sqrt
 from hneuro.io.names import ANKLE_MUSCLES
@@ -57,8 +56,8 @@ class ParamLayout:
     into 1 ≥ 0, a swing without an obstacle. ``accel_bias`` (rad/s², per joint) is added to
     the model's q̈: the bias observer's estimate of the model error (0: the paper's model).
     ``length_uncertainty`` ε: the person's segment lengths lie within (1 ± ε) × the model's,
-    and the obstacle row guards the worst toe of that range (:func:`~hneuro.control.barriers.
-    worst_length_scale`; 0: the model's toe)."""
+    and the obstacle row keeps every toe of that range out (:func:`~hneuro.control.barriers.
+    obstacle_barrier`; 0: the model's toe)."""
 
     FIELDS = (("zd0", 2), ("dzd0", 2), ("ad0", 6), ("zd1", 2), ("dzd1", 2), ("ad1", 6),
               ("zc", 2), ("radius", 1), ("gamma1", 1), ("gamma23", 1), ("beta", 1),
@@ -184,11 +183,8 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
         """[(h, ḣ, ξ)] of the three barriers at ``state``, normalized interval time ``when``."""
         _, dzd = _hermite(P["zd0"], P["dzd0"], P["zd1"], P["dzd1"], when, c.dt_s)
         z, dz = fk(state[Q]), J(state[Q]) @ state[V]
-        # the worst toe the length range allows; ξ₁'s ė stays the model toe's tracking error
-        eps = P["length_uncertainty"]
-        s_w = worst_length_scale(z, P["zc"], 1.0 - eps, 1.0 + eps, shape)
-        h1, h1_dot = obstacle_barrier(s_w * z, s_w * dz, P["zc"], radius, shape)
-        out = [(h1, h1_dot, obstacle_robust_term(s_w * z, dzd - dz, P["zc"], shape))]
+        h1, h1_dot = obstacle_barrier(z, dz, P["zc"], radius, shape, P["length_uncertainty"])
+        out = [(h1, h1_dot, obstacle_robust_term(z, dzd - dz, P["zc"], shape))]
         _, _, mu_rate = system.side_rates(state, u)
         for m in ANKLE_MUSCLES:
             i = MUSCLE[m]

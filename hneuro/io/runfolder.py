@@ -447,6 +447,8 @@ class RunSummary(_Record):
     # the longest run of consecutive solver failures (each applied the plan's next input)
     max_consecutive_failures: int | None = field(default=None, metadata=_OMIT_IF_NONE)
     toe_error_m: float | None = field(default=None, metadata=_OMIT_IF_NONE)  # disc margin [m]
+    # ε of [controller] length_uncertainty: the disc grown by ε‖z‖ per state
+    length_uncertainty: float | None = field(default=None, metadata=_OMIT_IF_NONE)
     # the joint-acceleration bias observer (hneuro.control.observer): its τ [s] (0: off) and
     # the largest |d̂| it reached [rad/s²]
     observer_time_constant_s: float | None = field(default=None, metadata=_OMIT_IF_NONE)

@@ -444,11 +444,11 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("controller.toe_error_m", "number", "m",
             "bound on the model's toe position error ‖z̄ − z‖ (segment lengths), added to the "
             "disc the OCP avoids", 0.0, NONNEG),
-    # The same error as a set instead of a radius: the toe at s × its model position for every
-    # s in [1 − ε, 1 + ε], the worst of them guarded per state (control/barriers.py).
+    # The same error bounded per state instead of by one radius: a leg (1 ± ε) × the model's
+    # puts the toe within ε‖z‖ of the model's (control/barriers.py, obstacle_barrier).
     Setting("controller.length_uncertainty", "number", "1",
-            "relative uncertainty ε of the segment lengths: the obstacle row guards every toe a "
-            "leg (1 ± ε) × the model's puts at the same joint angles (0: the model's toe)",
+            "relative uncertainty ε of the segment lengths: the disc the OCP avoids grows by "
+            "ε × the toe's distance from the hip, per state (0: the model's toe)",
             0.0, Bounds(0.0, 0.5, open_hi=True)),
     # Offset-free MPC (Pannocchia & Rawlings 2003; Maeder, Borrelli & Morari 2009): the model
     # error the device sees in its joint rates, fed back into the prediction as a joint-

@@ -405,6 +405,7 @@ class ClosedLoop:
             solver_failures=n_fail,
             max_consecutive_failures=_longest_run([d.fallback for d in decisions]),
             toe_error_m=float(sc.controller.toe_error_m),
+            length_uncertainty=float(sc.controller.length_uncertainty),
             observer_time_constant_s=self.observer.time_constant_s,
             accel_bias_inf_rad_s2=self.observer.d_inf,
             gamma=Gammas(obstacle=ctl.gamma_obstacle, fatigue=ctl.gamma_fatigue),

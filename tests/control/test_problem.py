@@ -329,33 +329,45 @@ def test_discrete_at_the_nodes_only_is_one_clear_error(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("shape", [None, "ellipse"])
-def test_length_uncertainty_guards_the_worst_toe_of_the_range(problem, shape):
-    """With ε > 0 the Euclidean row is h₁ of the closest toe among s z, s ∈ [1 − ε, 1 + ε] (a
-    person whose segments are s × the model's, :func:`worst_length_scale`): a brute-force
-    minimum over s, on and off the radial line through the obstacle; ε = 0 is the model's toe."""
+def test_length_uncertainty_keeps_every_toe_of_the_range_out(problem, shape):
+    """With ε > 0 the Euclidean row is h₁ of the disc (ellipse) grown by √λ_max ε‖z‖; where it
+    is ≥ 0, every toe s z of a leg s × the model's, s ∈ [1 − ε, 1 + ε], is outside the
+    obstacle; ε = 0 is the model's row."""
     from hneuro.model.obstacle import ObstacleShape
 
     obstacle = (ObstacleShape.disc((0.2, -0.82), 0.04) if shape is None
                 else ObstacleShape((0.2, -0.82), (0.06, 0.025), 0.3))
+    lam = max(np.linalg.eigvalsh(obstacle.shape_matrix()))
     P = _ellipse_params(obstacle, "euclidean")
     eps = 0.03
-    for toe in ([0.2, -0.875], [0.21, -0.76], [0.12, -0.81], [0.3, -0.8]):
-        s = _state_with_toe_at(problem, np.array(toe))
+    outside = guarded = 0
+    for toe in ([0.2, -0.875], [0.21, -0.74], [0.12, -0.81], [0.3, -0.8], [0.2, -0.9],
+                [0.28, -0.9]):
+        z = np.array(toe)
+        s = _state_with_toe_at(problem, z)
         P[LAYOUT.slices["length_uncertainty"]] = 0.0
         model = float(problem.description.path_at(s, np.zeros(6), P, 1.0, s)[0])
-        assert model == pytest.approx(float(obstacle.barrier(np.array(toe))[0])
-                                      / obstacle.radius**2, rel=1e-12)
+        assert model == pytest.approx(float(obstacle.barrier(z)[0]) / obstacle.radius**2,
+                                      rel=1e-12)
         P[LAYOUT.slices["length_uncertainty"]] = eps
         row = float(problem.description.path_at(s, np.zeros(6), P, 1.0, s)[0])
-        worst = min(float(obstacle.barrier(k * np.array(toe))[0])
-                    for k in np.linspace(1 - eps, 1 + eps, 20001))
-        assert row == pytest.approx(worst / obstacle.radius**2, abs=1e-6)
-        assert row <= model + 1e-12
+        d = z - obstacle.center_array
+        rho = obstacle.radius + np.sqrt(lam) * eps * np.linalg.norm(z)
+        assert row == pytest.approx((d @ obstacle.shape_matrix() @ d - rho**2)
+                                    / obstacle.radius**2, rel=1e-12)
+        toes = [k * z for k in np.linspace(1 - eps, 1 + eps, 2001)]
+        closest = min(float(obstacle.barrier(t)[0]) for t in toes) / obstacle.radius**2
+        if row >= 0:
+            outside += 1
+            assert closest >= 0
+        else:
+            guarded += model >= 0  # outside for the model, not for every leg of the range
+    assert outside >= 2 and guarded >= 1  # both cases were exercised
 
 
-def test_length_uncertainty_rate_is_the_worst_toes_rate(problem):
-    """ḣ₁ of the nominal row is the time derivative of min_s h₁(s z) (Danskin), checked by a
-    finite difference along a joint-velocity direction."""
+def test_length_uncertainty_rate_is_the_grown_barriers_rate(problem):
+    """ḣ₁ of the nominal row is the time derivative of the grown disc's h₁ (its radius moves
+    with ‖z‖), checked by a finite difference along a joint-velocity direction."""
     from hneuro.model.obstacle import ObstacleShape
 
     obstacle = ObstacleShape.disc((0.2, -0.82), 0.04)

@@ -140,3 +140,24 @@ def test_cli_and_api_take_a_plant_subject(tmp_path, capsys, example_subject, sma
                    plant_subject=small_subject, disturbance=False, progress=False)
     assert r.summary["plant_subject"] == "small"  # the same swing as the command line's
     assert r.summary["min_clearance_m"] == pytest.approx(s["min_clearance_m"], abs=1e-6)
+
+
+def test_length_uncertainty_keeps_a_longer_legs_toe_out(example_subject):
+    """A plant 3 % longer than its model puts the toe ~27 mm from where the model computes it:
+    on the model's toe the OCP keeps its barrier and the true toe enters the disc (measured
+    −26.8 mm); with ``[controller] length_uncertainty = 0.03`` the disc grows by ε‖z‖ per
+    state and the true toe clears (+1.0 mm)."""
+    from hneuro.control.controller import path_point
+    from hneuro.model.obstacle import ObstacleShape
+
+    clearances = {}
+    for eps in (0.0, 0.03):
+        sc = replace(SC, controller=replace(SC.controller, length_uncertainty=eps),
+                     mismatch=Mismatch(length_scale=1.03))
+        loop = _loop(example_subject, sc)
+        loop.set_obstacle(ObstacleShape.disc(path_point(loop.reference, 0.55, 0.0), 0.04))
+        s = loop.run(disturbance=False, progress=False).summary
+        assert s["length_uncertainty"] == eps
+        clearances[eps] = s["min_clearance_m"]
+    assert clearances[0.0] < -0.02
+    assert clearances[0.03] > 0.0
