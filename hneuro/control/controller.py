@@ -217,7 +217,6 @@ class MpcController:
         P[:, sl["radius"]] = seen.radius
         S = seen.shape_matrix()
         P[:, sl["shape"]] = (S[0, 0], S[0, 1], S[1, 1])
-        P[:, sl["length_uncertainty"]] = self.settings.length_uncertainty
 
     def set_variant(self, safety: str, fatigue_cbf: bool, gamma_obstacle: float | None = None,
                     gamma_fatigue: float | None = None) -> None:

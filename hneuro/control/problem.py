@@ -49,21 +49,17 @@ FATIGUE_ROW_SCALE = 100.0  # h₂, h₃ live on a 0.002 scale; bring their rows 
 
 
 class ParamLayout:
-    """Names and slices of the per-interval parameter vector p (np = 40).
+    """Names and slices of the per-interval parameter vector p (np = 39).
 
     The obstacle is (zc, radius ρ, shape P = [[p₁₁, p₁₂], [p₁₂, p₂₂]] stored as (p₁₁, p₁₂,
     p₂₂)): a disc has P = I (:mod:`hneuro.model.obstacle`); ``obstacle_on`` 0 turns its row
     into 1 ≥ 0, a swing without an obstacle. ``accel_bias`` (rad/s², per joint) is added to
-    the model's q̈: the bias observer's estimate of the model error (0: the paper's model).
-    ``length_uncertainty`` ε: the person's segment lengths lie within (1 ± ε) × the model's,
-    and the obstacle row keeps every toe of that range out (:func:`~hneuro.control.barriers.
-    obstacle_barrier`; 0: the model's toe)."""
+    the model's q̈: the bias observer's estimate of the model error (0: the paper's model)."""
 
     FIELDS = (("zd0", 2), ("dzd0", 2), ("ad0", 6), ("zd1", 2), ("dzd1", 2), ("ad1", 6),
               ("zc", 2), ("radius", 1), ("gamma1", 1), ("gamma23", 1), ("beta", 1),
               ("rho", 1), ("fatigue_on", 1), ("mu0_pf", 1), ("mu0_df", 1), ("xi_decay", 1),
-              ("discrete", 1), ("shape", 3), ("obstacle_on", 1), ("accel_bias", NQ),
-              ("length_uncertainty", 1))
+              ("discrete", 1), ("shape", 3), ("obstacle_on", 1), ("accel_bias", NQ))
 
     def __init__(self):
         self.slices: dict[str, slice] = {}
@@ -183,7 +179,8 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
         """[(h, ḣ, ξ)] of the three barriers at ``state``, normalized interval time ``when``."""
         _, dzd = _hermite(P["zd0"], P["dzd0"], P["zd1"], P["dzd1"], when, c.dt_s)
         z, dz = fk(state[Q]), J(state[Q]) @ state[V]
-        h1, h1_dot = obstacle_barrier(z, dz, P["zc"], radius, shape, P["length_uncertainty"])
+        # ε is structure, not a parameter: with ε = 0 the graph is the model toe's, unchanged
+        h1, h1_dot = obstacle_barrier(z, dz, P["zc"], radius, shape, c.length_uncertainty)
         out = [(h1, h1_dot, obstacle_robust_term(z, dzd - dz, P["zc"], shape))]
         _, _, mu_rate = system.side_rates(state, u)
         for m in ANKLE_MUSCLES:

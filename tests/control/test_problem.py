@@ -328,8 +328,17 @@ def test_discrete_at_the_nodes_only_is_one_clear_error(tmp_path, capsys):
     assert len(err.strip().splitlines()) == 1 and not out.exists()
 
 
+EPS = 0.03  # the person's segment lengths within (1 ± EPS) × the model's
+
+
+@pytest.fixture(scope="module")
+def grown(example_system):
+    """The problem with [controller] length_uncertainty = EPS (structure, built once)."""
+    return build_problem(example_system, replace(SETTINGS, length_uncertainty=EPS), MU_D)
+
+
 @pytest.mark.parametrize("shape", [None, "ellipse"])
-def test_length_uncertainty_keeps_every_toe_of_the_range_out(problem, shape):
+def test_length_uncertainty_keeps_every_toe_of_the_range_out(problem, grown, shape):
     """With ε > 0 the Euclidean row is h₁ of the disc (ellipse) grown by √λ_max ε‖z‖; where it
     is ≥ 0, every toe s z of a leg s × the model's, s ∈ [1 − ε, 1 + ε], is outside the
     obstacle; ε = 0 is the model's row."""
@@ -339,18 +348,16 @@ def test_length_uncertainty_keeps_every_toe_of_the_range_out(problem, shape):
                 else ObstacleShape((0.2, -0.82), (0.06, 0.025), 0.3))
     lam = max(np.linalg.eigvalsh(obstacle.shape_matrix()))
     P = _ellipse_params(obstacle, "euclidean")
-    eps = 0.03
+    eps = EPS
     outside = guarded = 0
     for toe in ([0.2, -0.875], [0.21, -0.74], [0.12, -0.81], [0.3, -0.8], [0.2, -0.9],
                 [0.28, -0.9]):
         z = np.array(toe)
         s = _state_with_toe_at(problem, z)
-        P[LAYOUT.slices["length_uncertainty"]] = 0.0
         model = float(problem.description.path_at(s, np.zeros(6), P, 1.0, s)[0])
         assert model == pytest.approx(float(obstacle.barrier(z)[0]) / obstacle.radius**2,
                                       rel=1e-12)
-        P[LAYOUT.slices["length_uncertainty"]] = eps
-        row = float(problem.description.path_at(s, np.zeros(6), P, 1.0, s)[0])
+        row = float(grown.description.path_at(s, np.zeros(6), P, 1.0, s)[0])
         d = z - obstacle.center_array
         rho = obstacle.radius + np.sqrt(lam) * eps * np.linalg.norm(z)
         assert row == pytest.approx((d @ obstacle.shape_matrix() @ d - rho**2)
@@ -365,26 +372,24 @@ def test_length_uncertainty_keeps_every_toe_of_the_range_out(problem, shape):
     assert outside >= 2 and guarded >= 1  # both cases were exercised
 
 
-def test_length_uncertainty_rate_is_the_grown_barriers_rate(problem):
+def test_length_uncertainty_rate_is_the_grown_barriers_rate(grown):
     """ḣ₁ of the nominal row is the time derivative of the grown disc's h₁ (its radius moves
     with ‖z‖), checked by a finite difference along a joint-velocity direction."""
     from hneuro.model.obstacle import ObstacleShape
 
     obstacle = ObstacleShape.disc((0.2, -0.82), 0.04)
     P_n, P_e = _ellipse_params(obstacle, "nominal"), _ellipse_params(obstacle, "euclidean")
-    for P in (P_n, P_e):
-        P[LAYOUT.slices["length_uncertainty"]] = 0.03
-    s = _state_with_toe_at(problem, np.array([0.21, -0.875]))
+    s = _state_with_toe_at(grown, np.array([0.21, -0.875]))
     v = np.array([0.4, -0.7, 0.3])
     s[3:6] = v
     u = np.zeros(6)
-    h_dot = (float(problem.description.path_at(s, u, P_n, 1.0, s)[0])
-             - 1500.0 * float(problem.description.path_at(s, u, P_e, 1.0, s)[0]))
+    h_dot = (float(grown.description.path_at(s, u, P_n, 1.0, s)[0])
+             - 1500.0 * float(grown.description.path_at(s, u, P_e, 1.0, s)[0]))
     dt = 1e-6
     sp, sm = s.copy(), s.copy()
     sp[:3] += dt * v
     sm[:3] -= dt * v
-    fd = (float(problem.description.path_at(sp, u, P_e, 1.0, sp)[0])
-          - float(problem.description.path_at(sm, u, P_e, 1.0, sm)[0])) / (2 * dt)
+    fd = (float(grown.description.path_at(sp, u, P_e, 1.0, sp)[0])
+          - float(grown.description.path_at(sm, u, P_e, 1.0, sm)[0])) / (2 * dt)
     assert abs(h_dot) > 1e-2  # the toe moves relative to the disc
     assert h_dot == pytest.approx(fd, rel=1e-5)

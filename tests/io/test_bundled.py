@@ -31,7 +31,7 @@ CAMPAIGNS = ("default", "enforce_margin", "enforce_no_margin", "enforce_nodes", 
              "mismatch_length_check", "mismatch_length_fresh", "mismatch_margin",
              "mismatch_margin_2x", "mismatch_margin_ipopt",
              "mismatch_observer", "mismatch_observer_fresh", "mismatch_observer_tau",
-             "slow_swing", "subjects")
+             "mismatch_uncertain", "slow_swing", "subjects")
 SCENARIOS = ("length_uncertainty", "no_margin", "nodes", "slow_swing", "toe_error",
              "toe_error_2x", "uncertain_person", "walking")
 SESSIONS = ("fatigue", "obstacles")
