@@ -29,6 +29,10 @@ On the leg (``hneuro bench``, example subject, robust-relaxed, median per step, 
 Speed); sparse needed hundreds of ProxQP iterations from N = 40 and failed. On the Van der
 Pol toy (``python -m hneuro.solvers.toybench``, no path constraint) the condensed QP solved in
 0.05-0.18 ms at N = 10-40 against sparse's 0.16-1.33 ms.
+``fallback_backend`` (default none): when the backend's QP fails, the same QP — the same
+linearization, the same dx_0 — is solved once more by this other backend before the step
+counts as failed (built on first use, cold started). HPIPM failed in 13 steps of one
+robust-relaxed swing that the condensed ProxQP QP solved (README, Safety forms).
 Known limitation of ProxQP: with soft path constraints (L1 slacks) in CLOSED loop it often
 needs thousands of iterations / hits max_iter, worst for the unscaled sparse backend; such
 steps are reported as failures (plan kept). Fixed-problem iteration converges.
@@ -44,7 +48,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .description import FloatArray, Guess, OcpDescription
-from .linearization import Linearizer
+from .linearization import Linearization, Linearizer
 from .qp_common import SOLVED, QpOutcome, QpSettings, ReusableQp
 from .qp_condensed import CondensedQp
 from .qp_hpipm import HpipmQp
@@ -99,9 +103,13 @@ class RtiSolver:
         compiled: bool = True,
         init_sqp_iters: int = DEFAULT_INIT_SQP_ITERS,
         restart_sqp_iters: int = DEFAULT_RESTART_SQP_ITERS,
+        fallback_backend: str | None = None,
     ) -> None:
-        if backend not in BACKENDS:
-            raise ValueError(f"backend must be one of {tuple(BACKENDS)}, got {backend!r}")
+        for b in (backend, fallback_backend):
+            if b is not None and b not in BACKENDS:
+                raise ValueError(f"backend must be one of {tuple(BACKENDS)}, got {b!r}")
+        if fallback_backend == backend:
+            fallback_backend = None  # the same QP solved again fails again
         self.desc = desc
         self.backend = backend
         self.tr = Transcription(desc)
@@ -118,6 +126,15 @@ class RtiSolver:
             update_preconditioner=update_preconditioner,
         )
         self.qp: ReusableQp = BACKENDS[backend](self.tr, settings, regularization)
+        self.fallback_backend = fallback_backend
+        self._fallback_args = (self.tr, QpSettings(
+            eps_abs=qp_eps_abs, max_iter=qp_max_iter, max_iter_in=qp_max_iter_in,
+            warm_start=False, update_preconditioner=fallback_backend == "sparse"),
+            regularization)
+        self._fallback_qp: ReusableQp | None = None
+        # the last preparation's linearization, plan inputs and slacks (for the fallback QP)
+        self._lin: tuple[Linearization, FloatArray, FloatArray] | None = None
+        self.fallback_qp_solves = 0  # steps the fallback QP solved since construction
         self.init_sqp_iters = int(init_sqp_iters)
         self.restart_sqp_iters = int(restart_sqp_iters)
         self.qp_result_hook: Callable[[QpOutcome], QpOutcome] | None = None
@@ -204,6 +221,7 @@ class RtiSolver:
         X, U, S = self._plan()
         lin = self.lin(X, U, Pc)
         self.qp.prepare(lin, U, S)
+        self._lin = (lin, U, S)
         self._prepared = True
         self._prepared_P = Pc.copy()
         self._prep_time = time.perf_counter() - t0
@@ -222,13 +240,22 @@ class RtiSolver:
         x = d.check_x0(x0)
         Xp, Up, _ = self._plan()
         dx0 = x - Xp[0]
-        out = self.qp.solve(dx0)
-        if self.qp_result_hook is not None:
-            out = self.qp_result_hook(out)
+        qp = self.qp
+        out = self._raw(qp.solve(dx0))
+        if not out.ok and self.fallback_backend is not None:
+            assert self._lin is not None  # set by the preparation feedback needs
+            qp = self._fallback()
+            qp.prepare(*self._lin)
+            second = self._raw(qp.solve(dx0))
+            if second.ok:
+                out = second
+                self.fallback_qp_solves += 1
+            else:
+                qp = self.qp
         ok = out.ok
         status = out.status if ok or out.status not in SOLVED else "non-finite QP result"
         if ok:
-            st = self.qp.step(out, dx0)
+            st = qp.step(out, dx0)
             X = Xp + st.dX
             U = np.clip(Up + st.dU, d.u_lb, d.u_ub)  # remove QP-tolerance bound violations
             S = np.maximum(st.S, 0.0)
@@ -237,7 +264,7 @@ class RtiSolver:
             if ok:
                 X[0] = x  # dx_0 = x0 - x̄_0 holds up to QP tolerance; make it exact
                 self.X, self.U, self.S = X, U, S
-                self.qp.accept(out)
+                qp.accept(out)
         fb_time = time.perf_counter() - t0
         self._prepared = False
         self._needs_shift = True
@@ -248,12 +275,22 @@ class RtiSolver:
             preparation_time_s=self._prep_time,
             feedback_time_s=fb_time,
             qp_iterations=out.iterations,
-            extra={"qp_solve_time_s": out.solve_time_s, "shift_guard_used": self.shift_guard_used},
+            extra={"qp_solve_time_s": out.solve_time_s, "shift_guard_used": self.shift_guard_used,
+                   "fallback_qp": qp is not self.qp},
         )
         Xs, Us, Ss = (a.copy() for a in self._plan())
         Ps = self.P
         assert Ps is not None  # set by every preparation, and feedback needs one
         return OcpSolution(Xs, Us, Ss, stats, lambda: self.tr.total_cost(Xs, Us, Ss, Ps))
+
+    def _raw(self, out: QpOutcome) -> QpOutcome:
+        return out if self.qp_result_hook is None else self.qp_result_hook(out)
+
+    def _fallback(self) -> ReusableQp:
+        if self._fallback_qp is None:
+            assert self.fallback_backend is not None
+            self._fallback_qp = BACKENDS[self.fallback_backend](*self._fallback_args)
+        return self._fallback_qp
 
     def step(self, x0: npt.ArrayLike, P: npt.ArrayLike) -> OcpSolution:
         """prepare(P) followed by feedback(x0) (when preparation cannot be done in advance)."""

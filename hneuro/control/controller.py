@@ -70,7 +70,9 @@ def make_solver(name: str, desc: OcpDescription, settings: ControllerSettings, *
         # QP to ~0.1 s; it is then a fallback, not a stall.
         return RtiSolver(desc, backend=rti_backend or settings.rti_qp, qp_max_iter=40,
                          qp_max_iter_in=50, compiled=compiled, init_sqp_iters=rti_init_iters,
-                         restart_sqp_iters=rti_restart_iters)
+                         restart_sqp_iters=rti_restart_iters,
+                         fallback_backend=(None if settings.rti_qp_fallback == "none"
+                                           else settings.rti_qp_fallback))
     raise ValueError(f"solver must be one of {SOLVERS}, got {name!r}")
 
 

@@ -432,6 +432,12 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("controller.rti_qp", "choice", "-",
             "RTI's QP solver: HPIPM on the stage-wise QP, or ProxQP on the condensed (dense) "
             "or the sparse QP", "hpipm", choices=("hpipm", "condensed", "sparse")),
+    # HPIPM failed in 13 steps of one robust-relaxed swing (forms_hpipm trial 72, −24 mm) whose
+    # QPs the condensed ProxQP solved; the second solver runs only where the first failed.
+    Setting("controller.rti_qp_fallback", "choice", "-",
+            "QP solver tried on the same QP when rti_qp's fails, before the step counts as a "
+            "failure (none: no second try)", "condensed",
+            choices=("none", "hpipm", "condensed", "sparse")),
     Setting("controller.sampling_margin_m", "number", "m",
             "disc inflation covering the gap between checked samples (0 allowed)", bounds=NONNEG,
             note="sagitta (v h)²/(8R)"),

@@ -184,3 +184,42 @@ def test_runaway_plan_never_reaches_hpipm(monkeypatch):
         sol = rti.step(X0, P)
     assert not sol.success and sol.stats.status == "non-finite QP data" and not calls
     assert np.all(np.isfinite(sol.U)) and np.all(np.abs(sol.U) <= 0.75)
+
+
+def test_a_failed_qp_is_solved_again_by_the_fallback_backend():
+    """HPIPM's QP fails (injected: every HPIPM result); the condensed backend solves the same
+    QP, so the step succeeds and is the step a condensed-only solver takes. Without a fallback
+    the same injection is a failure; a failing fallback leaves the plan as before."""
+    from hneuro.solvers.qp_common import HPIPM_SOLVED
+
+    def fail_hpipm(out):
+        if out.status == HPIPM_SOLVED:
+            return dataclasses.replace(out, status="HPIPM_MAX_ITER")
+        return out
+
+    d = van_der_pol()
+    both = RtiSolver(d, backend="hpipm", fallback_backend="condensed", qp_eps_abs=1e-10)
+    ref = RtiSolver(d, backend="condensed", qp_eps_abs=1e-10, warm_start=False)
+    alone = RtiSolver(d, backend="hpipm")
+    for rti in (both, ref, alone):
+        rti.initialize(X0, P, sqp_iters=2)
+    both.qp_result_hook = alone.qp_result_hook = fail_hpipm
+    x = X0 + 0.05
+    for k in range(4):
+        for rti in (both, ref, alone):
+            rti.prepare(P, shift=False)
+        a, r, n = both.feedback(x), ref.feedback(x), alone.feedback(x)
+        assert a.success and a.stats.extra["fallback_qp"] and not n.success
+        np.testing.assert_allclose(a.U, r.U, atol=1e-6)
+        np.testing.assert_allclose(a.X, r.X, atol=1e-6)
+    assert both.fallback_qp_solves == 4
+    # both backends failing: a failure, the plan kept
+    both.qp_result_hook = lambda out: dataclasses.replace(out, status="PROXQP_MAX_ITER_REACHED")
+    both.prepare(P, shift=False)
+    kept = both.X.copy()
+    bad = both.feedback(x)
+    assert not bad.success and not bad.stats.extra["fallback_qp"]
+    np.testing.assert_array_equal(bad.X, kept)
+    assert both.fallback_qp_solves == 4
+    with pytest.raises(ValueError, match="backend must be one of"):
+        RtiSolver(d, fallback_backend="proxqp")
