@@ -115,7 +115,8 @@ class CondensedQp(ReusableQp):
         ub = np.full(nv, np.inf)
         lb[cu] = (d.u_lb - U).reshape(-1)
         ub[cu] = (d.u_ub - U).reshape(-1)
-        self._lbox, self._ubox = lb / D, ub / D
+        with np.errstate(divide="ignore", invalid="ignore"):  # inf data: caught by _valid below
+            self._lbox, self._ubox = lb / D, ub / D
         self._Ct[: self.n_path] = Ct  # the identity (box) rows below never change
         kw = dict(H=Ht, g=D * g0, A=None, b=None, C=self._Ct, l=None, u=None)
         kw["l"], kw["u"] = self._scaled_bounds(np.zeros(nx))

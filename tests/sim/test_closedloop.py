@@ -98,8 +98,10 @@ def test_rti_qp_choices_are_the_solvers_backends():
     assert SCHEMA["controller.rti_qp"].default == DEFAULT_BACKEND
 
 
-def test_injected_qp_failure_falls_back_to_previous_plan(rti_loop):
+def test_injected_qp_failure_falls_back_to_previous_plan(rti_loop, monkeypatch):
     ctl = rti_loop.controller
+    # the failure of every QP solver: no second QP (rti_qp_fallback) to rescue the step
+    monkeypatch.setattr(ctl.solver, "fallback_backend", None)
     calls = {"n": 0}
 
     def fail_every_third(out: QpOutcome) -> QpOutcome:
@@ -228,8 +230,9 @@ def test_cli_run_reports_divergence_and_keeps_the_files(tmp_path, monkeypatch, c
     assert (tmp_path / "out" / "trajectory.csv").read_text().count("\n") >= 5
 
 
-def test_a_failed_qp_restarts_rti_instead_of_cascading(rti_loop):
+def test_a_failed_qp_restarts_rti_instead_of_cascading(rti_loop, monkeypatch):
     ctl = rti_loop.controller
+    monkeypatch.setattr(ctl.solver, "fallback_backend", None)  # as above
     state = {"step": None, "failed": False}
 
     def fail_once_at_step_3(out: QpOutcome) -> QpOutcome:

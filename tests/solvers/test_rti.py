@@ -205,7 +205,7 @@ def test_a_failed_qp_is_solved_again_by_the_fallback_backend():
         rti.initialize(X0, P, sqp_iters=2)
     both.qp_result_hook = alone.qp_result_hook = fail_hpipm
     x = X0 + 0.05
-    for k in range(4):
+    for _ in range(4):
         for rti in (both, ref, alone):
             rti.prepare(P, shift=False)
         a, r, n = both.feedback(x), ref.feedback(x), alone.feedback(x)
