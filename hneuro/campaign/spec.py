@@ -64,13 +64,13 @@ import hashlib
 import itertools
 import json
 import re
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from hneuro.io.bundled import resolve_campaign, resolve_scenario, resolve_subject
-from hneuro.io.mismatch import MISMATCH_KEYS, MUSCLE_FACTORS, NO_MISMATCH, Mismatch, MuscleMismatch
+from hneuro.io.mismatch import MISMATCH_KEYS, MUSCLE_FACTORS, NO_MISMATCH, Mismatch
 from hneuro.io.names import FES_MUSCLES, SEGMENTS
 from hneuro.io.scenario import Disturbance, SensingSpec, load_scenario
 from hneuro.io.settings import CAMPAIGN
@@ -191,21 +191,13 @@ class TrialSetting:
 
     def plant_mismatch(self) -> Mismatch:
         """The drawn factors as the closed loop takes them."""
-        return mismatch_from_flat(self.mismatch)
+        return Mismatch.from_flat(self.mismatch)
 
     def sensing(self, full_state: bool) -> SensingSpec:
         """What the device measures in this trial (``full_state``: the variant's loop)."""
         return SensingSpec(full_state=full_state, q_noise_rad=self.q_noise_rad,
                            dq_noise_rad_s=self.dq_noise_rad_s, delay_s=self.sensing_delay_s,
                            seed=self.sensing_seed)
-
-
-def mismatch_from_flat(flat: dict[str, float]) -> Mismatch:
-    """A :class:`Mismatch` from its flat form (:meth:`Mismatch.flat`; every key required)."""
-    top = {f.name: flat[f.name] for f in fields(Mismatch) if f.name != "muscles"}
-    muscles = {g: MuscleMismatch(**{n: flat[f"muscles.{g}.{n}"] for n in MUSCLE_FACTORS})
-               for g in FES_MUSCLES}
-    return Mismatch(**top, muscles=muscles)
 
 
 # ----------------------------------------------------------------------------- reading a spec

@@ -113,15 +113,13 @@ def obstacle_barrier(z, dz, z_c, radius, shape=None, length_uncertainty=0.0):
     """
     d = z - z_c
     Pd = d if shape is None else shape @ d
-    h, h_dot = d.T @ Pd - radius**2, 2.0 * (Pd.T @ dz)
-    if isinstance(length_uncertainty, (int, float)) and length_uncertainty == 0.0:
-        return h, h_dot
-    k = 1.0 if shape is None else _sqrt_lambda_max(shape)
+    dPd, h_dot = d.T @ Pd, 2.0 * (Pd.T @ dz)
+    if length_uncertainty == 0.0:  # a build-time number: the model's barrier, no extra graph
+        return dPd - radius**2, h_dot
     r = cs.sqrt(z.T @ z)
-    grow = k * length_uncertainty  # ρ_eff = ρ + grow ‖z‖
-    rho = radius + grow * r
-    return (d.T @ Pd - rho**2,
-            h_dot - 2.0 * rho * grow * (z.T @ dz) / r)
+    grow = length_uncertainty * (1.0 if shape is None else _sqrt_lambda_max(shape))
+    rho = radius + grow * r  # ρ + √λ_max ε‖z‖
+    return dPd - rho**2, h_dot - 2.0 * rho * grow * (z.T @ dz) / r
 
 
 def _sqrt_lambda_max(P):

@@ -85,8 +85,16 @@ class Mismatch:
         if unknown:
             raise ValueError(f"no mismatch factor {sorted(unknown)}")
         flat = self.flat()
-        return (_from_flat({k: v for k, v in flat.items() if k in keys}),
-                _from_flat({k: v for k, v in flat.items() if k not in keys}))
+        return (Mismatch.from_flat({k: v if k in keys else 1.0 for k, v in flat.items()}),
+                Mismatch.from_flat({k: 1.0 if k in keys else v for k, v in flat.items()}))
+
+    @classmethod
+    def from_flat(cls, flat: dict[str, float]) -> Mismatch:
+        """The mismatch of a :meth:`flat` dict (every key required)."""
+        top = {f.name: flat[f.name] for f in fields(cls) if f.name != "muscles"}
+        muscles = {g: MuscleMismatch(**{n: flat[f"muscles.{g}.{n}"] for n in MUSCLE_FACTORS})
+                   for g in FES_MUSCLES}
+        return cls(**top, muscles=muscles)
 
     @property
     def is_identity(self) -> bool:
@@ -96,19 +104,6 @@ class Mismatch:
 
 NO_MISMATCH = Mismatch()
 MISMATCH_KEYS: tuple[str, ...] = tuple(NO_MISMATCH.flat())
-
-
-def _from_flat(flat: dict[str, float]) -> Mismatch:
-    """The :class:`Mismatch` with these flat factors (:meth:`Mismatch.flat`'s keys), 1 elsewhere."""
-    own: dict[str, dict[str, float]] = {g: {} for g in FES_MUSCLES}
-    top = {}
-    for k, v in flat.items():
-        if k.startswith("muscles."):
-            _, g, name = k.split(".")
-            own[g][name] = v
-        else:
-            top[k] = v
-    return Mismatch(**top, muscles={g: MuscleMismatch(**own[g]) for g in FES_MUSCLES})
 
 
 def read_mismatch(tab: Table) -> Mismatch:
