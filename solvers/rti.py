@@ -32,7 +32,8 @@ Pol toy (``python -m hneuro.solvers.toybench``, no path constraint) the condense
 ``fallback_backend`` (default none): when the backend's QP fails, the same QP — the same
 linearization, the same dx_0 — is solved once more by this other backend before the step
 counts as failed (built on first use, cold started). HPIPM failed in 13 steps of one
-robust-relaxed swing that the condensed ProxQP QP solved (README, Safety forms).
+robust-relaxed swing that the condensed ProxQP QP solved (README, Safety forms). Not
+time-bounded: on QPs HPIPM had failed, a cold ProxQP ran its iteration caps for 20-49 s.
 Known limitation of ProxQP: with soft path constraints (L1 slacks) in CLOSED loop it often
 needs thousands of iterations / hits max_iter, worst for the unscaled sparse backend; such
 steps are reported as failures (plan kept). Fixed-problem iteration converges.
@@ -40,6 +41,7 @@ steps are reported as failures (plan kept). Fixed-problem iteration converges.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 
@@ -127,10 +129,10 @@ class RtiSolver:
         )
         self.qp: ReusableQp = BACKENDS[backend](self.tr, settings, regularization)
         self.fallback_backend = fallback_backend
-        self._fallback_args = (self.tr, QpSettings(
-            eps_abs=qp_eps_abs, max_iter=qp_max_iter, max_iter_in=qp_max_iter_in,
-            warm_start=False, update_preconditioner=fallback_backend == "sparse"),
-            regularization)
+        # the second solver runs on a few steps only: cold, nothing carried between them
+        self._fallback_settings = dataclasses.replace(
+            settings, warm_start=False, update_preconditioner=fallback_backend == "sparse")
+        self._regularization = regularization
         self._fallback_qp: ReusableQp | None = None
         # the last preparation's linearization, plan inputs and slacks (for the fallback QP)
         self._lin: tuple[Linearization, FloatArray, FloatArray] | None = None
@@ -289,7 +291,8 @@ class RtiSolver:
     def _fallback(self) -> ReusableQp:
         if self._fallback_qp is None:
             assert self.fallback_backend is not None
-            self._fallback_qp = BACKENDS[self.fallback_backend](*self._fallback_args)
+            self._fallback_qp = BACKENDS[self.fallback_backend](
+                self.tr, self._fallback_settings, self._regularization)
         return self._fallback_qp
 
     def step(self, x0: npt.ArrayLike, P: npt.ArrayLike) -> OcpSolution:

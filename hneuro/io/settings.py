@@ -433,10 +433,11 @@ SCENARIO = Schema("scenario", "Scenario file", (
             "RTI's QP solver: HPIPM on the stage-wise QP, or ProxQP on the condensed (dense) "
             "or the sparse QP", "hpipm", choices=("hpipm", "condensed", "sparse")),
     # HPIPM failed in 13 steps of one robust-relaxed swing (forms_hpipm trial 72, −24 mm) whose
-    # QPs the condensed ProxQP solved; the second solver runs only where the first failed.
+    # QPs the condensed ProxQP solved. Off by default: a cold ProxQP on a QP HPIPM failed took
+    # 20-49 s per step in forms_hpipm trial 854 within its 40 x 50 iteration caps.
     Setting("controller.rti_qp_fallback", "choice", "-",
             "QP solver tried on the same QP when rti_qp's fails, before the step counts as a "
-            "failure (none: no second try)", "condensed",
+            "failure (none: no second try; not time-bounded)", "none",
             choices=("none", "hpipm", "condensed", "sparse")),
     Setting("controller.sampling_margin_m", "number", "m",
             "disc inflation covering the gap between checked samples (0 allowed)", bounds=NONNEG,
