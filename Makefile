@@ -29,7 +29,7 @@ EXPERIMENTS := forms forms_tunable mismatch_forms mismatch_margin enforce_margin
                mismatch_margin_2x forms_discrete mismatch_margin_ipopt mismatch_observer \
                mismatch_observer_fresh mismatch_observer_tau forms_observer forms_hpipm \
                mismatch_length mismatch_length_fresh mismatch_length_check forms_uncertain \
-               mismatch_uncertain
+               mismatch_uncertain mismatch_uncertain_fresh forms_corrected
 FORMS := robust nominal euclidean robust-relaxed robust-tunable discrete
 experiments: $(STAMP)
 	for c in $(EXPERIMENTS); do $(BIN)/hneuro campaign $$c --out out/$$c --resume || exit 1; done

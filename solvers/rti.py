@@ -10,7 +10,13 @@ Per control step (the two phases, also callable on their own):
 closed-loop policy: after ``reset`` it initializes the plan from ``guess`` with
 ``init_sqp_iters`` full SQP iterations; after a failed QP it re-initializes from ``guess`` with
 ``restart_sqp_iters``; otherwise it reuses a ``prepare`` done in advance for the same P (or
-prepares now) and runs the feedback.
+prepares now) and runs the feedback. With ``corrections = k > 0``, a step whose new plan
+violates its own nonlinear path rows by more than ``correction_tol`` beyond its slacks (the QP's
+linearization was wrong about them) is iterated again, unshifted, from the same x0, at most k
+times — the real-time iteration's extra iterations where they matter, after a measurement, so
+their time counts as feedback. On the leg a plan that switches sides of the obstacle is such a
+step: from a shifted plan on the other side one QP step predicted the toe 13 mm inside the disc
+while its linearized rows held (README, Safety forms).
 
 QP: min sum 0.5||r_k + Jx dx_k + Ju du_k||^2 + 0.5||rN + JN dx_N||^2 + w sum s
         + 0.5*regularization*||(dx, du, s)||^2
@@ -68,6 +74,10 @@ DEFAULT_BACKEND = "hpipm"
 # full SQP iterations; a restart only 1, since 10 QPs that keep failing cost seconds.
 DEFAULT_INIT_SQP_ITERS = 10
 DEFAULT_RESTART_SQP_ITERS = 1
+#: How far [row units] a plan may violate its own nonlinear path rows beyond its slacks before a
+#: correction iteration runs. On the leg's obstacle row h₁/R², 0.05 is a toe ~1 mm deeper than
+#: the plan's linearization promised (R = 4 cm); plain RTI's plans had a median of 0.003.
+DEFAULT_CORRECTION_TOL = 0.05
 
 
 class RtiSolver:
@@ -106,6 +116,8 @@ class RtiSolver:
         init_sqp_iters: int = DEFAULT_INIT_SQP_ITERS,
         restart_sqp_iters: int = DEFAULT_RESTART_SQP_ITERS,
         fallback_backend: str | None = None,
+        corrections: int = 0,
+        correction_tol: float = DEFAULT_CORRECTION_TOL,
     ) -> None:
         for b in (backend, fallback_backend):
             if b is not None and b not in BACKENDS:
@@ -139,6 +151,11 @@ class RtiSolver:
         self.fallback_qp_solves = 0  # steps the fallback QP solved since construction
         self.init_sqp_iters = int(init_sqp_iters)
         self.restart_sqp_iters = int(restart_sqp_iters)
+        if corrections < 0 or not correction_tol >= 0.0:
+            raise ValueError(f"corrections must be >= 0 and correction_tol >= 0, got "
+                             f"{corrections}, {correction_tol}")
+        self.corrections, self.correction_tol = int(corrections), float(correction_tol)
+        self.correction_iters = 0  # correction iterations run since construction
         self.qp_result_hook: Callable[[QpOutcome], QpOutcome] | None = None
         self.X: FloatArray | None = None  # current plan (N+1, nx)
         self.U: FloatArray | None = None  # (N, nu)
@@ -323,4 +340,38 @@ class RtiSolver:
         self._prep_time = prep
         sol = self.feedback(x0)
         self._restart = not sol.success
+        if sol.success and self.corrections:
+            sol = self._correct(x0, Pc, sol)
         return sol
+
+    def plan_violation(self) -> float:
+        """How far the plan violates its own nonlinear path rows beyond its slacks [row units]:
+        0 where the QP's linearized rows told the truth about them."""
+        X, U, S = self._plan()
+        assert self.P is not None  # a plan always has its parameters
+        return float(np.max(self.tr.min_slacks(X, U, self.P) - S, initial=0.0))
+
+    def _correct(self, x0: npt.ArrayLike, P: FloatArray, sol: OcpSolution) -> OcpSolution:
+        """Up to ``corrections`` more unshifted iterations from x0 while the plan violates its
+        rows; their time is feedback time (they follow the measurement). A correction whose QP
+        fails keeps the plan it started from (no restart: that plan is a solved step's)."""
+        first, extra, done = sol.stats, 0.0, 0
+        for _ in range(self.corrections):
+            t0 = time.perf_counter()
+            violated = self.plan_violation() > self.correction_tol
+            extra += time.perf_counter() - t0
+            if not violated:
+                break
+            extra += self.prepare(P, shift=False)
+            nxt = self.feedback(x0)
+            extra += nxt.stats.feedback_time_s
+            done += 1
+            if not nxt.success:
+                break
+            sol = nxt
+        self.correction_iters += done
+        stats = dataclasses.replace(
+            sol.stats, preparation_time_s=first.preparation_time_s,
+            feedback_time_s=first.feedback_time_s + extra,
+            extra={**sol.stats.extra, "corrections": done})
+        return dataclasses.replace(sol, stats=stats)

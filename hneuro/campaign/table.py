@@ -19,7 +19,8 @@ The columns since the plant became another person (:data:`PLANT_COLUMNS`: the va
 factor, drawn or fixed, so the header does not depend on the spec — and the run's
 ``min_mu_estimated_pf/df``) come after the older ones, then the grids' :data:`GRID_COLUMNS`
 (the run's horizon, γ₁ and longest run of solver failures), then :data:`OBSERVER_COLUMNS` (the
-bias observer's τ and largest estimate). :func:`read_trials` reads an older
+bias observer's τ and largest estimate), then :data:`CORRECTION_COLUMNS` (RTI's steps that ran a
+correction iteration). :func:`read_trials` reads an older
 table too (those
 columns then hold None); resuming one is refused, since its rows came from the older loop.
 """
@@ -100,6 +101,8 @@ _DECLARED: tuple[tuple[str, type, SummaryPath | None], ...] = (
     _summary("max_consecutive_failures"),
     # the joint-acceleration bias observer (issue 12)
     _summary("observer_time_constant_s"), _summary("accel_bias_inf_rad_s2"),
+    # RTI's correction iterations (issue 12)
+    _summary("corrected_steps"),
 )
 COLUMNS: tuple[tuple[str, type], ...] = tuple((n, kind) for n, kind, _ in _DECLARED)
 FROM_SUMMARY: dict[str, SummaryPath] = {n: p for n, _, p in _DECLARED if p is not None}
@@ -108,11 +111,12 @@ TYPES = dict(COLUMNS)
 TIMING_COLUMNS = ("solve_time_median_s", "solve_time_p95_s", "solve_time_max_s", "wall_time_s")
 PLANT_COLUMNS = NAMES[NAMES.index("full_state"):NAMES.index("horizon")]
 GRID_COLUMNS = NAMES[NAMES.index("horizon"):NAMES.index("observer_time_constant_s")]
-OBSERVER_COLUMNS = NAMES[NAMES.index("observer_time_constant_s"):]
+OBSERVER_COLUMNS = NAMES[NAMES.index("observer_time_constant_s"):NAMES.index("corrected_steps")]
+CORRECTION_COLUMNS = NAMES[NAMES.index("corrected_steps"):]
 # The widths of the older tables a report still reads: before PLANT_COLUMNS, before GRID_COLUMNS,
-# before the observer's columns.
+# before the observer's columns, before RTI's corrections.
 _OLDER_WIDTHS = (NAMES.index("full_state"), NAMES.index("horizon"),
-                 NAMES.index("observer_time_constant_s"))
+                 NAMES.index("observer_time_constant_s"), NAMES.index("corrected_steps"))
 MISMATCH_COLUMNS = {k: mismatch_column(k) for k in MISMATCH_KEYS}  # flat key → column
 MAX_ERROR_CHARS = 400
 

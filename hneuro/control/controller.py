@@ -72,7 +72,8 @@ def make_solver(name: str, desc: OcpDescription, settings: ControllerSettings, *
                          qp_max_iter_in=50, compiled=compiled, init_sqp_iters=rti_init_iters,
                          restart_sqp_iters=rti_restart_iters,
                          fallback_backend=(None if settings.rti_qp_fallback == "none"
-                                           else settings.rti_qp_fallback))
+                                           else settings.rti_qp_fallback),
+                         corrections=settings.rti_corrections)
     raise ValueError(f"solver must be one of {SOLVERS}, got {name!r}")
 
 
@@ -89,6 +90,7 @@ class Decision:
     iterations: int  # Ipopt iterations, or the RTI feedback's QP iterations
     status: str
     slack_active: bool
+    corrections: int = 0  # RTI iterations after the first, where its plan misled (solvers.rti)
 
 
 def place_obstacle(scenario: Scenario, reference: Reference) -> ObstacleShape:
@@ -306,4 +308,5 @@ class MpcController:
         return Decision(u=u, solution=sol, fallback=not ok, solve_time_s=st.solve_time_s,
                         preparation_time_s=st.preparation_time_s,
                         feedback_time_s=st.feedback_time_s, iterations=int(st.iterations),
-                        status=st.status, slack_active=bool(sol.active_slacks))
+                        status=st.status, slack_active=bool(sol.active_slacks),
+                        corrections=int(st.extra.get("corrections", 0)))

@@ -446,6 +446,8 @@ class RunSummary(_Record):
     sensing_delay_s: float | None = field(default=None, metadata=_OMIT_IF_NONE)
     # the longest run of consecutive solver failures (each applied the plan's next input)
     max_consecutive_failures: int | None = field(default=None, metadata=_OMIT_IF_NONE)
+    # RTI: steps that ran a correction iteration ([controller] rti_corrections; Ipopt: None)
+    corrected_steps: int | None = field(default=None, metadata=_OMIT_IF_NONE)
     toe_error_m: float | None = field(default=None, metadata=_OMIT_IF_NONE)  # disc margin [m]
     # ε of [controller] length_uncertainty: the disc grown by ε‖z‖ per state
     length_uncertainty: float | None = field(default=None, metadata=_OMIT_IF_NONE)

@@ -147,6 +147,7 @@ class ControllerSettings:
     hessian: str = _CTL["hessian"]
     rti_qp: str = _CTL["rti_qp"]  # "hpipm" | "condensed" | "sparse": RTI's QP solver
     rti_qp_fallback: str = _CTL["rti_qp_fallback"]  # tried where rti_qp fails; "none": off
+    rti_corrections: int = _CTL["rti_corrections"]  # RTI iterations more where a plan misleads
     sampling_margin_m: float | None = None  # None: the inter-sample sagitta (controller.py)
     enforce: str = _CTL["enforce"]  # "substeps" | "nodes": where the barrier rows hold
     safety: str = _CTL["safety"]  # the form used when none is asked for

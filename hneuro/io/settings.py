@@ -439,6 +439,12 @@ SCENARIO = Schema("scenario", "Scenario file", (
             "QP solver tried on the same QP when rti_qp's fails, before the step counts as a "
             "failure (none: no second try; not time-bounded)", "none",
             choices=("none", "hpipm", "condensed", "sparse")),
+    # A plan that switches sides of the obstacle is where one Gauss-Newton step's linearization
+    # misleads: forms_uncertain trial 32's plan put the toe 13 mm inside the disc while its
+    # linearized rows held, and the swing collided (solvers.rti, corrections).
+    Setting("controller.rti_corrections", "integer", "1",
+            "RTI: extra SQP iterations per step, run only while the new plan violates its own "
+            "barrier rows (0: the plain real-time iteration)", 0, Bounds(0, 5)),
     Setting("controller.sampling_margin_m", "number", "m",
             "disc inflation covering the gap between checked samples (0 allowed)", bounds=NONNEG,
             note="sagitta (v h)²/(8R)"),

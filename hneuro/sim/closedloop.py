@@ -404,6 +404,8 @@ class ClosedLoop:
             slack_steps=n_slack,
             solver_failures=n_fail,
             max_consecutive_failures=_longest_run([d.fallback for d in decisions]),
+            corrected_steps=(int(sum(d.corrections > 0 for d in decisions))
+                             if ctl.solver_name == "rti" else None),
             toe_error_m=float(sc.controller.toe_error_m),
             length_uncertainty=float(sc.controller.length_uncertainty),
             observer_time_constant_s=self.observer.time_constant_s,

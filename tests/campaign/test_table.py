@@ -12,6 +12,7 @@ from types import SimpleNamespace
 import pytest
 
 from hneuro.campaign.table import (
+    CORRECTION_COLUMNS,
     FROM_SUMMARY,
     GRID_COLUMNS,
     NAMES,
@@ -101,21 +102,25 @@ def test_foreign_table_is_refused(tmp_path):
 
 
 def test_the_header_only_grew_at_its_end():
-    newer = len(PLANT_COLUMNS) + len(GRID_COLUMNS) + len(OBSERVER_COLUMNS)
+    newer = (len(PLANT_COLUMNS) + len(GRID_COLUMNS) + len(OBSERVER_COLUMNS)
+             + len(CORRECTION_COLUMNS))
     assert ",".join(NAMES[:len(NAMES) - newer]) == HEADER
     assert GRID_COLUMNS == ("horizon", "gamma_obstacle", "max_consecutive_failures")
     assert OBSERVER_COLUMNS == ("observer_time_constant_s", "accel_bias_inf_rad_s2")
+    assert CORRECTION_COLUMNS == ("corrected_steps",)
     assert PLANT_COLUMNS[:6] == ("full_state", "fes_delay_s", "sensing_delay_s", "q_noise_rad",
                                  "dq_noise_rad_s", "sensing_seed")
     assert "mismatch_muscles_df_tau_max_scale" in PLANT_COLUMNS
     assert PLANT_COLUMNS[-2:] == ("min_mu_estimated_pf", "min_mu_estimated_df")
 
 
-@pytest.mark.parametrize("missing", ["plant", "grid", "observer"])
+@pytest.mark.parametrize("missing", ["plant", "grid", "observer", "corrections"])
 def test_an_older_table_reads_but_does_not_resume(tmp_path, missing):
     path = tmp_path / "trials.csv"
-    absent = OBSERVER_COLUMNS + (GRID_COLUMNS if missing != "observer" else ()) + (
-        PLANT_COLUMNS if missing == "plant" else ())
+    order = ("corrections", "observer", "grid", "plant")  # newest first
+    groups = dict(zip(order, (CORRECTION_COLUMNS, OBSERVER_COLUMNS, GRID_COLUMNS, PLANT_COLUMNS),
+                      strict=True))
+    absent = sum((groups[g] for g in order[:order.index(missing) + 1]), ())
     old = [n for n in NAMES if n not in absent]
     line = format_line(_row(0))
     fields = line.rstrip("\n").split(",")[:len(old)]
@@ -161,7 +166,7 @@ def test_every_summary_column_is_a_declared_summary_field():
                               frequency_hz=2.0, phase_rad=0.3, fes_delay_s=0.01,
                               sensing_delay_s=0.0, q_noise_rad=1e-3, dq_noise_rad_s=0.0,
                               sensing_seed=7, mismatch=dict.fromkeys(MISMATCH_KEYS, 1.1))
-    assert len(FROM_SUMMARY) == 50 and set(FROM_SUMMARY) < set(NAMES)
+    assert len(FROM_SUMMARY) == 51 and set(FROM_SUMMARY) < set(NAMES)
     for json_form in (False, True):
         row = result_row(variant, setting, summary.to_dict() if json_form else summary, 1)
         assert set(row) == set(NAMES)

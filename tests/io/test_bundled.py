@@ -25,14 +25,15 @@ from hneuro.io.errors import ConfigError
 
 SUBJECTS = ("example", "fatigue_prone", "small")
 CAMPAIGNS = ("default", "enforce_margin", "enforce_no_margin", "enforce_nodes", "forms",
-             "forms_discrete", "forms_hpipm", "forms_observer", "forms_tunable", "forms_uncertain",
-             "horizon_gamma",
-             "horizon_gamma_short", "mismatch", "mismatch_forms", "mismatch_length",
-             "mismatch_length_check", "mismatch_length_fresh", "mismatch_margin",
-             "mismatch_margin_2x", "mismatch_margin_ipopt",
-             "mismatch_observer", "mismatch_observer_fresh", "mismatch_observer_tau",
-             "mismatch_uncertain", "slow_swing", "subjects")
-SCENARIOS = ("length_uncertainty", "no_margin", "nodes", "slow_swing", "toe_error",
+             "forms_corrected", "forms_discrete", "forms_hpipm", "forms_observer",
+             "forms_tunable", "forms_uncertain", "horizon_gamma", "horizon_gamma_short",
+             "mismatch", "mismatch_forms", "mismatch_length", "mismatch_length_check",
+             "mismatch_length_fresh", "mismatch_margin", "mismatch_margin_2x",
+             "mismatch_margin_ipopt", "mismatch_observer", "mismatch_observer_fresh",
+             "mismatch_observer_tau", "mismatch_uncertain", "mismatch_uncertain_fresh",
+             "slow_swing", "subjects")
+SCENARIOS = ("length_uncertainty", "no_margin", "nodes", "rti_corrections", "slow_swing",
+             "toe_error",
              "toe_error_2x", "uncertain_person", "walking")
 SESSIONS = ("fatigue", "obstacles")
 

@@ -284,3 +284,31 @@ def test_a_run_of_failures_applies_the_last_plan_in_order(rti_loop, monkeypatch)
         np.testing.assert_array_equal(u[k], expected, err_msg=f"step {k}")
     assert r.summary["max_consecutive_failures"] == min(len(failing), len(u) - 1 - failing.start)
     assert r["fallback"][failing.start - 1] == 0 and r["fallback"][failing.start] == 1
+
+
+def test_rti_corrections_keep_forms_uncertain_trial_32_out_of_the_disc(small_subject):
+    """forms_uncertain trial 32 (small subject, uncertain_person, exact model): plain RTI's plan
+    switched sides late and the toe entered the disc by 0.97 mm; one correction iteration where
+    the plan violates its own rows keeps it out (+26.8 mm). Uncompiled, the campaign's figures."""
+    from hneuro.campaign.spec import load_campaign, sample_trial
+    from hneuro.control.controller import path_point
+    from hneuro.io.bundled import campaign_path
+    from hneuro.io.scenario import load_scenario
+    from hneuro.model.obstacle import ObstacleShape
+
+    spec = load_campaign(campaign_path("forms_uncertain"))
+    trial = sample_trial(spec, 32)
+    assert trial.subject_file == subject_path("small")
+    scenario = load_scenario(spec.scenario_file)
+    clearance = {}
+    for k in (0, 1):
+        sc = replace(scenario, controller=replace(scenario.controller, rti_corrections=k))
+        loop = ClosedLoop(small_subject, sc, solver="rti", compiled=False)
+        assert loop.controller.solver.corrections == k
+        centre = path_point(loop.reference, trial.along_swing, trial.below_path_m)
+        loop.set_obstacle(ObstacleShape.disc(centre, trial.radius_m))
+        r = loop.run(disturbance=trial.disturbance(), progress=False)
+        _assert_inputs_in_bounds(r, loop.system)
+        clearance[k] = r.summary["min_clearance_m"]
+        assert (r.summary["corrected_steps"] > 0) == (k > 0)
+    assert clearance[0] < 0.0 < 0.02 < clearance[1]

@@ -223,3 +223,61 @@ def test_a_failed_qp_is_solved_again_by_the_fallback_backend():
     assert both.fallback_qp_solves == 4
     with pytest.raises(ValueError, match="backend must be one of"):
         RtiSolver(d, fallback_backend="proxqp")
+
+
+def _jumped(corrections=0, tol=0.0):
+    """Van der Pol with x2 >= -0.3, a converged plan, then a measurement 1.0 away: the first
+    step's plan violates its own row between the nodes (plain RTI: 0.0057 beyond its slacks)."""
+    d = van_der_pol(x2_min=-0.3)
+    rti = RtiSolver(d, backend="hpipm", corrections=corrections, correction_tol=tol)
+    rti.initialize(X0, P, sqp_iters=3)
+    return rti, X0 + np.array([1.0, -1.0])
+
+
+def test_a_correction_is_one_more_unshifted_iteration_from_the_same_measurement():
+    plain, x = _jumped()
+    first = plain.solve(x, P)
+    assert first.success and plain.plan_violation() > 1e-3
+    plain.prepare(P, shift=False)
+    by_hand = plain.feedback(x)
+    corrected, _ = _jumped(corrections=1)
+    sol = corrected.solve(x, P)
+    assert sol.success and sol.stats.extra["corrections"] == 1
+    np.testing.assert_allclose(sol.X, by_hand.X, atol=1e-12)
+    np.testing.assert_allclose(sol.U, by_hand.U, atol=1e-12)
+    # the next step shifts the corrected plan, as it would a plain one
+    corrected.prepare(P)
+    plain.prepare(P)
+    np.testing.assert_allclose(corrected.X, plain.X, atol=1e-12)
+
+
+def test_corrections_run_only_while_the_plan_violates_its_rows():
+    loose, x = _jumped(corrections=3, tol=1.0)  # 0.0057 is within tolerance
+    plain, _ = _jumped()
+    a, b = loose.solve(x, P), plain.solve(x, P)
+    assert a.stats.extra["corrections"] == 0 and loose.correction_iters == 0
+    np.testing.assert_array_equal(a.U, b.U)
+    tight, _ = _jumped(corrections=10, tol=1e-6)
+    sol = tight.solve(x, P)
+    assert 1 < sol.stats.extra["corrections"] < 10  # stopped when the rows held, not at the cap
+    assert tight.plan_violation() <= 1e-6
+    with pytest.raises(ValueError, match="corrections must be"):
+        RtiSolver(van_der_pol(), corrections=-1)
+
+
+def test_a_failed_correction_keeps_the_solved_step():
+    """The correction's QP fails: the step is still the first QP's (a success, no restart)."""
+    rti, x = _jumped(corrections=2)
+    plain, _ = _jumped()
+    calls = []
+
+    def fail_after_first(out):
+        calls.append(out.status)
+        return out if len(calls) == 1 else dataclasses.replace(out, status="HPIPM_MAX_ITER")
+
+    rti.qp_result_hook = fail_after_first
+    sol, ref = rti.solve(x, P), plain.solve(x, P)
+    assert len(calls) == 2 and sol.success and sol.stats.extra["corrections"] == 1
+    np.testing.assert_array_equal(sol.U, ref.U)
+    np.testing.assert_array_equal(rti.X, plain.X)
+    assert rti.prepare(P) > 0.0  # the next step shifts this plan (a restart prepares nothing)
