@@ -74,6 +74,13 @@ DEFAULT_BACKEND = "hpipm"
 # full SQP iterations; a restart only 1, since 10 QPs that keep failing cost seconds.
 DEFAULT_INIT_SQP_ITERS = 10
 DEFAULT_RESTART_SQP_ITERS = 1
+# A full SQP step from a poor first plan can land where the model itself is not finite (the leg:
+# knee 97°, ankle 99°, 26 rad/s, where the passive moments overflow): every later QP then fails
+# on non-finite data, and each restart takes the same step again. Such a step is halved, up to
+# this many times, until every interval integrates finitely. forms.toml's nominal trials 920 and
+# 969 and robust-relaxed's 72 and 357 (HPIPM) failed 11-13 steps that way and collided by 13 to
+# 28 mm; with the halving they clear (README, Safety forms).
+MAX_STEP_HALVINGS = 5
 #: How far [row units] a plan may violate its own nonlinear path rows beyond its slacks before a
 #: correction iteration runs. On the leg's obstacle row h₁/R², 0.05 is a toe ~1 mm deeper than
 #: the plan's linearization promised (R = 4 cm); plain RTI's plans had a median of 0.003.
@@ -149,6 +156,7 @@ class RtiSolver:
         # the last preparation's linearization, plan inputs and slacks (for the fallback QP)
         self._lin: tuple[Linearization, FloatArray, FloatArray] | None = None
         self.fallback_qp_solves = 0  # steps the fallback QP solved since construction
+        self.step_halvings = 0  # initialization steps halved since construction
         self.init_sqp_iters = int(init_sqp_iters)
         self.restart_sqp_iters = int(restart_sqp_iters)
         if corrections < 0 or not correction_tol >= 0.0:
@@ -205,12 +213,38 @@ class RtiSolver:
         self._needs_shift = self._prepared = self._restart = False
         sol = None
         for _ in range(sqp_iters):
+            before = self._plan()  # feedback replaces the plan's arrays, never writes into them
             self.prepare(Pc, shift=False)
             sol = self.feedback(x)
             if not sol.success:  # the plan is unchanged: the next iteration is the same QP
                 break
+            if not self._halve_to_finite(before, x):
+                break
         self._needs_shift = False  # the plan is for the current time: do not shift next
         return sol
+
+    def _model_finite(self) -> bool:
+        X, U, _ = self._plan()
+        assert self.P is not None  # a plan always has its parameters
+        return bool(np.all(np.isfinite(self.tr.interval_ends(X, U, self.P))))
+
+    def _halve_to_finite(self, before: tuple[FloatArray, FloatArray, FloatArray],
+                         x: FloatArray) -> bool:
+        """After an initialization step from ``before``: if the new plan leaves the model's
+        finite domain, take 1/2, 1/4, … of the step instead (:data:`MAX_STEP_HALVINGS`); if
+        none is finite, go back to ``before``. False when the iterations should stop."""
+        if self._model_finite():
+            return True
+        after = self._plan()
+        for i in range(1, MAX_STEP_HALVINGS + 1):
+            a = 0.5**i
+            self.X, self.U, self.S = (b + a * (n - b) for b, n in zip(before, after, strict=True))
+            self.X[0] = x
+            self.step_halvings += 1
+            if self._model_finite():
+                return True
+        self.X, self.U, self.S = before
+        return False
 
     def _shift(self, P: FloatArray) -> None:
         X, U, S = self._plan()

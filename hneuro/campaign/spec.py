@@ -110,6 +110,7 @@ class Variant:
     horizon: int | None = None  # None: the scenario's
     gamma_obstacle: float | None = None  # None: the scenario's
     observer_time_constant_s: float | None = None  # None: the scenario's; 0: off
+    rti_corrections: int | None = None  # None: the scenario's; RTI only
 
     @property
     def name(self) -> str:
@@ -121,7 +122,8 @@ class Variant:
             base += f"/N{self.horizon}"
         base += f"/g{self.gamma_obstacle:g}" if self.gamma_obstacle is not None else ""
         tau = self.observer_time_constant_s
-        return base + (f"/observer{tau:g}s" if tau is not None else "")
+        base += f"/observer{tau:g}s" if tau is not None else ""
+        return base + (f"/corr{self.rti_corrections}" if self.rti_corrections is not None else "")
 
 
 @dataclass(frozen=True)
@@ -259,17 +261,19 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     t.done()
 
     t = root.sub("variants")
-    safety, fatigue, solver, full, horizons, gammas, taus = (
+    safety, fatigue, solver, full, horizons, gammas, taus, corrections = (
         t.get(k) for k in ("safety", "fatigue_cbf", "solver", "full_state", "horizon",
-                           "gamma_obstacle", "observer_time_constant_s"))
+                           "gamma_obstacle", "observer_time_constant_s", "rti_corrections"))
     t.done()
     root.done()
     full = full or (sens.full_state,)
     horizons = tuple(int(n) for n in horizons) if horizons else (None,)
     gammas = tuple(float(g) for g in gammas) if gammas else (None,)
     taus = tuple(float(x) for x in taus) if taus else (None,)
+    corrections = tuple(int(k) for k in corrections) if corrections else (None,)
     variants = tuple(Variant(*v) for v in itertools.product(safety, fatigue, solver, full,
-                                                             horizons, gammas, taus))
+                                                             horizons, gammas, taus,
+                                                             corrections))
     return CampaignSpec(trials=trials, seed=seed, subject_files=subject_files, height_m=height,
                         mass_kg=mass, along_swing=along, below_path_m=below, radius_m=radius,
                         accel_amplitude_deg_s2=accel, activation_amplitude=act,

@@ -86,6 +86,7 @@ def run_trial(spec: CampaignSpec, variant: Variant, index: int, attempt: int = 1
     result = loop.run(safety=variant.safety, fatigue_cbf=variant.fatigue_cbf,
                       gamma_obstacle=variant.gamma_obstacle,
                       observer_time_constant_s=variant.observer_time_constant_s,
+                      rti_corrections=variant.rti_corrections,
                       disturbance=setting.disturbance(), progress=False)
     if result.summary["status"] != "ok":
         raise RuntimeError(result.summary["error"])

@@ -611,6 +611,9 @@ CAMPAIGN = Schema("campaign", "Campaign file", (
     Setting("variants.observer_time_constant_s", "numbers", "s",
             "bias observer time constants τ to run (0: off)", bounds=NONNEG,
             note="the scenario's"),
+    Setting("variants.rti_corrections", "integers", "1",
+            "RTI correction iterations to run (0: plain RTI; Ipopt variants ignore it)",
+            bounds=SCENARIO["controller.rti_corrections"].bounds, note="the scenario's"),
 ), renamed=(
     Renamed(Setting("disturbance.phase_rad", "range", "rad", "old: phase_deg in radians",
                     (0.0, 6.283185307179586)),

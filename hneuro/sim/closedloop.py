@@ -247,14 +247,17 @@ class ClosedLoop:
             gamma_obstacle: float | None = None, gamma_fatigue: float | None = None,
             accel_scale: float = 1.0, progress: bool | None = None, on_step=None,
             start: SwingStart | None = None,
-            observer_time_constant_s: float | None = None) -> RunResult:
+            observer_time_constant_s: float | None = None,
+            rti_corrections: int | None = None) -> RunResult:
         """One swing. ``on_step(k, state, decision, toe_prediction)`` is called after each
         solve (for live views). ``disturbance``: on/off for the scenario's, or a
         :class:`Disturbance` to use instead; ``accel_scale`` multiplies both its amplitudes.
         ``start``: a and μ at toe-off, true and estimated (default: the reference's a and the
         scenario's μ(t₀), known exactly). ``observer_time_constant_s``: τ [s] of the joint-
         acceleration bias observer, 0 off (:mod:`hneuro.control.observer`; default the
-        scenario's ``[controller] observer_time_constant_s``).
+        scenario's ``[controller] observer_time_constant_s``). ``rti_corrections``: RTI's
+        correction iterations per step (:mod:`hneuro.solvers.rti`; default the scenario's
+        ``[controller] rti_corrections``; Ipopt ignores it).
 
         If the plant's state becomes non-finite the swing stops there: the result holds the
         trajectory so far, ``run_summary.status == "diverged"`` and ``run_summary.error`` says
@@ -270,6 +273,11 @@ class ClosedLoop:
                                         if observer_time_constant_s is None
                                         else observer_time_constant_s)
         self.observer.reset()
+        if rti_corrections is not None and rti_corrections < 0:
+            raise ValueError(f"rti_corrections must be >= 0, got {rti_corrections}")
+        if ctl.solver_name == "rti":  # a plain attribute of the built solver: nothing rebuilt
+            ctl.solver.corrections = (sc.controller.rti_corrections if rti_corrections is None
+                                      else int(rti_corrections))
         dist = disturbance if isinstance(disturbance, Disturbance) else sc.disturbance
         disturbed = bool(disturbance is not False and dist.enabled)
         if seed is not None:

@@ -172,3 +172,23 @@ def test_observer_variants_run_their_time_constant(tmp_path):
     off, on = (run_trial(spec, v, 0) for v in spec.variants)
     assert (off["observer_time_constant_s"], on["observer_time_constant_s"]) == (0.0, 0.05)
     assert off["accel_bias_inf_rad_s2"] == 0.0 < on["accel_bias_inf_rad_s2"]
+
+
+def test_correction_variants_run_their_count(tmp_path):
+    path = write_spec(tmp_path, trials=1, safety=("nominal",))
+    path.write_text(path.read_text().replace(
+        'solver = ["rti"]', 'solver = ["rti"]\nhorizon = [5]\nrti_corrections = [0, 1]'))
+    spec = load_campaign(path)
+    assert [v.name for v in spec.variants] == ["nominal/fcbf/rti/N5/corr0",
+                                               "nominal/fcbf/rti/N5/corr1"]
+    loop = campaign._closed_loop(spec, sample_trial(spec, 0), "rti", 5, "nominal")
+    loop.controller.solver.correction_tol = -1.0  # every step's plan counts as misleading
+    plain, corrected = (run_trial(spec, v, 0) for v in spec.variants)
+    assert plain["corrected_steps"] == 0
+    assert corrected["corrected_steps"] == corrected["n_steps"]
+    assert plain["min_clearance_m"] != corrected["min_clearance_m"]
+    assert loop.controller.solver.corrections == 1  # the last variant's
+    loop.run(progress=False, disturbance=False)  # no variant: the scenario's (0)
+    assert loop.controller.solver.corrections == 0
+    with pytest.raises(ValueError, match="rti_corrections must be"):
+        loop.run(progress=False, rti_corrections=-1)

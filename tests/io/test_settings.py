@@ -166,6 +166,7 @@ CAMPAIGN_LANDS = {  # campaign keys whose CampaignSpec field is named otherwise
     "variants.gamma_obstacle": lambda c: sorted({v.gamma_obstacle for v in c.variants}),
     "variants.observer_time_constant_s":
         lambda c: sorted({v.observer_time_constant_s for v in c.variants}),
+    "variants.rti_corrections": lambda c: sorted({v.rti_corrections for v in c.variants}),
 }
 
 

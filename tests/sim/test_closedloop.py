@@ -286,28 +286,50 @@ def test_a_run_of_failures_applies_the_last_plan_in_order(rti_loop, monkeypatch)
     assert r["fallback"][failing.start - 1] == 0 and r["fallback"][failing.start] == 1
 
 
-def test_rti_corrections_keep_forms_uncertain_trial_32_out_of_the_disc(small_subject):
-    """forms_uncertain trial 32 (small subject, uncertain_person, exact model): plain RTI's plan
-    switched sides late and the toe entered the disc by 0.97 mm; one correction iteration where
-    the plan violates its own rows keeps it out (+26.8 mm). Uncompiled, the campaign's figures."""
+def _campaign_swing(name, trial, safety=None, rti_corrections=None, **solver_kw):
+    """One campaign trial's swing (plant = model), uncompiled; the loop and its result."""
     from hneuro.campaign.spec import load_campaign, sample_trial
     from hneuro.control.controller import path_point
     from hneuro.io.bundled import campaign_path
     from hneuro.io.scenario import load_scenario
+    from hneuro.io.subject import load_subject
     from hneuro.model.obstacle import ObstacleShape
 
-    spec = load_campaign(campaign_path("forms_uncertain"))
-    trial = sample_trial(spec, 32)
-    assert trial.subject_file == subject_path("small")
-    scenario = load_scenario(spec.scenario_file)
+    spec = load_campaign(campaign_path(name))
+    setting = sample_trial(spec, trial)
+    loop = ClosedLoop(load_subject(setting.subject_file), load_scenario(spec.scenario_file),
+                      solver="rti", compiled=False, safety=safety)
+    for attr, value in solver_kw.items():
+        setattr(loop.controller.solver, attr, value)
+    centre = path_point(loop.reference, setting.along_swing, setting.below_path_m)
+    loop.set_obstacle(ObstacleShape.disc(centre, setting.radius_m))
+    return loop, loop.run(disturbance=setting.disturbance(), progress=False,
+                          rti_corrections=rti_corrections)
+
+
+@pytest.mark.parametrize(("name", "trial", "safety"), [("forms_discrete", 969, "nominal"),
+                                                       ("forms_hpipm", 72, "robust-relaxed")])
+def test_a_runaway_first_plan_is_halved_and_the_toe_stays_out(name, trial, safety):
+    """Two of forms.toml's collisions on HPIPM: the first plan's full SQP step went where the
+    leg model overflows (knee 97°, ankle 99°), 11-13 QPs failed on non-finite data and the toe
+    entered the disc by 28 and 24 mm. Halving that step keeps it out."""
+    loop, old = _campaign_swing(name, trial, safety,
+                                _halve_to_finite=lambda before, x: True)  # the step as it was
+    assert old.summary["min_clearance_m"] < -0.02 and old.summary["solver_failures"] > 10
+    loop, new = _campaign_swing(name, trial, safety)
+    assert new.summary["min_clearance_m"] > 0.0 and new.summary["solver_failures"] <= 1
+    assert loop.controller.solver.step_halvings > 0
+    _assert_inputs_in_bounds(new, loop.system)
+
+
+def test_rti_corrections_keep_forms_uncertain_trial_32_out_of_the_disc():
+    """forms_uncertain trial 32 (small subject, uncertain_person, exact model): plain RTI's plan
+    switched sides late and the toe entered the disc by 0.97 mm; one correction iteration where
+    the plan violates its own rows keeps it out (+26.8 mm). Uncompiled, the campaign's figures."""
     clearance = {}
     for k in (0, 1):
-        sc = replace(scenario, controller=replace(scenario.controller, rti_corrections=k))
-        loop = ClosedLoop(small_subject, sc, solver="rti", compiled=False)
+        loop, r = _campaign_swing("forms_uncertain", 32, rti_corrections=k)
         assert loop.controller.solver.corrections == k
-        centre = path_point(loop.reference, trial.along_swing, trial.below_path_m)
-        loop.set_obstacle(ObstacleShape.disc(centre, trial.radius_m))
-        r = loop.run(disturbance=trial.disturbance(), progress=False)
         _assert_inputs_in_bounds(r, loop.system)
         clearance[k] = r.summary["min_clearance_m"]
         assert (r.summary["corrected_steps"] > 0) == (k > 0)

@@ -281,3 +281,44 @@ def test_a_failed_correction_keeps_the_solved_step():
     np.testing.assert_array_equal(sol.U, ref.U)
     np.testing.assert_array_equal(rti.X, plain.X)
     assert rti.prepare(P) > 0.0  # the next step shifts this plan (a restart prepares nothing)
+
+
+def _nan_ends_for(rti, monkeypatch, calls):
+    """The model's intervals integrate to NaN for the next ``calls`` checks, then truly."""
+    real, left = rti.tr.interval_ends, [calls]
+
+    def ends(X, U, P):
+        left[0] -= 1
+        out = real(X, U, P)
+        return np.full_like(out, np.nan) if left[0] >= 0 else out
+
+    monkeypatch.setattr(rti.tr, "interval_ends", ends)
+
+
+@pytest.mark.parametrize("bad", [1, 3])
+def test_an_initialization_step_into_a_non_finite_model_is_halved(monkeypatch, bad):
+    d = van_der_pol(x2_min=-0.6)
+    full = RtiSolver(d, backend="hpipm")
+    start = full.tr.first_plan(X0, np.tile(P, (d.N, 1)), None)
+    full.initialize(X0, P, sqp_iters=1)
+    halved = RtiSolver(d, backend="hpipm")
+    _nan_ends_for(halved, monkeypatch, bad)
+    halved.initialize(X0, P, sqp_iters=1)
+    a = 0.5**bad  # the full step is checked first: bad checks fail, the bad-th halving holds
+    np.testing.assert_allclose(halved.U, start[1] + a * (full.U - start[1]), atol=1e-12)
+    np.testing.assert_allclose(halved.X[1:], start[0][1:] + a * (full.X[1:] - start[0][1:]),
+                               atol=1e-12)
+    assert halved.step_halvings == bad and full.step_halvings == 0
+    np.testing.assert_array_equal(halved.X[0], X0)
+
+
+def test_initialization_stops_where_no_halving_is_finite(monkeypatch):
+    from hneuro.solvers.rti import MAX_STEP_HALVINGS
+
+    d = van_der_pol()
+    rti = RtiSolver(d, backend="hpipm")
+    start = rti.tr.first_plan(X0, np.tile(P, (d.N, 1)), None)
+    _nan_ends_for(rti, monkeypatch, 1000)
+    rti.initialize(X0, P, sqp_iters=5)
+    np.testing.assert_array_equal(rti.U, start[1])  # back where it started, and stopped there
+    assert rti.step_halvings == MAX_STEP_HALVINGS
