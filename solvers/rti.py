@@ -9,7 +9,8 @@ Per control step (the two phases, also callable on their own):
 ``solve(x0, P, guess)`` (the :class:`~hneuro.solvers.protocol.OcpSolver` interface) adds the
 closed-loop policy: after ``reset`` it initializes the plan from ``guess`` with
 ``init_sqp_iters`` full SQP iterations; after a failed QP it re-initializes from ``guess`` with
-``restart_sqp_iters``; otherwise it reuses a ``prepare`` done in advance for the same P (or
+``restart_sqp_iters`` (an initialization step after which some interval no longer integrates
+finitely is halved until every one does, :data:`MAX_STEP_HALVINGS`); otherwise it reuses a ``prepare`` done in advance for the same P (or
 prepares now) and runs the feedback. With ``corrections = k > 0``, a step whose new plan
 violates its own nonlinear path rows by more than ``correction_tol`` beyond its slacks (the QP's
 linearization was wrong about them) is iterated again, unshifted, from the same x0, at most k
