@@ -7,17 +7,18 @@ Per control step (the two phases, also callable on their own):
                    (primal guess: zero step, the current slacks), apply the full step; timed.
 
 ``solve(x0, P, guess)`` (the :class:`~hneuro.solvers.protocol.OcpSolver` interface) adds the
-closed-loop policy: after ``reset`` it initializes the plan from ``guess`` with
-``init_sqp_iters`` full SQP iterations; after a failed QP it re-initializes from ``guess`` with
-``restart_sqp_iters`` (an initialization step after which some interval no longer integrates
-finitely is halved until every one does, :data:`MAX_STEP_HALVINGS`); otherwise it reuses a ``prepare`` done in advance for the same P (or
-prepares now) and runs the feedback. With ``corrections = k > 0``, a step whose new plan
-violates its own nonlinear path rows by more than ``correction_tol`` beyond its slacks (the QP's
-linearization was wrong about them) is iterated again, unshifted, from the same x0, at most k
-times — the real-time iteration's extra iterations where they matter, after a measurement, so
-their time counts as feedback. On the leg a plan that switches sides of the obstacle is such a
-step: from a shifted plan on the other side one QP step predicted the toe 13 mm inside the disc
-while its linearized rows held (README, Safety forms).
+closed-loop policy: after ``reset`` it initializes the plan from ``guess`` with ``init_sqp_iters``
+full SQP iterations; after a failed QP it re-initializes from ``guess`` with ``restart_sqp_iters``
+(an initialization step after which some interval no longer integrates finitely is halved until
+every one does, :data:`MAX_STEP_HALVINGS`); otherwise it reuses a ``prepare`` done in advance for
+the same P (or prepares now) and runs the feedback. With ``corrections = k > 0``, a step whose new
+plan violates its own nonlinear path rows by more than ``correction_tol`` beyond its slacks (the
+QP's linearization was wrong about them) is iterated again, unshifted, from the same x0, at most k
+times — the real-time iteration's extra iterations where they matter, after a measurement, so their
+time counts as feedback. On the leg a plan that switches sides of the obstacle is such a step: from
+a shifted plan on the other side one QP step predicted the toe 13 mm inside the disc while its
+linearized rows held. Off by default: on the mismatch campaigns the converged plans collided more
+often than RTI's (README, Safety forms).
 
 QP: min sum 0.5||r_k + Jx dx_k + Ju du_k||^2 + 0.5||rN + JN dx_N||^2 + w sum s
         + 0.5*regularization*||(dx, du, s)||^2
