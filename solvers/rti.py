@@ -165,6 +165,7 @@ class RtiSolver:
             raise ValueError(f"corrections must be >= 0 and correction_tol >= 0, got "
                              f"{corrections}, {correction_tol}")
         self.corrections, self.correction_tol = int(corrections), float(correction_tol)
+        self._slack_incidence = self.tr.rows.slack_incidence(desc.n_soft)  # (m, n_soft)
         self.correction_iters = 0  # correction iterations run since construction
         self.qp_result_hook: Callable[[QpOutcome], QpOutcome] | None = None
         self.X: FloatArray | None = None  # current plan (N+1, nx)
@@ -273,14 +274,19 @@ class RtiSolver:
         # second prepare before the feedback, for other P, must not shift it again).
         self._needs_shift = False
         self.P = Pc
-        X, U, S = self._plan()
-        lin = self.lin(X, U, Pc)
+        X, U, _ = self._plan()
+        self._load(self.lin(X, U, Pc))
+        self._prep_time = time.perf_counter() - t0
+        return self._prep_time
+
+    def _load(self, lin: Linearization) -> None:
+        """Build the QP from ``lin``, the linearization of the current plan for ``self.P``."""
+        _, U, S = self._plan()
+        assert self.P is not None  # a plan always has its parameters
         self.qp.prepare(lin, U, S)
         self._lin = (lin, U, S)
         self._prepared = True
-        self._prepared_P = Pc.copy()
-        self._prep_time = time.perf_counter() - t0
-        return self._prep_time
+        self._prepared_P = self.P.copy()
 
     def feedback(self, x0: npt.ArrayLike) -> OcpSolution:
         """Feedback phase: solve the QP for the measured x0 (nx,) and apply the full step.
@@ -377,28 +383,38 @@ class RtiSolver:
         sol = self.feedback(x0)
         self._restart = not sol.success
         if sol.success and self.corrections:
-            sol = self._correct(x0, Pc, sol)
+            sol = self._correct(x0, sol)
         return sol
 
     def plan_violation(self) -> float:
-        """How far the plan violates its own nonlinear path rows beyond its slacks [row units]:
-        0 where the QP's linearized rows told the truth about them."""
+        """How far the plan violates its own path rows beyond its slacks [row units], at the
+        sub-steps the QP's rows see: 0 where its linearized rows told the truth about them."""
         X, U, S = self._plan()
         assert self.P is not None  # a plan always has its parameters
-        return float(np.max(self.tr.min_slacks(X, U, self.P) - S, initial=0.0))
+        return self._violation(self.lin(X, U, self.P), S)
 
-    def _correct(self, x0: npt.ArrayLike, P: FloatArray, sol: OcpSolution) -> OcpSolution:
+    def _violation(self, lin: Linearization, S: FloatArray) -> float:
+        rows = self.tr.rows
+        v = lin.c + S @ self._slack_incidence.T  # each row with its slack: lo <= v <= hi
+        return float(max(np.max(rows.lo - v, initial=0.0), np.max(v - rows.hi, initial=0.0)))
+
+    def _correct(self, x0: npt.ArrayLike, sol: OcpSolution) -> OcpSolution:
         """Up to ``corrections`` more unshifted iterations from x0 while the plan violates its
-        rows; their time is feedback time (they follow the measurement). A correction whose QP
-        fails keeps the plan it started from (no restart: that plan is a solved step's)."""
+        rows; their time is feedback time (they follow the measurement). The check is the
+        linearization the correction's QP is then built from. A correction whose QP fails keeps
+        the plan it started from (no restart: that plan is a solved step's)."""
+        assert self.P is not None  # the solve that ran before prepared one
         first, extra, done = sol.stats, 0.0, 0
         for _ in range(self.corrections):
             t0 = time.perf_counter()
-            violated = self.plan_violation() > self.correction_tol
+            X, U, S = self._plan()
+            lin = self.lin(X, U, self.P)
+            violated = self._violation(lin, S) > self.correction_tol
+            if violated:
+                self._load(lin)
             extra += time.perf_counter() - t0
             if not violated:
                 break
-            extra += self.prepare(P, shift=False)
             nxt = self.feedback(x0)
             extra += nxt.stats.feedback_time_s
             done += 1
