@@ -20,7 +20,9 @@ ProxQp = Any
 #: The status of a solved QP, per backend; every other status is a failed QP.
 PROXQP_SOLVED = "PROXQP_SOLVED"
 HPIPM_SOLVED = "HPIPM_SOLVED"
-SOLVED = (PROXQP_SOLVED, HPIPM_SOLVED)
+#: HPIPM stopped short of its residual target, at an iterate that meets ``QpSettings.eps_abs``
+HPIPM_ACCEPTABLE = "HPIPM_ACCEPTABLE"
+SOLVED = (PROXQP_SOLVED, HPIPM_SOLVED, HPIPM_ACCEPTABLE)
 
 
 @dataclass

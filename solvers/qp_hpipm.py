@@ -23,10 +23,18 @@ from typing import Any
 
 import casadi as cs
 import numpy as np
+import scipy.sparse as sp
 
 from .description import FloatArray
 from .linearization import Linearization
-from .qp_common import HPIPM_SOLVED, CscPattern, QpOutcome, QpSettings, StagewiseQp
+from .qp_common import (
+    HPIPM_ACCEPTABLE,
+    HPIPM_SOLVED,
+    CscPattern,
+    QpOutcome,
+    QpSettings,
+    StagewiseQp,
+)
 from .transcription import Transcription
 
 #: What casadi gives HPIPM for an infinite bound (its ``inf`` option; every state is boxed by
@@ -34,7 +42,15 @@ from .transcription import Transcription
 #: tolerances of 1e-8 and below; with 1e6 it converged to 1e-9. No step, slack or row of these
 #: OCPs comes near 1e6.
 HPIPM_INF = 1e6
-#: The tightest KKT residual tolerance HPIPM is given (QpSettings.eps_abs below it is raised).
+#: HPIPM's KKT residual target. Its residuals are absolute, and the RTI QP's Gauss-Newton cost
+#: is small near the plan (objective 1e-5 when the plan has converged), so at 1e-6 HPIPM stopped
+#: at steps 5e-3 (median, in input units) from the QP's optimum on a forms.toml swing, where the
+#: condensed ProxQP QP was 1e-6 from it, and the closed loops of the two solvers drifted apart:
+#: forms_hpipm trial 108 entered the disc by 0.32 mm on HPIPM and cleared by 0.88 mm on ProxQP.
+#: At 1e-8: 7e-5 (1e-9: 5e-6), for 13 instead of 11 iterations (median). Tighter targets stall:
+#: at 1e-9, 10 of a robust-relaxed swing's 70 QPs reached the iteration cap.
+HPIPM_TOL = 1e-8
+#: The tightest KKT residual tolerance HPIPM is given (a tighter QpSettings.eps_abs is raised).
 HPIPM_MIN_TOL = 1e-9
 #: HPIPM's iteration cap (QpSettings.max_iter counts ProxQP's outer iterations, another unit).
 #: The leg's QPs take 9-13 iterations, up to 75 at γ₁ = 30 on the small subject, where a cap of
@@ -70,7 +86,9 @@ class HpipmQp(StagewiseQp):
         self._minusI = np.full(N * nx, -1.0)
         # HPIPM's residuals stall near 1e-10 (the toy OCP's QP ran to the iteration cap at 1e-10
         # and converged in 18 iterations at 1e-9), so tighter tolerances are raised to 1e-9.
-        tol = max(settings.eps_abs, HPIPM_MIN_TOL)
+        # It aims at HPIPM_TOL; an iterate that ran out of iterations but meets eps_abs is used.
+        tol = max(min(settings.eps_abs, HPIPM_TOL), HPIPM_MIN_TOL)
+        self._accept_tol = max(settings.eps_abs, tol)
         self._opts: dict[str, Any] = {
             "N": N, "nx": [nx] * (N + 1), "nu": [nu + ns] * N + [0], "ng": [m] * N + [0],
             "inf": HPIPM_INF, "error_on_fail": False,
@@ -127,14 +145,39 @@ class HpipmQp(StagewiseQp):
         self._in["lbx"][:nx] = dx0
         self._in["ubx"][:nx] = dx0
         st = self._evaluate()
+        if st.get("success"):
+            status = HPIPM_SOLVED
+        elif self.kkt_residual() <= self._accept_tol:
+            status = HPIPM_ACCEPTABLE
+        else:
+            status = str(st.get("return_status", "?"))
         return QpOutcome(
-            status=HPIPM_SOLVED if st.get("success") else str(st.get("return_status", "?")),
+            status=status,
             x=self._out["x"].copy(),
             y=self._out["lam_a"].copy(),
             z=self._out["lam_x"].copy(),
             iterations=int(st.get("iter_count", 0)),
             solve_time_s=float(st.get("t_wall_total", 0.0)),
         )
+
+    def kkt_residual(self) -> float:
+        """The largest KKT residual of the last solve's iterate, in HPIPM's absolute units:
+        stationarity Hx + g + Aᵀλ_a + λ_x (casadi's signs: λ > 0 at an upper bound, < 0 at a
+        lower one), bound violations, and complementarity λ × distance to its bound; inf if
+        the iterate is not finite."""
+        q, o = self._in, self._out
+        x, la, lx = o["x"], o["lam_a"], o["lam_x"]
+        if not all(np.all(np.isfinite(v)) for v in (x, la, lx)):
+            return float("inf")
+        H = sp.csc_matrix((q["h"], self._H.indices, self._H.indptr), shape=self._H.shape)
+        A = sp.csc_matrix((q["a"], self._A.indices, self._A.indptr), shape=self._A.shape)
+        Ax = A @ x
+        parts = [np.abs(H @ x + q["g"] + A.T @ la + lx)]
+        for v, lam, lo, hi in ((Ax, la, q["lba"], q["uba"]), (x, lx, q["lbx"], q["ubx"])):
+            lo, hi = np.maximum(lo, -HPIPM_INF), np.minimum(hi, HPIPM_INF)
+            parts += [lo - v, v - hi, np.maximum(lam, 0.0) * np.abs(hi - v),
+                      np.maximum(-lam, 0.0) * np.abs(v - lo)]
+        return float(max(np.max(p, initial=0.0) for p in parts))
 
     def _evaluate(self) -> dict[str, Any]:
         """One HPIPM solve from ``_in`` into ``_out``; returns casadi's stats.

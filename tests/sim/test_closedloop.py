@@ -286,7 +286,8 @@ def test_a_run_of_failures_applies_the_last_plan_in_order(rti_loop, monkeypatch)
     assert r["fallback"][failing.start - 1] == 0 and r["fallback"][failing.start] == 1
 
 
-def _campaign_swing(name, trial, safety=None, rti_corrections=None, **solver_kw):
+def _campaign_swing(name, trial, safety=None, rti_corrections=None, rti_backend=None,
+                    **solver_kw):
     """One campaign trial's swing (plant = model), uncompiled; the loop and its result."""
     from hneuro.campaign.spec import load_campaign, sample_trial
     from hneuro.control.controller import path_point
@@ -298,7 +299,7 @@ def _campaign_swing(name, trial, safety=None, rti_corrections=None, **solver_kw)
     spec = load_campaign(campaign_path(name))
     setting = sample_trial(spec, trial)
     loop = ClosedLoop(load_subject(setting.subject_file), load_scenario(spec.scenario_file),
-                      solver="rti", compiled=False, safety=safety)
+                      solver="rti", compiled=False, safety=safety, rti_backend=rti_backend)
     for attr, value in solver_kw.items():
         setattr(loop.controller.solver, attr, value)
     centre = path_point(loop.reference, setting.along_swing, setting.below_path_m)
@@ -312,14 +313,35 @@ def _campaign_swing(name, trial, safety=None, rti_corrections=None, **solver_kw)
 def test_a_runaway_first_plan_is_halved_and_the_toe_stays_out(name, trial, safety):
     """Two of forms.toml's collisions on HPIPM: the first plan's full SQP step went where the
     leg model overflows (knee 97°, ankle 99°), 11-13 QPs failed on non-finite data and the toe
-    entered the disc by 28 and 24 mm. Halving that step keeps it out."""
+    entered the disc by 28 and 24 mm. Halving that step keeps it out, without a failed step.
+    (Since HPIPM aims at a 1e-8 residual, trial 72's unhalved swing still fails 11 QPs but
+    happens to clear the disc, +24 mm.)"""
     loop, old = _campaign_swing(name, trial, safety,
                                 _halve_to_finite=lambda before, x: True)  # the step as it was
-    assert old.summary["min_clearance_m"] < -0.02 and old.summary["solver_failures"] > 10
+    assert old.summary["solver_failures"] > 10
+    if trial == 969:
+        assert old.summary["min_clearance_m"] < -0.02
     loop, new = _campaign_swing(name, trial, safety)
     assert new.summary["min_clearance_m"] > 0.0 and new.summary["solver_failures"] <= 1
     assert loop.controller.solver.step_halvings > 0
     _assert_inputs_in_bounds(new, loop.system)
+
+
+def test_hpipm_and_the_condensed_qp_give_the_same_swing_where_the_toe_rides_the_disc():
+    """forms_hpipm trial 108 (robust-relaxed): the toe slides along the disc at ~1 mm for 35
+    steps. When HPIPM stopped at a 1e-6 KKT residual (steps 5e-3 from the QP's optimum) its swing
+    entered the disc by 0.32 mm and the condensed ProxQP's cleared by 0.88 mm; aiming at 1e-8
+    (qp_hpipm.HPIPM_TOL) the two solvers' swings agree."""
+    from hneuro.solvers.qp_hpipm import HpipmQp
+
+    clearance = {}
+    for backend in ("hpipm", "condensed"):
+        loop, r = _campaign_swing("forms_hpipm", 108, "robust-relaxed", rti_backend=backend)
+        clearance[backend] = r.summary["min_clearance_m"]
+        assert isinstance(loop.controller.solver.qp, HpipmQp) == (backend == "hpipm")
+        assert r.summary["solver_failures"] == 0
+    assert clearance["hpipm"] > 0.0 and clearance["condensed"] > 0.0
+    assert abs(clearance["hpipm"] - clearance["condensed"]) < 5e-5
 
 
 def test_rti_corrections_keep_forms_uncertain_trial_32_out_of_the_disc():

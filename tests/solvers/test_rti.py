@@ -160,6 +160,45 @@ def test_hpipm_qp_step_equals_the_condensed_one():
     np.testing.assert_allclose(b.S, a.S, atol=1e-6)
 
 
+def test_hpipm_kkt_residual_is_small_at_its_solution_and_large_away_from_it():
+    """The residual the acceptance of a capped HPIPM iterate rests on: at HPIPM's solution it
+    is near HPIPM's target (1e-8); moving the solution by 1e-3 makes it large."""
+    from hneuro.solvers.qp_hpipm import HPIPM_TOL
+
+    d = van_der_pol(x2_min=-0.6)
+    rti = RtiSolver(d, backend="hpipm")  # the default eps_abs: HPIPM aims at HPIPM_TOL
+    rti.initialize(X0, P, guess=(np.tile(X0, (d.N + 1, 1)), np.zeros((d.N, d.nu))))
+    rti.prepare(P, shift=False)
+    out = rti.qp.solve(np.zeros(d.nx))
+    assert out.status == "HPIPM_SOLVED"
+    assert rti.qp.kkt_residual() <= 10 * HPIPM_TOL
+    rti.qp._out["x"][d.nx] += 1e-3  # the first input
+    assert rti.qp.kkt_residual() > 1e-5
+
+
+def test_a_capped_hpipm_iterate_is_used_exactly_when_it_meets_eps_abs(monkeypatch):
+    """HPIPM aims at 1e-8; an iterate that ran out of iterations is used (HPIPM_ACCEPTABLE, a
+    solved status) if its KKT residual meets QpSettings.eps_abs, and is a failure if not."""
+    from hneuro.solvers import qp_hpipm
+
+    d = van_der_pol(x2_min=-0.6)
+    X, U = np.tile(X0, (d.N + 1, 1)), np.zeros((d.N, d.nu))
+    seen = set()
+    for cap in range(1, 30):
+        monkeypatch.setattr(qp_hpipm, "HPIPM_MAX_ITER", cap)
+        rti = _prepared("hpipm", d, X, U)  # qp_eps_abs 1e-10: aims at 1e-9
+        rti.qp._accept_tol = 1e-6
+        out = rti.qp.solve(np.zeros(d.nx))
+        r = rti.qp.kkt_residual()
+        if out.iterations < cap:  # converged to its target before the cap
+            assert out.status == "HPIPM_SOLVED"
+            break
+        assert (out.status == "HPIPM_ACCEPTABLE") == (r <= 1e-6), (cap, out.status, r)
+        assert (out.status in SOLVED) == (r <= 1e-6)
+        seen.add(out.status)
+    assert "HPIPM_ACCEPTABLE" in seen and len(seen) == 2  # both sides of eps_abs were met
+
+
 def test_hpipm_solves_do_not_depend_on_earlier_ones():
     """Solving QP A, then B, then A again gives A's solution to the bit (casadi's HPIPM
     interface keeps state between evaluations of one buffer; the backend must not)."""
