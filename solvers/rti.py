@@ -11,14 +11,16 @@ closed-loop policy: after ``reset`` it initializes the plan from ``guess`` with 
 full SQP iterations; after a failed QP it re-initializes from ``guess`` with ``restart_sqp_iters``
 (an initialization step after which some interval no longer integrates finitely is halved until
 every one does, :data:`MAX_STEP_HALVINGS`); otherwise it reuses a ``prepare`` done in advance for
-the same P (or prepares now) and runs the feedback. With ``corrections = k > 0``, a step whose new
-plan violates its own nonlinear path rows by more than ``correction_tol`` beyond its slacks (the
-QP's linearization was wrong about them) is iterated again, unshifted, from the same x0, at most k
-times — the real-time iteration's extra iterations where they matter, after a measurement, so their
-time counts as feedback. On the leg a plan that switches sides of the obstacle is such a step: from
-a shifted plan on the other side one QP step predicted the toe 13 mm inside the disc while its
-linearized rows held. Off by default: on the mismatch campaigns the converged plans collided more
-often than RTI's (README, Safety forms).
+the same P (or prepares now) and runs the feedback. A feedback step whose plan the next preparation
+cannot linearize finitely is halved there the same way (checked on the linearization that
+preparation computes anyway, so a normal step pays nothing). With ``corrections = k > 0``, a step
+whose new plan violates its own nonlinear path rows by more than ``correction_tol`` beyond its
+slacks (the QP's linearization was wrong about them) is iterated again, unshifted, from the same
+x0, at most k times — the real-time iteration's extra iterations where they matter, after a
+measurement, so their time counts as feedback. On the leg a plan that switches sides of the
+obstacle is such a step: from a shifted plan on the other side one QP step predicted the toe 13 mm
+inside the disc while its linearized rows held. Off by default: on the mismatch campaigns the
+converged plans collided more often than RTI's (README, Safety forms).
 
 QP: min sum 0.5||r_k + Jx dx_k + Ju du_k||^2 + 0.5||rN + JN dx_N||^2 + w sum s
         + 0.5*regularization*||(dx, du, s)||^2
@@ -81,12 +83,19 @@ DEFAULT_RESTART_SQP_ITERS = 1
 # on non-finite data, and each restart takes the same step again. Such a step is halved, up to
 # this many times, until every interval integrates finitely. forms.toml's nominal trials 920 and
 # 969 and robust-relaxed's 72 and 357 (HPIPM) failed 11-13 steps that way and collided by 13 to
-# 28 mm; with the halving they clear (README, Safety forms).
+# 28 mm; with the halving they clear (README, Safety forms). In the main loop, forms_hpipm trial
+# 132's step 3 put the plan at 477°: 50 steps failed, the fallback applied that plan's inputs and
+# the hip reached 232°; halved at the next preparation, one step failed and the toe cleared.
 MAX_STEP_HALVINGS = 5
 #: How far [row units] a plan may violate its own nonlinear path rows beyond its slacks before a
 #: correction iteration runs. On the leg's obstacle row h₁/R², 0.05 is a toe ~1 mm deeper than
 #: the plan's linearization promised (R = 4 cm); plain RTI's plans had a median of 0.003.
 DEFAULT_CORRECTION_TOL = 0.05
+
+
+def _finite(lin: Linearization) -> bool:
+    """Whether every array of a linearization is finite (a QP can be built from it)."""
+    return all(np.all(np.isfinite(getattr(lin, f.name))) for f in dataclasses.fields(lin))
 
 
 class RtiSolver:
@@ -178,6 +187,8 @@ class RtiSolver:
         self._prep_time = 0.0
         self._restart = False  # the last solve's QP failed: the next solve starts from its guess
         self.shift_guard_used = False
+        # the plan before the last feedback's step, until the next preparation has checked it
+        self._stepped_from: tuple[FloatArray, FloatArray, FloatArray] | None = None
 
     @property
     def integrator(self) -> cs.Function:
@@ -189,6 +200,7 @@ class RtiSolver:
         self.X = self.U = self.S = self.P = None
         self._needs_shift = self._prepared = self._restart = False
         self._prepared_P = None
+        self._stepped_from = None
         self.shift_guard_used = False
         self.qp.reset()
 
@@ -214,6 +226,7 @@ class RtiSolver:
         self.S = self.tr.min_slacks(X, U, Pc)
         self.qp.reset()  # a new problem: nothing of earlier ones may shape this one's solves
         self._needs_shift = self._prepared = self._restart = False
+        self._stepped_from = None
         sol = None
         for _ in range(sqp_iters):
             before = self._plan()  # feedback replaces the plan's arrays, never writes into them
@@ -250,10 +263,38 @@ class RtiSolver:
         return False
 
     def _shift(self, P: FloatArray) -> None:
+        self._shift_plan(P)
+        self.qp.shift_duals()
+
+    def _shift_plan(self, P: FloatArray) -> None:
         X, U, S = self._plan()
         x_app = self.tr.integrate(X[-1], U[-1], P[-1])
         self.X, self.U, self.S, self.shift_guard_used = shift_trajectory(X, U, S, x_app)
-        self.qp.shift_duals()
+
+    def _halve_last_step(self, lin: Linearization,
+                         stepped: tuple[FloatArray, FloatArray, FloatArray],
+                         P: FloatArray, shifted: bool) -> Linearization:
+        """``lin``, the linearization of the prepared plan, if it is finite or no feedback step
+        led to that plan. Otherwise the last feedback's full step went where the model
+        overflows: take 1/2, 1/4, … of it (:data:`MAX_STEP_HALVINGS`), and finally none of it,
+        shifted as the plan was, until the linearization is finite. Returns the last
+        linearization tried (the QP then fails on it if none was finite)."""
+        if self._stepped_from is None or _finite(lin):
+            return lin
+        before = self._stepped_from
+        for i in range(1, MAX_STEP_HALVINGS + 2):
+            a = 0.5**i if i <= MAX_STEP_HALVINGS else 0.0
+            self.X, self.U, self.S = (b + a * (n - b) for b, n in zip(before, stepped,
+                                                                       strict=True))
+            self.X[0] = stepped[0][0]  # the measured state the step was taken from
+            if shifted:
+                self._shift_plan(P)
+            self.step_halvings += 1
+            X, U, _ = self._plan()
+            lin = self.lin(X, U, P)
+            if _finite(lin):
+                break
+        return lin
 
     # ---- RTI phases -----------------------------------------------------------------------
     def prepare(self, P: npt.ArrayLike, shift: bool | None = None) -> float:
@@ -268,14 +309,18 @@ class RtiSolver:
         t0 = time.perf_counter()
         Pc = self.desc.check_P(P)
         self.shift_guard_used = False
-        if self._needs_shift if shift is None else shift:
+        shifted = bool(self._needs_shift if shift is None else shift)
+        stepped = self._plan()
+        if shifted:
             self._shift(Pc)
         # The plan now belongs to this preparation; only a feedback makes it one step old (a
         # second prepare before the feedback, for other P, must not shift it again).
         self._needs_shift = False
         self.P = Pc
         X, U, _ = self._plan()
-        self._load(self.lin(X, U, Pc))
+        lin = self._halve_last_step(self.lin(X, U, Pc), stepped, Pc, shifted)
+        self._stepped_from = None
+        self._load(lin)
         self._prep_time = time.perf_counter() - t0
         return self._prep_time
 
@@ -324,6 +369,7 @@ class RtiSolver:
             status = status if ok else "non-finite step"
             if ok:
                 X[0] = x  # dx_0 = x0 - x̄_0 holds up to QP tolerance; make it exact
+                self._stepped_from = self._plan()
                 self.X, self.U, self.S = X, U, S
                 qp.accept(out)
         fb_time = time.perf_counter() - t0

@@ -316,8 +316,9 @@ def test_a_runaway_first_plan_is_halved_and_the_toe_stays_out(name, trial, safet
     entered the disc by 28 and 24 mm. Halving that step keeps it out, without a failed step.
     (Since HPIPM aims at a 1e-8 residual, trial 72's unhalved swing still fails 11 QPs but
     happens to clear the disc, +24 mm.)"""
-    loop, old = _campaign_swing(name, trial, safety,
-                                _halve_to_finite=lambda before, x: True)  # the step as it was
+    loop, old = _campaign_swing(name, trial, safety,  # the steps as they were:
+                                _halve_to_finite=lambda before, x: True,
+                                _halve_last_step=lambda lin, *rest: lin)
     assert old.summary["solver_failures"] > 10
     if trial == 969:
         assert old.summary["min_clearance_m"] < -0.02
@@ -342,6 +343,19 @@ def test_hpipm_and_the_condensed_qp_give_the_same_swing_where_the_toe_rides_the_
         assert r.summary["solver_failures"] == 0
     assert clearance["hpipm"] > 0.0 and clearance["condensed"] > 0.0
     assert abs(clearance["hpipm"] - clearance["condensed"]) < 5e-5
+
+
+def test_a_main_loop_step_into_a_non_finite_model_is_halved_and_the_leg_stays_sane():
+    """forms_hpipm trial 132 (robust-relaxed, fatigue_prone, 4x disturbance): the feedback at
+    step 3 put the plan at 477°. Every later QP failed on non-finite data or at its cap, the
+    fallback applied that plan's inputs for 15 steps, the hip reached 232° and the toe entered
+    the disc by 26.9 mm, with 50 failed steps. Halving that step at the next preparation keeps
+    the plan, and the leg, where the model is finite."""
+    loop, r = _campaign_swing("forms_hpipm", 132, "robust-relaxed")
+    assert loop.controller.solver.step_halvings > 0
+    assert r.summary["solver_failures"] <= 2 and r.summary["min_clearance_m"] > 0.0
+    assert np.degrees(np.abs(r["q_hip"]).max()) < 130.0
+    _assert_inputs_in_bounds(r, loop.system)
 
 
 def test_rti_corrections_keep_forms_uncertain_trial_32_out_of_the_disc():

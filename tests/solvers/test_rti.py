@@ -126,6 +126,7 @@ def test_runaway_plan_never_reaches_proxqp(monkeypatch):
     rti.initialize(X0, P)
     assert rti.step(X0, P).success
     rti.X[:] = 1e200  # a plan that has run away: its linearization overflows
+    rti._stepped_from = None  # and no earlier plan to halve back to
     calls = []
     monkeypatch.setattr(qp_condensed, "run_qp", lambda *a: calls.append(a))  # never called
     with np.errstate(all="raise"):  # and no floating-point warning may escape either
@@ -217,6 +218,7 @@ def test_runaway_plan_never_reaches_hpipm(monkeypatch):
     rti.initialize(X0, P)
     assert rti.step(X0, P).success
     rti.X[:] = 1e200
+    rti._stepped_from = None  # no earlier plan to halve back to
     calls = []
     monkeypatch.setattr(rti.qp, "_evaluate", lambda: calls.append(1))
     with np.errstate(over="ignore", invalid="ignore"):
@@ -361,3 +363,78 @@ def test_initialization_stops_where_no_halving_is_finite(monkeypatch):
     rti.initialize(X0, P, sqp_iters=5)
     np.testing.assert_array_equal(rti.U, start[1])  # back where it started, and stopped there
     assert rti.step_halvings == MAX_STEP_HALVINGS
+
+
+def _nan_linearizations_for(rti, monkeypatch, calls):
+    """The next ``calls`` linearizations are NaN (a plan where the model overflows), then true."""
+    real, left = rti.lin, [calls]
+
+    def lin(X, U, P):
+        left[0] -= 1
+        out = real(X, U, P)
+        return dataclasses.replace(out, A=np.full_like(out.A, np.nan)) if left[0] >= 0 else out
+
+    monkeypatch.setattr(rti, "lin", lin)
+
+
+def _one_step(d):
+    """A solver after one closed-loop step from a measurement off its plan (a real step), and
+    the plans before and after that step."""
+    rti = RtiSolver(d, backend="hpipm")
+    rti.initialize(X0, P, sqp_iters=2)
+    rti.prepare(P)
+    before = tuple(a.copy() for a in rti._plan())
+    assert rti.feedback(X0 + np.array([0.2, -0.1])).success
+    after = tuple(a.copy() for a in rti._plan())
+    return rti, before, after
+
+
+def _shifted_blend(rti, before, after, a):
+    from hneuro.solvers.transcription import shift_trajectory
+
+    X, U, S = (b + a * (n - b) for b, n in zip(before, after, strict=True))
+    X[0] = after[0][0]
+    Pc = rti.desc.check_P(P)
+    return shift_trajectory(X, U, S, rti.tr.integrate(X[-1], U[-1], Pc[-1]))[:3]
+
+
+@pytest.mark.parametrize("bad", [1, 3])
+def test_a_step_whose_plan_cannot_be_linearized_is_halved_before_the_next_qp(monkeypatch, bad):
+    """forms_hpipm trial 132: one feedback's full step put the plan at 477°; every QP after it
+    failed on non-finite data, the fallback applied that plan's inputs and the leg whirled. The
+    next preparation now takes 1/2, 1/4, … of that step, shifted, until its linearization is
+    finite, and the QP is built from it."""
+    d = van_der_pol(x2_min=-0.6)
+    rti, before, after = _one_step(d)
+    assert np.abs(after[1] - before[1]).max() > 1e-2
+    _nan_linearizations_for(rti, monkeypatch, bad)
+    rti.prepare(P)
+    expect = _shifted_blend(rti, before, after, 0.5**bad)
+    for got, want in zip(rti._plan(), expect, strict=True):
+        np.testing.assert_allclose(got, want, atol=1e-12)
+    assert rti.step_halvings == bad
+    sol = rti.feedback(rti.X[0])
+    assert sol.success, sol.stats.status
+
+
+def test_where_no_halving_can_be_linearized_the_plan_before_the_step_is_used(monkeypatch):
+    from hneuro.solvers.rti import MAX_STEP_HALVINGS
+
+    d = van_der_pol(x2_min=-0.6)
+    rti, before, after = _one_step(d)
+    _nan_linearizations_for(rti, monkeypatch, MAX_STEP_HALVINGS + 1)  # all but "no step"
+    rti.prepare(P)
+    for got, want in zip(rti._plan(), _shifted_blend(rti, before, after, 0.0), strict=True):
+        np.testing.assert_allclose(got, want, atol=1e-12)
+    assert rti.step_halvings == MAX_STEP_HALVINGS + 1 and rti.feedback(rti.X[0]).success
+    rti2, _, _ = _one_step(d)  # nothing finite at all: the QP fails on its data, as before
+    _nan_linearizations_for(rti2, monkeypatch, 1000)
+    rti2.prepare(P)
+    assert rti2.feedback(rti2.X[0]).stats.status == "non-finite QP data"
+
+
+def test_steps_with_a_finite_linearization_are_never_halved():
+    d = van_der_pol(x2_min=-0.6)
+    rti = RtiSolver(d, backend="hpipm")
+    _closed_loop(rti, d, 20)
+    assert rti.step_halvings == 0
