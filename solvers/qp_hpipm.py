@@ -53,8 +53,9 @@ HPIPM_TOL = 1e-8
 #: The tightest KKT residual tolerance HPIPM is given (a tighter QpSettings.eps_abs is raised).
 HPIPM_MIN_TOL = 1e-9
 #: HPIPM's iteration cap (QpSettings.max_iter counts ProxQP's outer iterations, another unit).
-#: The leg's QPs take 9-13 iterations, up to 75 at γ₁ = 30 on the small subject, where a cap of
-#: 50 made 2-4 fallbacks per swing; 150 bounds a failing QP to ~0.1 s at N = 20.
+#: The leg's QPs took 9-13 iterations at the 1e-6 target (13-15 at 1e-8 for discrete, a median of
+#: 23-33 for robust-relaxed), up to 75 at γ₁ = 30 on the small subject, where a cap of 50 made 2-4
+#: fallbacks per swing; 150 bounds a failing QP to ~0.1 s at N = 20.
 HPIPM_MAX_ITER = 150
 
 
