@@ -13,14 +13,14 @@ full SQP iterations; after a failed QP it re-initializes from ``guess`` with ``r
 every one does, :data:`MAX_STEP_HALVINGS`); otherwise it reuses a ``prepare`` done in advance for
 the same P (or prepares now) and runs the feedback. A feedback step whose plan the next preparation
 cannot linearize finitely is halved there the same way (checked on the linearization that
-preparation computes anyway, so a normal step pays nothing). With ``corrections = k > 0``, a step
-whose new plan violates its own nonlinear path rows by more than ``correction_tol`` beyond its
-slacks (the QP's linearization was wrong about them) is iterated again, unshifted, from the same
-x0, at most k times — the real-time iteration's extra iterations where they matter, after a
-measurement, so their time counts as feedback. On the leg a plan that switches sides of the
-obstacle is such a step: from a shifted plan on the other side one QP step predicted the toe 13 mm
-inside the disc while its linearized rows held. Off by default: on the mismatch campaigns the
-converged plans collided more often than RTI's (README, Safety forms).
+preparation computes anyway: a normal step pays a finiteness scan, 54 µs on the leg at N = 20).
+With ``corrections = k > 0``, a step whose new plan violates its own nonlinear path rows by more
+than ``correction_tol`` beyond its slacks (the QP's linearization was wrong about them) is iterated
+again, unshifted, from the same x0, at most k times — the real-time iteration's extra iterations
+where they matter, after a measurement, so their time counts as feedback. On the leg a plan that
+switches sides of the obstacle is such a step: from a shifted plan on the other side one QP step
+predicted the toe 13 mm inside the disc while its linearized rows held. Off by default: on the
+mismatch campaigns the converged plans collided more often than RTI's (README, Safety forms).
 
 QP: min sum 0.5||r_k + Jx dx_k + Ju du_k||^2 + 0.5||rN + JN dx_N||^2 + w sum s
         + 0.5*regularization*||(dx, du, s)||^2
