@@ -8,12 +8,12 @@ Per control step (the two phases, also callable on their own):
 
 ``solve(x0, P, guess)`` (the :class:`~hneuro.solvers.protocol.OcpSolver` interface) adds the
 closed-loop policy: after ``reset`` it initializes the plan from ``guess`` with ``init_sqp_iters``
-full SQP iterations; after a failed QP it re-initializes from ``guess`` with ``restart_sqp_iters``
-(an initialization step after which some interval no longer integrates finitely is halved until
-every one does, :data:`MAX_STEP_HALVINGS`); otherwise it reuses a ``prepare`` done in advance for
-the same P (or prepares now) and runs the feedback. A feedback step whose plan the next preparation
-cannot linearize finitely is halved there the same way (checked on the linearization that
-preparation computes anyway: a normal step pays a finiteness scan, 54 µs on the leg at N = 20).
+full SQP iterations; after a failed QP it re-initializes from ``guess`` with ``restart_sqp_iters``;
+otherwise it reuses a ``prepare`` done in advance for the same P (or prepares now) and runs the
+feedback. A step, of the initialization's or of the loop's, whose plan the next preparation cannot
+linearize finitely is halved there until it can (:data:`MAX_STEP_HALVINGS`; checked on the
+linearization that preparation computes anyway: a normal step pays a finiteness scan, 54 µs on
+the leg at N = 20).
 With ``corrections = k > 0``, a step whose new plan violates its own nonlinear path rows by more
 than ``correction_tol`` beyond its slacks (the QP's linearization was wrong about them) is iterated
 again, unshifted, from the same x0, at most k times — the real-time iteration's extra iterations
@@ -81,7 +81,7 @@ DEFAULT_RESTART_SQP_ITERS = 1
 # A full SQP step from a poor first plan can land where the model itself is not finite (the leg:
 # knee 97°, ankle 99°, 26 rad/s, where the passive moments overflow): every later QP then fails
 # on non-finite data, and each restart takes the same step again. Such a step is halved, up to
-# this many times, until every interval integrates finitely. forms.toml's nominal trials 920 and
+# this many times, until the plan's linearization is finite. forms.toml's nominal trials 920 and
 # 969 and robust-relaxed's 72 and 357 (HPIPM) failed 11-13 steps that way and collided by 13 to
 # 28 mm; with the halving they clear (README, Safety forms). In the main loop, forms_hpipm trial
 # 132's step 3 put the plan at 477°: 50 steps failed, the fallback applied that plan's inputs and
@@ -189,6 +189,7 @@ class RtiSolver:
         self.shift_guard_used = False
         # the plan before the last feedback's step, until the next preparation has checked it
         self._stepped_from: tuple[FloatArray, FloatArray, FloatArray] | None = None
+        self._step_undone = False  # the last preparation went back to the plan before the step
 
     @property
     def integrator(self) -> cs.Function:
@@ -218,7 +219,9 @@ class RtiSolver:
         sqp_iters: int = 0,
     ) -> OcpSolution | None:
         """Set the first plan from ``guess=(X, U)`` (or a rollout with u = clip(0)), then run
-        ``sqp_iters`` full unshifted SQP iterations. Returns the last iteration's solution."""
+        ``sqp_iters`` full unshifted SQP iterations, each step halved where the model cannot
+        take it (:meth:`prepare`); the plan is left prepared for P. Returns the last
+        iteration's solution."""
         d = self.desc
         x, Pc = d.check_x0(x0), d.check_P(P)
         X, U = self.tr.first_plan(x, Pc, guess)
@@ -228,39 +231,15 @@ class RtiSolver:
         self._needs_shift = self._prepared = self._restart = False
         self._stepped_from = None
         sol = None
+        self.prepare(Pc, shift=False)
         for _ in range(sqp_iters):
-            before = self._plan()  # feedback replaces the plan's arrays, never writes into them
-            self.prepare(Pc, shift=False)
             sol = self.feedback(x)
-            if not sol.success:  # the plan is unchanged: the next iteration is the same QP
-                break
-            if not self._halve_to_finite(before, x):
-                break
+            # this preparation halves the step just taken if its plan cannot be linearized
+            self.prepare(Pc, shift=False)
+            if not sol.success or self._step_undone:
+                break  # the same QP again, or no part of the step the model can take
         self._needs_shift = False  # the plan is for the current time: do not shift next
         return sol
-
-    def _model_finite(self) -> bool:
-        X, U, _ = self._plan()
-        assert self.P is not None  # a plan always has its parameters
-        return bool(np.all(np.isfinite(self.tr.interval_ends(X, U, self.P))))
-
-    def _halve_to_finite(self, before: tuple[FloatArray, FloatArray, FloatArray],
-                         x: FloatArray) -> bool:
-        """After an initialization step from ``before``: if the new plan leaves the model's
-        finite domain, take 1/2, 1/4, … of the step instead (:data:`MAX_STEP_HALVINGS`); if
-        none is finite, go back to ``before``. False when the iterations should stop."""
-        if self._model_finite():
-            return True
-        after = self._plan()
-        for i in range(1, MAX_STEP_HALVINGS + 1):
-            a = 0.5**i
-            self.X, self.U, self.S = (b + a * (n - b) for b, n in zip(before, after, strict=True))
-            self.X[0] = x
-            self.step_halvings += 1
-            if self._model_finite():
-                return True
-        self.X, self.U, self.S = before
-        return False
 
     def _shift(self, P: FloatArray) -> None:
         self._shift_plan(P)
@@ -279,6 +258,7 @@ class RtiSolver:
         overflows: take 1/2, 1/4, … of it (:data:`MAX_STEP_HALVINGS`), and finally none of it,
         shifted as the plan was, until the linearization is finite. Returns the last
         linearization tried (the QP then fails on it if none was finite)."""
+        self._step_undone = False
         if self._stepped_from is None or _finite(lin):
             return lin
         before = self._stepped_from
@@ -289,7 +269,8 @@ class RtiSolver:
             self.X[0] = stepped[0][0]  # the measured state the step was taken from
             if shifted:
                 self._shift_plan(P)
-            self.step_halvings += 1
+            self.step_halvings += int(a > 0.0)
+            self._step_undone = a == 0.0
             X, U, _ = self._plan()
             lin = self.lin(X, U, P)
             if _finite(lin):
@@ -418,8 +399,8 @@ class RtiSolver:
         Pc = self.desc.check_P(P)
         if self.X is None or self._restart:
             iters = self.restart_sqp_iters if self._restart else self.init_sqp_iters
-            self.initialize(x0, Pc, guess=guess, sqp_iters=iters)
-            prep = time.perf_counter() - t0 + self.prepare(Pc)
+            self.initialize(x0, Pc, guess=guess, sqp_iters=iters)  # leaves the plan prepared
+            prep = time.perf_counter() - t0
         elif self._prepared and self._prepared_P is not None and np.array_equal(
                 self._prepared_P, Pc):
             prep = self._prep_time

@@ -128,11 +128,6 @@ class Transcription:
         c: FloatArray = self._c_map(X[:-1].T, U.T, P.T).full()  # (nc*n_sub, N)
         return c.T.reshape(d.N, d.n_sub, d.nc)
 
-    def interval_ends(self, X: FloatArray, U: FloatArray, P: FloatArray) -> FloatArray:
-        """Each interval integrated from its own node: F(X_k, U_k, P_k) for k < N, (N, nx)."""
-        ends: FloatArray = self._F_map(X[:-1].T, U.T, P.T)[0].full().T
-        return ends
-
     def min_slacks(self, X: FloatArray, U: FloatArray, P: FloatArray) -> FloatArray:
         """Smallest slacks (N, n_soft) making the soft rows of a given trajectory feasible."""
         d = self.desc

@@ -316,8 +316,7 @@ def test_a_runaway_first_plan_is_halved_and_the_toe_stays_out(name, trial, safet
     entered the disc by 28 and 24 mm. Halving that step keeps it out, without a failed step.
     (Since HPIPM aims at a 1e-8 residual, trial 72's unhalved swing still fails 11 QPs but
     happens to clear the disc, +24 mm.)"""
-    loop, old = _campaign_swing(name, trial, safety,  # the steps as they were:
-                                _halve_to_finite=lambda before, x: True,
+    loop, old = _campaign_swing(name, trial, safety,  # the steps as they were
                                 _halve_last_step=lambda lin, *rest: lin)
     assert old.summary["solver_failures"] > 10
     if trial == 969:

@@ -324,18 +324,6 @@ def test_a_failed_correction_keeps_the_solved_step():
     assert rti.prepare(P) > 0.0  # the next step shifts this plan (a restart prepares nothing)
 
 
-def _nan_ends_for(rti, monkeypatch, calls):
-    """The model's intervals integrate to NaN for the next ``calls`` checks, then truly."""
-    real, left = rti.tr.interval_ends, [calls]
-
-    def ends(X, U, P):
-        left[0] -= 1
-        out = real(X, U, P)
-        return np.full_like(out, np.nan) if left[0] >= 0 else out
-
-    monkeypatch.setattr(rti.tr, "interval_ends", ends)
-
-
 @pytest.mark.parametrize("bad", [1, 3])
 def test_an_initialization_step_into_a_non_finite_model_is_halved(monkeypatch, bad):
     d = van_der_pol(x2_min=-0.6)
@@ -343,7 +331,7 @@ def test_an_initialization_step_into_a_non_finite_model_is_halved(monkeypatch, b
     start = full.tr.first_plan(X0, np.tile(P, (d.N, 1)), None)
     full.initialize(X0, P, sqp_iters=1)
     halved = RtiSolver(d, backend="hpipm")
-    _nan_ends_for(halved, monkeypatch, bad)
+    _nan_linearizations_for(halved, monkeypatch, bad, after=1)  # the first plan's is finite
     halved.initialize(X0, P, sqp_iters=1)
     a = 0.5**bad  # the full step is checked first: bad checks fail, the bad-th halving holds
     np.testing.assert_allclose(halved.U, start[1] + a * (full.U - start[1]), atol=1e-12)
@@ -359,19 +347,23 @@ def test_initialization_stops_where_no_halving_is_finite(monkeypatch):
     d = van_der_pol()
     rti = RtiSolver(d, backend="hpipm")
     start = rti.tr.first_plan(X0, np.tile(P, (d.N, 1)), None)
-    _nan_ends_for(rti, monkeypatch, 1000)
+    _nan_linearizations_for(rti, monkeypatch, 1000, where=lambda X, U: np.any(U != start[1]))
     rti.initialize(X0, P, sqp_iters=5)
     np.testing.assert_array_equal(rti.U, start[1])  # back where it started, and stopped there
     assert rti.step_halvings == MAX_STEP_HALVINGS
 
 
-def _nan_linearizations_for(rti, monkeypatch, calls):
-    """The next ``calls`` linearizations are NaN (a plan where the model overflows), then true."""
-    real, left = rti.lin, [calls]
+def _nan_linearizations_for(rti, monkeypatch, calls, after=0, where=None):
+    """After ``after`` true ones, the next ``calls`` linearizations (of the plans ``where(X, U)``
+    holds for, if given) are NaN — plans where the model overflows — then true again."""
+    real, seen, left = rti.lin, [0], [calls]
 
     def lin(X, U, P):
-        left[0] -= 1
         out = real(X, U, P)
+        seen[0] += 1
+        if seen[0] <= after or (where is not None and not where(X, U)):
+            return out
+        left[0] -= 1
         return dataclasses.replace(out, A=np.full_like(out.A, np.nan)) if left[0] >= 0 else out
 
     monkeypatch.setattr(rti, "lin", lin)
@@ -426,7 +418,7 @@ def test_where_no_halving_can_be_linearized_the_plan_before_the_step_is_used(mon
     rti.prepare(P)
     for got, want in zip(rti._plan(), _shifted_blend(rti, before, after, 0.0), strict=True):
         np.testing.assert_allclose(got, want, atol=1e-12)
-    assert rti.step_halvings == MAX_STEP_HALVINGS + 1 and rti.feedback(rti.X[0]).success
+    assert rti.step_halvings == MAX_STEP_HALVINGS and rti.feedback(rti.X[0]).success
     rti2, _, _ = _one_step(d)  # nothing finite at all: the QP fails on its data, as before
     _nan_linearizations_for(rti2, monkeypatch, 1000)
     rti2.prepare(P)
