@@ -393,17 +393,20 @@ class RtiSolver:
         After :meth:`reset` or a failed QP the plan is (re-)initialized from ``guess`` (a
         rollout if None) with ``init_sqp_iters`` / ``restart_sqp_iters`` SQP iterations, whose
         time counts as preparation; otherwise ``guess`` is ignored and a preparation done in
-        advance for equal P is reused. ``stats.preparation_time_s`` is that preparation's time.
+        advance for equal P is reused. ``stats.preparation_time_s`` is that preparation's time;
+        ``stats.extra["prepared_in_advance"]`` says whether one was reused (False: the
+        preparation ran here, after the measurement).
         """
         t0 = time.perf_counter()
         Pc = self.desc.check_P(P)
+        in_advance = False
         if self.X is None or self._restart:
             iters = self.restart_sqp_iters if self._restart else self.init_sqp_iters
             self.initialize(x0, Pc, guess=guess, sqp_iters=iters)  # leaves the plan prepared
             prep = time.perf_counter() - t0
         elif self._prepared and self._prepared_P is not None and np.array_equal(
                 self._prepared_P, Pc):
-            prep = self._prep_time
+            prep, in_advance = self._prep_time, True
         else:
             prep = self.prepare(Pc)
         self._prep_time = prep
@@ -411,6 +414,7 @@ class RtiSolver:
         self._restart = not sol.success
         if sol.success and self.corrections:
             sol = self._correct(x0, sol)
+        sol.stats.extra["prepared_in_advance"] = in_advance
         return sol
 
     def plan_violation(self) -> float:

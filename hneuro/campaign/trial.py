@@ -77,7 +77,12 @@ def run_trial(spec: CampaignSpec, variant: Variant, index: int, attempt: int = 1
     diverged raises too, since its swing has no outcome to record.
     """
     _inject_fault(index, attempt)
-    setting = sample_trial(spec, index)
+    return run_setting(spec, variant, sample_trial(spec, index), attempt)
+
+
+def run_setting(spec: CampaignSpec, variant: Variant, setting: TrialSetting,
+                attempt: int = 1) -> dict:
+    """:func:`run_trial` on given draws (``scripts/replicas.py`` perturbs a trial's)."""
     loop = _closed_loop(spec, setting, variant.solver, variant.horizon, variant.safety)
     loop.set_plant(setting.plant_mismatch(), fes_delay_s=setting.fes_delay_s,
                    sensing=setting.sensing(variant.full_state))

@@ -320,12 +320,16 @@ class ClosedLoop:
         for k in range(n_max):
             s = plant.state.copy()  # the truth
             s_ctl = self._belief()  # what the controller knows of it
-            if last is not None and self.observer.enabled:  # the last step's model error, in
-                # the plans from step k + 1 on (RTI prepared step k while the plant moved)
-                ctl.set_accel_bias(k + 1, self.observer.update(*last, s_ctl))
+            # the last step's model error, seen in this measurement
+            bias = (self.observer.update(*last, s_ctl)
+                    if last is not None and self.observer.enabled else None)
             t = k * ctl.dt
             d = ctl.step(k, s_ctl)
             last = (s_ctl, d.u, ctl.parameters(k)[0])  # what the model predicted the step from
+            if bias is not None:  # in the plans from step k + 1 on, set after step k: RTI
+                # prepared step k's QP while the plant moved, and a bias set before it would
+                # redo that preparation after the measurement, inside the feedback
+                ctl.set_accel_bias(k + 1, bias)
             u_ok &= bool(np.all(np.isfinite(d.u)) and np.all(d.u >= sys.u_min)
                          and np.all(d.u <= sys.u_max))
             z = leg.fk(s[Q])

@@ -112,3 +112,19 @@ def test_the_observer_takes_away_a_steady_model_errors_tracking_error(example_su
     assert on.summary["reached_target"] and not off.summary["reached_target"]
     assert _tracking_rms(on) < 0.8 * _tracking_rms(off)
     assert on.summary["u_within_bounds"]
+
+
+def test_the_bias_enters_the_next_preparation_not_the_measured_steps_feedback(example_subject):
+    """RTI prepares step k's QP while the plant moves; the bias learnt from step k's
+    measurement enters the plans from step k + 1 on, so no step prepares again after its
+    measurement. (Set before step k, it made every step redo its preparation in the feedback.)"""
+    loop = _loop(example_subject, Mismatch(mass_scale=1.2, passive_scale=1.5, tau_max_scale=0.7))
+    steps = []
+    result = loop.run(disturbance=False, progress=False, observer_time_constant_s=OBSERVER_S,
+                      on_step=lambda k, s, d, toe: steps.append(
+                          (d.fallback, d.solution.stats.extra["prepared_in_advance"])))
+    assert result.summary["accel_bias_inf_rad_s2"] > 1.0  # the bias changed every plan
+    assert not steps[0][1]  # the first step initializes after its measurement
+    after_a_solved_step = [ahead for (failed, _), (_, ahead)
+                           in zip(steps[:-1], steps[1:], strict=True) if not failed]
+    assert len(after_a_solved_step) > 20 and all(after_a_solved_step)
