@@ -167,7 +167,9 @@ class RtiSolver:
         # the last preparation's linearization, plan inputs and slacks (for the fallback QP)
         self._lin: tuple[Linearization, FloatArray, FloatArray] | None = None
         self.fallback_qp_solves = 0  # steps the fallback QP solved since construction
-        self.step_halvings = 0  # initialization steps halved since construction
+        # since construction: plans whose last SQP step the next preparation halved or undid
+        # (the model overflowed at them), and the halvings (1/2 of what was left) that took
+        self.halved_steps = self.step_halvings = 0
         self.init_sqp_iters = int(init_sqp_iters)
         self.restart_sqp_iters = int(restart_sqp_iters)
         if corrections < 0 or not correction_tol >= 0.0:
@@ -262,6 +264,7 @@ class RtiSolver:
         if self._stepped_from is None or _finite(lin):
             return lin
         before = self._stepped_from
+        self.halved_steps += 1
         for i in range(1, MAX_STEP_HALVINGS + 2):
             a = 0.5**i if i <= MAX_STEP_HALVINGS else 0.0
             self.X, self.U, self.S = (b + a * (n - b) for b, n in zip(before, stepped,

@@ -144,6 +144,9 @@ class MpcController:
         self._built: dict[Structure, tuple[MpcProblem, OcpSolver]] = {}
         self.problem, self.solver = self._structure(self._flags(safety or c.safety).structure)
         n_steps = int(np.ceil(scenario.time_limit / self.dt)) + 1
+        # the observer's bias along the plan: 1 at its start, exp(−t/τ_fade) at stage time t
+        self._bias_weights = (None if c.observer_fade_s == 0.0
+                              else np.exp(-self.dt * np.arange(self.N) / c.observer_fade_s))
         self.P_all = np.zeros((n_steps + self.N, LAYOUT.size))
         self.obstacle = obstacle
         self.set_reference(reference)
@@ -247,9 +250,15 @@ class MpcController:
         self.P_all[k:, LAYOUT.slices["accel_bias"]] = bias
 
     def parameters(self, k: int) -> np.ndarray:
-        """P (N, np) for the horizon starting at control step k."""
+        """P (N, np) for the horizon starting at control step k (with ``[controller]
+        observer_fade_s``, the bias faded along it: a copy)."""
         k = min(k, len(self.P_all) - self.N)
-        return self.P_all[k:k + self.N]
+        P = self.P_all[k:k + self.N]
+        if self._bias_weights is None:
+            return P
+        P = P.copy()
+        P[:, LAYOUT.slices["accel_bias"]] *= self._bias_weights[:, None]
+        return P
 
     def reset(self) -> None:
         """Forget warm starts and the previous plan (before a new swing)."""

@@ -15,7 +15,9 @@ with the input it sent and its own d̂, and compared with the joint rates measur
 
 a first-order filter of the rate innovation with time constant τ
 (``[controller] observer_time_constant_s``; the gain Δt/τ is capped at 1, a τ below Δt
-trusting each step's innovation whole). The estimate is
+trusting each step's innovation whole). The estimate from step k's measurement enters the plans
+from step k + 1 on, through the preparation RTI does while the plant moves
+(:meth:`hneuro.sim.closedloop.ClosedLoop.run`). The estimate is
 clipped to ±:data:`BIAS_LIMIT_RAD_S2`: a sensor fault may bend the prediction, not break it. It
 acts on the prediction only: the inputs sent stay within their bounds whatever d̂ is.
 """

@@ -448,6 +448,9 @@ class RunSummary(_Record):
     max_consecutive_failures: int | None = field(default=None, metadata=_OMIT_IF_NONE)
     # RTI: steps that ran a correction iteration ([controller] rti_corrections; Ipopt: None)
     corrected_steps: int | None = field(default=None, metadata=_OMIT_IF_NONE)
+    # RTI: SQP steps into the model's overflow that a preparation halved or undid (solvers.rti;
+    # the initialization's and the loop's; Ipopt: None)
+    halved_steps: int | None = field(default=None, metadata=_OMIT_IF_NONE)
     toe_error_m: float | None = field(default=None, metadata=_OMIT_IF_NONE)  # disc margin [m]
     # ε of [controller] length_uncertainty: the disc grown by ε‖z‖ per state
     length_uncertainty: float | None = field(default=None, metadata=_OMIT_IF_NONE)

@@ -154,6 +154,7 @@ class ControllerSettings:
     toe_error_m: float = _CTL["toe_error_m"]  # [m] model-error margin on the disc
     length_uncertainty: float = _CTL["length_uncertainty"]  # ε: lengths within (1 ± ε)×
     observer_time_constant_s: float = _CTL["observer_time_constant_s"]  # [s]; 0: no observer
+    observer_fade_s: float = _CTL["observer_fade_s"]  # [s]; 0: the bias held over the horizon
     tunable_lambda: float = _CTL["tunable_lambda"]
     relaxed_weight: float = _CTL["relaxed_weight"]
     robust_slack_weight: float = _CTL["robust_slack_weight"]

@@ -470,6 +470,11 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("controller.observer_time_constant_s", "number", "s",
             "time constant of the joint-acceleration bias observer (0: off, the paper's MPC)",
             0.0, NONNEG),
+    # The bias held over the horizon is offset-free MPC's model; a bias that comes from a
+    # transient (a muscle answering late) is wrong by the end of a 0.4 s horizon.
+    Setting("controller.observer_fade_s", "number", "s",
+            "the observer's bias fades along the prediction as exp(−t/τ_fade) from the plan's "
+            "start (0: held over the whole horizon)", 0.0, NONNEG),
     # On RTI's default QP (HPIPM) the only form without a collision in forms.toml's 1000 trials
     # (0/1000, against nominal's 2 and robust-relaxed's 3) and in the RTI γ sweep; on the
     # mismatch campaigns no form differs from another (README: Safety forms).

@@ -315,6 +315,7 @@ class ClosedLoop:
                    unit="step", disable=(None if progress is None else not progress),
                    leave=False)
         u_ok = True
+        halved_before = getattr(ctl.solver, "halved_steps", 0)  # RTI's count since it was built
         last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         k = 0
         for k in range(n_max):
@@ -418,6 +419,8 @@ class ClosedLoop:
             max_consecutive_failures=_longest_run([d.fallback for d in decisions]),
             corrected_steps=(int(sum(d.corrections > 0 for d in decisions))
                              if ctl.solver_name == "rti" else None),
+            halved_steps=(ctl.solver.halved_steps - halved_before
+                          if ctl.solver_name == "rti" else None),
             toe_error_m=float(sc.controller.toe_error_m),
             length_uncertainty=float(sc.controller.length_uncertainty),
             observer_time_constant_s=self.observer.time_constant_s,

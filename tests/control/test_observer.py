@@ -128,3 +128,17 @@ def test_the_bias_enters_the_next_preparation_not_the_measured_steps_feedback(ex
     after_a_solved_step = [ahead for (failed, _), (_, ahead)
                            in zip(steps[:-1], steps[1:], strict=True) if not failed]
     assert len(after_a_solved_step) > 20 and all(after_a_solved_step)
+
+
+@pytest.mark.parametrize("fade_s", [0.0, 0.03])
+def test_the_bias_is_held_over_the_plan_or_fades_along_it(example_subject, fade_s):
+    sc = replace(SC, controller=replace(SC.controller, observer_fade_s=fade_s))
+    ctl = ClosedLoop(example_subject, sc, solver="rti", compiled=False).controller
+    d = np.array([10.0, -20.0, 200.0])
+    ctl.set_accel_bias(3, d)
+    P = ctl.parameters(3)[:, BIAS]
+    t = sc.controller.dt_s * np.arange(sc.controller.horizon)  # each stage's start
+    np.testing.assert_allclose(P, np.exp(-t / fade_s)[:, None] * d if fade_s else
+                               np.tile(d, (len(t), 1)), rtol=1e-15)
+    assert not ctl.parameters(2)[0, BIAS].any()  # before step 3: none
+    np.testing.assert_array_equal(ctl.P_all[3:, BIAS], np.tile(d, (len(ctl.P_all) - 3, 1)))

@@ -351,7 +351,7 @@ def test_a_main_loop_step_into_a_non_finite_model_is_halved_and_the_leg_stays_sa
     the disc by 26.9 mm, with 50 failed steps. Halving that step at the next preparation keeps
     the plan, and the leg, where the model is finite."""
     loop, r = _campaign_swing("forms_hpipm", 132, "robust-relaxed")
-    assert loop.controller.solver.step_halvings > 0
+    assert loop.controller.solver.step_halvings > 0 and r.summary["halved_steps"] > 0
     assert r.summary["solver_failures"] <= 2 and r.summary["min_clearance_m"] > 0.0
     assert np.degrees(np.abs(r["q_hip"]).max()) < 130.0
     _assert_inputs_in_bounds(r, loop.system)

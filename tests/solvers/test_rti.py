@@ -404,7 +404,7 @@ def test_a_step_whose_plan_cannot_be_linearized_is_halved_before_the_next_qp(mon
     expect = _shifted_blend(rti, before, after, 0.5**bad)
     for got, want in zip(rti._plan(), expect, strict=True):
         np.testing.assert_allclose(got, want, atol=1e-12)
-    assert rti.step_halvings == bad
+    assert rti.step_halvings == bad and rti.halved_steps == 1
     sol = rti.feedback(rti.X[0])
     assert sol.success, sol.stats.status
 
@@ -429,4 +429,4 @@ def test_steps_with_a_finite_linearization_are_never_halved():
     d = van_der_pol(x2_min=-0.6)
     rti = RtiSolver(d, backend="hpipm")
     _closed_loop(rti, d, 20)
-    assert rti.step_halvings == 0
+    assert rti.step_halvings == 0 and rti.halved_steps == 0
