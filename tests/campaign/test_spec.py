@@ -11,7 +11,7 @@ import pytest
 from hneuro.campaign import trial as campaign
 from hneuro.campaign.spec import load_campaign, rescaled_subject, sample_trial
 from hneuro.campaign.table import NAMES
-from hneuro.campaign.trial import run_trial
+from hneuro.campaign.trial import run_setting, run_trial
 from hneuro.cli import main
 from hneuro.io.errors import ConfigError
 from tests.campaign.specs import assert_same_rows, write_spec
@@ -126,6 +126,17 @@ def test_trial_is_pure_even_on_a_reused_controller(tmp_path):
     # the obstacle really moved with the trial: its centre sits below the desired path
     other = run_trial(spec, robust, 2)
     assert other["obstacle_x_m"] != first["obstacle_x_m"]
+
+
+def test_a_trial_runs_on_given_draws(tmp_path):
+    """run_setting is run_trial on draws the caller may change (scripts/replicas.py)."""
+    spec = load_campaign(write_spec(tmp_path, trials=2))
+    v = spec.variants[0]
+    setting = sample_trial(spec, 1)
+    assert_same_rows(run_setting(spec, v, setting), run_trial(spec, v, 1))
+    wider = run_setting(spec, v, replace(setting, radius_m=setting.radius_m + 0.01))
+    assert wider["obstacle_radius_m"] == pytest.approx(setting.radius_m + 0.01)
+    assert wider["min_clearance_m"] < run_trial(spec, v, 1)["min_clearance_m"]
 
 
 def test_injected_fault_raises_in_the_trial(tmp_path, monkeypatch):
