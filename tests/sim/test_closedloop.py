@@ -363,7 +363,7 @@ def test_rti_corrections_run_on_forms_uncertain_trial_32():
     where the plan violated its own rows kept it out (+26.8 mm) — with the observer's bias set
     before each step's feedback. Entering the next preparation instead, the bias leaves plain
     RTI clear by +31.2 mm, in every rounding-level replica too (scripts/replicas.py), while the
-    corrected run's side of the disc is a coin flip (3 of 9 compiled replicas collide; +8.5 mm
+    corrected run's side of the disc is a coin flip (2 of 8 compiled replicas collide; +8.5 mm
     here, uncompiled), so only plain RTI's clearance is asserted. Uncompiled."""
     clearance = {}
     for k in (0, 1):
