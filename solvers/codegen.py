@@ -22,7 +22,7 @@ import casadi as cs
 
 # -O3 with the host's instruction set ran the leg model's linearization 3x faster than -O1
 # (0.66 vs 2.0 ms for 20 intervals) at ~30 s of one-off compilation; the cache key includes the
-# CPU model so a copied cache never runs foreign instructions.
+# CPU model and its flags so a copied cache never runs foreign instructions.
 DEFAULT_FLAGS = ("-O3", "-march=native")
 
 
@@ -36,15 +36,16 @@ def cache_dir() -> Path:
 
 
 def _host_id() -> str:
-    """CPU model and architecture (part of the cache key: -march=native code is host-specific)."""
+    """Architecture, CPU model and instruction-set flags (part of the cache key: -march=native
+    code is host-specific). Virtual machines may name only the family ("AMD EPYC") for CPUs of
+    different generations; the flags tell their instruction sets apart."""
     model = platform.machine()
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return model + line
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
     except OSError:
-        pass
-    return model + platform.processor()
+        return model + platform.processor()
+    first = {k.strip(): v for k, _, v in (ln.partition(":") for ln in lines[:40])}
+    return model + first.get("model name", platform.processor()) + first.get("flags", "")
 
 
 def codegen_enabled() -> bool:

@@ -1,0 +1,38 @@
+"""The compiled-function cache: its key tells hosts apart by their instruction sets, since
+``-march=native`` code from one CPU may not run, or round alike, on another."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import casadi as cs
+import numpy as np
+
+from hneuro.solvers import codegen
+
+CPUINFO = "processor\t: 0\nmodel name\t: AMD EPYC\nflags\t\t: fpu sse2 avx2 {extra}\n\n"
+
+
+def _host(monkeypatch, extra: str) -> str:
+    monkeypatch.setattr(Path, "read_text", lambda self, *a, **k: CPUINFO.format(extra=extra))
+    return codegen._host_id()
+
+
+def test_hosts_named_alike_with_other_instruction_sets_get_other_keys(monkeypatch):
+    plain, wide = _host(monkeypatch, ""), _host(monkeypatch, "avx512f")
+    assert "AMD EPYC" in plain and plain != wide
+    assert _host(monkeypatch, "avx512f") == wide
+
+
+def test_a_compiled_function_is_cached_and_equals_the_interpreted_one(tmp_path, monkeypatch):
+    monkeypatch.setenv("HNEURO_CACHE_DIR", str(tmp_path))
+    x = cs.SX.sym("x", 2)
+    fn = cs.Function("sq", [x], [cs.vertcat(x[0] * x[1], cs.sin(x[0]))])
+    compiled = codegen.compile_function(fn)
+    if not codegen.codegen_enabled():  # no gcc: the function itself comes back
+        assert compiled is fn
+        return
+    assert len(list(tmp_path.glob("sq_*.so"))) == 1
+    np.testing.assert_allclose(compiled([0.3, -2.0]).full(), fn([0.3, -2.0]).full(), rtol=1e-15)
+    codegen.compile_function(fn)  # the same source: the cached object, no second file
+    assert len(list(tmp_path.glob("sq_*.so"))) == 1
