@@ -12,7 +12,8 @@ about what floating-point rounding changes between two machines or two builds of
 nothing a sensor or a model could resolve. A trial whose replicas disagree on "collided" has its
 outcome decided at that level, not by the controller's design; its collision probability over
 the replicas is what a campaign count estimates. Prints a markdown table (clearance of the
-campaign's run, of each replica, and collided k/R).
+campaign's run, of each replica, and how many of the R + 1 runs collided, the campaign's
+included).
 """
 
 from __future__ import annotations

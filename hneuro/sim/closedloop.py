@@ -275,7 +275,8 @@ class ClosedLoop:
         self.observer.reset()
         if rti_corrections is not None and rti_corrections < 0:
             raise ValueError(f"rti_corrections must be >= 0, got {rti_corrections}")
-        if ctl.solver_name == "rti":  # a plain attribute of the built solver: nothing rebuilt
+        rti = ctl.solver_name == "rti"
+        if rti:  # a plain attribute of the built solver: nothing rebuilt
             ctl.solver.corrections = (sc.controller.rti_corrections if rti_corrections is None
                                       else int(rti_corrections))
         dist = disturbance if isinstance(disturbance, Disturbance) else sc.disturbance
@@ -315,7 +316,7 @@ class ClosedLoop:
                    unit="step", disable=(None if progress is None else not progress),
                    leave=False)
         u_ok = True
-        halved_before = getattr(ctl.solver, "halved_steps", 0)  # RTI's count since it was built
+        halved_before = ctl.solver.halved_steps if rti else 0  # RTI counts since it was built
         last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         k = 0
         for k in range(n_max):
@@ -326,7 +327,8 @@ class ClosedLoop:
                     if last is not None and self.observer.enabled else None)
             t = k * ctl.dt
             d = ctl.step(k, s_ctl)
-            last = (s_ctl, d.u, ctl.parameters(k)[0])  # what the model predicted the step from
+            p_k = ctl.parameters(k)[0]  # the step's own parameter row (with a faded bias: a copy)
+            last = (s_ctl, d.u, p_k)  # what the model predicted the step from
             if bias is not None:  # in the plans from step k + 1 on, set after step k: RTI
                 # prepared step k's QP while the plant moved, and a bias set before it would
                 # redo that preparation after the measurement, inside the feedback
@@ -353,7 +355,7 @@ class ClosedLoop:
             self.estimator.advance(d.u, ctl.dt)
             ctl.prepare(k + 1)  # RTI: the next linearization while the plant moves
             # ω: the controller's nominal model run from what it believed at the step's start
-            self.omega.update(s_ctl, d.u, ctl.parameters(k)[0], step.samples)
+            self.omega.update(s_ctl, d.u, p_k, step.samples)
             for ts, ss in zip(step.times[1:], step.samples[1:], strict=True):
                 sample_t.append(ts)
                 sample_toe.append(leg.fk(ss[Q]))
@@ -417,10 +419,8 @@ class ClosedLoop:
             slack_steps=n_slack,
             solver_failures=n_fail,
             max_consecutive_failures=_longest_run([d.fallback for d in decisions]),
-            corrected_steps=(int(sum(d.corrections > 0 for d in decisions))
-                             if ctl.solver_name == "rti" else None),
-            halved_steps=(ctl.solver.halved_steps - halved_before
-                          if ctl.solver_name == "rti" else None),
+            corrected_steps=int(sum(d.corrections > 0 for d in decisions)) if rti else None,
+            halved_steps=ctl.solver.halved_steps - halved_before if rti else None,
             toe_error_m=float(sc.controller.toe_error_m),
             length_uncertainty=float(sc.controller.length_uncertainty),
             observer_time_constant_s=self.observer.time_constant_s,

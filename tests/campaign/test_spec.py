@@ -133,10 +133,11 @@ def test_a_trial_runs_on_given_draws(tmp_path):
     spec = load_campaign(write_spec(tmp_path, trials=2))
     v = spec.variants[0]
     setting = sample_trial(spec, 1)
-    assert_same_rows(run_setting(spec, v, setting), run_trial(spec, v, 1))
+    sampled = run_trial(spec, v, 1)
+    assert_same_rows(run_setting(spec, v, setting), sampled)
     wider = run_setting(spec, v, replace(setting, radius_m=setting.radius_m + 0.01))
     assert wider["obstacle_radius_m"] == pytest.approx(setting.radius_m + 0.01)
-    assert wider["min_clearance_m"] < run_trial(spec, v, 1)["min_clearance_m"]
+    assert wider["min_clearance_m"] < sampled["min_clearance_m"]
 
 
 def test_injected_fault_raises_in_the_trial(tmp_path, monkeypatch):
