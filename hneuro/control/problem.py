@@ -201,11 +201,13 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
         return P["fatigue_on"] * (FATIGUE_ROW_SCALE * g) + (1.0 - P["fatigue_on"])
 
     rows, backing = [], []
-    for i, ((h, h_dot, xi), (h_prev, _, xi_prev)) in enumerate(zip(now, before, strict=True)):
+    for i, ((h, h_dot, xi), (h_prev, h_dot_prev, xi_prev)) in enumerate(zip(now, before,
+                                                                         strict=True)):
         g = barrier_row(h, h_dot, xi, gammas[i], P["beta"], P["rho"],
                         omega=omega[i] if relaxed else 1.0, xi_decay=P["xi_decay"],
                         h_ref=h_refs[i], discrete=P["discrete"], h_prev=h_prev,
-                        xi_prev=xi_prev, h_s=h_s)
+                        xi_prev=xi_prev, h_s=h_s, h_dot_prev=h_dot_prev,
+                        lookahead=c.discrete_lookahead_s if i == 0 else 0.0)
         rows.append(scaled(i, g))
         if backed:  # the nominal row beneath: β = 1, ρ = 0
             backing.append(scaled(i, barrier_row(h, h_dot, xi, gammas[i], 1.0, 0.0)))

@@ -159,6 +159,7 @@ class ControllerSettings:
     relaxed_weight: float = _CTL["relaxed_weight"]
     robust_slack_weight: float = _CTL["robust_slack_weight"]
     discrete_robust: bool = _CTL["discrete_robust"]
+    discrete_lookahead_s: float = _CTL["discrete_lookahead_s"]  # [s] κ: h₁ + κḣ₁ sampled
 
 
 @dataclass(frozen=True)

@@ -491,6 +491,12 @@ SCENARIO = Schema("scenario", "Scenario file", (
             "rows beneath keep slack_weight)", 10.0, POSITIVE),
     Setting("controller.discrete_robust", "boolean", "-",
             "discrete: subtract h_s ξ (the robust term over one sample)", False),
+    # h₁ has relative degree 2 from the motors' torques: no input moves it within one sub-step,
+    # so a toe approaching faster than the last plan predicted (a leg that is not its model)
+    # meets a first-stage row nothing can satisfy. h₁ + κḣ₁ is one degree lower.
+    Setting("controller.discrete_lookahead_s", "number", "s",
+            "discrete: the obstacle row's barrier is h₁ + κ ḣ₁ with κ this value, a standoff "
+            "of about κ × the toe's approach speed (0: h₁ itself)", 0.0, NONNEG),
     # Section V of the paper
     Setting("disturbance.enabled", "boolean", "-", "the Section V sinusoidal disturbance",
             True),

@@ -16,13 +16,14 @@ from hneuro.solvers.transcription import Transcription
 WALL, GAMMA, DT, NSUB = 1.0, 20.0, 0.1, 2  # h = WALL − position; γ [1/s]; Δt, sub-steps
 
 
-def _discrete_wall(N: int = 15) -> OcpDescription:
+def _discrete_wall(N: int = 15, lookahead: float = 0.0) -> OcpDescription:
     """Position → 1.5 (past the wall at 1), held back by the discrete form's row (hard)."""
     x, xp, u, p, s = (cs.SX.sym(n, k) for n, k in (("x", 2), ("xp", 2), ("u", 1), ("p", 1),
                                                     ("s", 1)))
     f = form_flags("discrete")
     row = barrier_row(WALL - x[0], -x[1], 0.0, GAMMA, f.beta, f.rho, discrete=f.discrete,
-                      h_prev=WALL - xp[0], h_s=DT / NSUB)
+                      h_prev=WALL - xp[0], h_s=DT / NSUB, lookahead=lookahead,
+                      h_dot_prev=-xp[1])
     xe = cs.SX.sym("xe", 2)
     return OcpDescription(
         ode=cs.Function("ode", [x, u, p, s], [cs.vertcat(x[1], u)]), dt=DT, N=N, n_sub=NSUB,
@@ -34,11 +35,8 @@ def _discrete_wall(N: int = 15) -> OcpDescription:
         uc=np.full(1, np.inf), soft=np.zeros(1, bool))
 
 
-@pytest.mark.parametrize("solver", ["ipopt", "rti"])
-def test_discrete_form_keeps_the_sampled_decay(solver):
-    """h(x_{j+1}) ≥ e^(−γ h_s) h(x_j) at every pair of consecutive sub-steps of the plan,
-    active where the tracking cost pushes the mass at the wall."""
-    desc = _discrete_wall()
+def _plan(desc: OcpDescription, solver: str) -> tuple[np.ndarray, np.ndarray]:
+    """(h, ḣ) at every sub-step of the plan from rest at 0 (the start included)."""
     X0, U0 = np.zeros((desc.N + 1, 2)), np.zeros((desc.N, 1))
     P = np.zeros((desc.N, 1))
     s = IpoptSolver(desc) if solver == "ipopt" else RtiSolver(desc, compiled=False,
@@ -46,11 +44,32 @@ def test_discrete_form_keeps_the_sampled_decay(solver):
     sol = s.solve(np.zeros(2), P, (X0, U0))
     assert sol.success
     F = Transcription(desc).F
-    h = [WALL - 0.0]
+    x = [np.zeros(2)]
     for k in range(desc.N):
-        subs = np.asarray(F(sol.X[k], sol.U[k], P[k])[1]).T  # (n_sub, 2)
-        h += list(WALL - subs[:, 0])
-    h = np.array(h)
+        x += list(np.asarray(F(sol.X[k], sol.U[k], P[k])[1]).T)  # (n_sub, 2)
+    x = np.array(x)
+    return WALL - x[:, 0], -x[:, 1]
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "rti"])
+def test_discrete_lookahead_bounds_the_approach_speed(solver):
+    """With κ, H = h + κḣ keeps the sampled decay, so the mass never approaches the wall faster
+    than h/κ and stops short of it; without κ the same plan approaches faster than that."""
+    kappa = 0.3
+    h, h_dot = _plan(_discrete_wall(lookahead=kappa), solver)
+    H = h + kappa * h_dot
+    ratio = np.exp(-GAMMA * DT / NSUB)
+    assert np.all(H[1:] >= ratio * H[:-1] - 1e-6)
+    assert np.all(H >= -1e-6) and np.min(h) > -1e-9
+    h0, h0_dot = _plan(_discrete_wall(), solver)
+    assert np.min(h0 + kappa * h0_dot) < -0.05  # the bound is not the plain form's
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "rti"])
+def test_discrete_form_keeps_the_sampled_decay(solver):
+    """h(x_{j+1}) ≥ e^(−γ h_s) h(x_j) at every pair of consecutive sub-steps of the plan,
+    active where the tracking cost pushes the mass at the wall."""
+    h, _ = _plan(_discrete_wall(), solver)
     ratio = np.exp(-GAMMA * DT / NSUB)
     assert np.all(h[1:] >= ratio * h[:-1] - 1e-6)
     assert np.min(h) > -1e-9  # never past the wall
