@@ -195,6 +195,7 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     # Row scales (h₁ by 1/R², h₂, h₃ by 100), also robust-tunable's h_ref.
     h_refs = [radius**2, 1.0 / FATIGUE_ROW_SCALE, 1.0 / FATIGUE_ROW_SCALE]
     gammas = [P["gamma1"], P["gamma23"], P["gamma23"]]
+    lookaheads = [c.discrete_lookahead_s, 0.0, 0.0]  # κ: the obstacle row's only
     def scaled(i, g):
         if i == 0:
             return P["obstacle_on"] * (g / radius**2) + (1.0 - P["obstacle_on"])
@@ -207,7 +208,7 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
                         omega=omega[i] if relaxed else 1.0, xi_decay=P["xi_decay"],
                         h_ref=h_refs[i], discrete=P["discrete"], h_prev=h_prev,
                         xi_prev=xi_prev, h_s=h_s, h_dot_prev=h_dot_prev,
-                        lookahead=c.discrete_lookahead_s if i == 0 else 0.0)
+                        lookahead=lookaheads[i])
         rows.append(scaled(i, g))
         if backed:  # the nominal row beneath: β = 1, ρ = 0
             backing.append(scaled(i, barrier_row(h, h_dot, xi, gammas[i], 1.0, 0.0)))

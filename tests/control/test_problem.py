@@ -146,7 +146,8 @@ def test_discrete_lookahead_charges_the_approach_speed(example_system, problem):
     plain, looking = row(problem, s_moving), row(ahead, s_moving)
     assert plain > 0 > looking
     h_dot = 2.0 * (leg.fk(q) - zc) @ leg.J(q) @ s_moving[3:6]
-    decay = 1.0 - np.exp(-1500.0 * SETTINGS.dt_s / SETTINGS.substeps)
+    gamma = P[LAYOUT.slices["gamma1"]][0]
+    decay = 1.0 - np.exp(-gamma * SETTINGS.dt_s / SETTINGS.substeps)
     assert looking - plain == pytest.approx(kappa * decay * h_dot / R**2, rel=1e-9)
 
 
