@@ -23,24 +23,30 @@ test: $(STAMP)
 campaign: $(STAMP)
 	$(BIN)/hneuro campaign campaigns/default.toml --out out/campaign --resume
 
-# Issue 12's experiments: each campaign resumes where it stopped; reports land in out/<name>/.
-EXPERIMENTS := forms forms_tunable mismatch_forms mismatch_margin enforce_margin \
-               enforce_no_margin enforce_nodes slow_swing horizon_gamma horizon_gamma_short \
-               mismatch_margin_2x forms_discrete mismatch_margin_ipopt mismatch_observer \
-               mismatch_observer_fresh mismatch_observer_tau forms_observer forms_hpipm \
-               mismatch_length mismatch_length_fresh mismatch_length_check forms_uncertain \
-               mismatch_uncertain mismatch_uncertain_fresh forms_corrected
+# The research experiments (hours): every experiments/<name>/spec.toml whose folder holds no file
+# named `retired` (a spec that sets a knob hneuro no longer has) reruns into out/<name>, resuming
+# where it stopped; then its report is regenerated from the trials table into
+# experiments/<name>/report.md and the table copied back as experiments/<name>/trials.csv.gz
+# (gzip -n: no name or time stamp, so an unchanged table gives the same file). One of them:
+# make experiments EXPERIMENTS=forms. Then the γ × disturbance check of the forms, both solvers.
+RETIRED     := $(patsubst experiments/%/retired,%,$(wildcard experiments/*/retired))
+EXPERIMENTS := $(filter-out $(RETIRED),$(patsubst experiments/%/spec.toml,%,\
+                 $(wildcard experiments/*/spec.toml)))
 FORMS := robust nominal euclidean robust-relaxed robust-tunable discrete
 experiments: $(STAMP)
-	for c in $(EXPERIMENTS); do $(BIN)/hneuro campaign $$c --out out/$$c --resume || exit 1; done
-	$(BIN)/python scripts/robust_forms_check.py --solver rti --forms $(FORMS) \
-	    --out out/forms_check_rti.md
-	$(BIN)/python scripts/robust_forms_check.py --solver ipopt --forms $(FORMS) \
-	    --out out/forms_check_ipopt.md
+	for c in $(EXPERIMENTS); do \
+	  $(BIN)/hneuro campaign experiments/$$c/spec.toml --out out/$$c --resume && \
+	  $(BIN)/hneuro report out/$$c --out experiments/$$c/report.md && \
+	  gzip -n -c out/$$c/trials.csv > experiments/$$c/trials.csv.gz || exit 1; \
+	done
+	$(BIN)/python experiments/scripts/robust_forms_check.py --solver rti --forms $(FORMS) \
+	    --out experiments/forms_check_rti/report.md
+	$(BIN)/python experiments/scripts/robust_forms_check.py --solver ipopt --forms $(FORMS) \
+	    --out experiments/forms_check_ipopt/report.md
 
 # Issue 13's session experiment (about 10 minutes): out/walk/{report.md,no_fcbf,fcbf,shape_*}.
 walk: $(STAMP)
-	$(BIN)/python scripts/walk_experiment.py --out out/walk
+	$(BIN)/python experiments/walk/run.py --out out/walk
 
 # The acados peer: PyPI's only acados wheel also installs a slimmed casadi (no Ipopt) as a
 # top-level package, so it goes into a folder of its own, without that casadi; the bench's shim

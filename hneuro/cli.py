@@ -37,16 +37,51 @@ def _cmd_info(args) -> int:
     return 0
 
 
+def _parse_value(text: str):
+    """A ``--set`` value as TOML reads it (30, 1.5, true, "robust", [0.1, 0.2]); a bare word is
+    a string."""
+    import tomllib
+
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _scenario(args, *, seed: bool = True):
+    """The scenario of ``--scenario`` with the command line's settings: ``--set KEY=VALUE``
+    and the shorthands ``--safety``, ``--solver``, ``--no-fatigue-cbf``, ``--no-disturbance``
+    and (``seed``) ``--seed``, all through :func:`hneuro.io.scenario.override`."""
+    from hneuro.io.scenario import load_scenario, override
+
+    settings = {}
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(None, "--set", f"must be KEY=VALUE, got {item!r}")
+        settings[key.strip()] = _parse_value(value.strip())
+    if args.safety:
+        settings["controller.safety"] = args.safety
+    if args.solver:
+        settings["controller.solver"] = args.solver
+    if args.no_fatigue_cbf:
+        settings["controller.fatigue_cbf"] = False
+    if args.no_disturbance:
+        settings["disturbance.enabled"] = False
+    if seed and args.seed is not None:
+        settings |= {"disturbance.seed": args.seed, "disturbance.random_phase": True}
+    return override(load_scenario(args.scenario), settings, source="command line",
+                    key_prefix="--set ")
+
+
 def _cmd_run(args) -> int:
-    from hneuro.io.scenario import load_scenario
     from hneuro.io.subject import load_subject
     from hneuro.sim.closedloop import ClosedLoop
 
     subject = load_subject(args.subject)
-    scenario = load_scenario(args.scenario)
+    scenario = _scenario(args)
     plant = load_subject(args.plant_subject) if args.plant_subject else None
-    loop = ClosedLoop(subject, scenario, solver=args.solver, safety=args.safety,
-                      fatigue_cbf=not args.no_fatigue_cbf, plant_subject=plant)
+    loop = ClosedLoop(subject, scenario, plant_subject=plant)
     on_step = None
     if args.view:
         from hneuro.viz.live import LiveView  # viz depends on hneuro, never the other way round
@@ -54,7 +89,7 @@ def _cmd_run(args) -> int:
         view = LiveView(loop)
         print(f"meshcat: {view.url}", flush=True)
         on_step = view.update
-    result = loop.run(disturbance=not args.no_disturbance, seed=args.seed, on_step=on_step)
+    result = loop.run(on_step=on_step)
     out = result.save(args.out)
     s = result.summary
     if s["status"] != "ok":
@@ -71,19 +106,17 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_walk(args) -> int:
-    from hneuro.io.scenario import load_scenario
     from hneuro.io.session import Session, load_session
     from hneuro.io.subject import load_subject
     from hneuro.sim.walk import Walk
 
     subject = load_subject(args.subject)
-    scenario = load_scenario(args.scenario)
+    scenario = _scenario(args, seed=False)  # each swing draws its phases from (seed, step)
     session = (load_session(args.session, steps=args.steps) if args.session
                else Session.default(args.steps))
     plant = load_subject(args.plant_subject) if args.plant_subject else None
-    w = Walk(subject, scenario, session, solver=args.solver, safety=args.safety,
-             fatigue_cbf=not args.no_fatigue_cbf, plant_subject=plant)
-    result = w.run(disturbance=not args.no_disturbance, seed=args.seed)
+    w = Walk(subject, scenario, session, plant_subject=plant)
+    result = w.run(seed=args.seed)
     out = result.save(args.out)
     s = result.summary
     below = ", ".join(f"{m} at step {k}" for m, k in s.first_step_below_mu0.items()
@@ -122,16 +155,20 @@ def _cmd_campaign(args) -> int:
     done = run_campaign(spec, args.out, workers=args.workers, scheduler=args.scheduler,
                         resume=args.resume)
     rows = read_trials(Path(args.out) / "trials.csv")
-    variants = [v.name for v in spec.variants]
-    report = write_report(args.out, rows, variants, title=f"Campaign {Path(args.spec).name}",
-                          spec_file=str(args.spec), wall_time_s=done.wall_time_s,
-                          workers=done.workers)
-    figures = campaign_figures(rows, variants, args.out)
+    report = write_report(args.out, rows)
+    figures = campaign_figures(rows, [v.name for v in spec.variants], args.out)
     print(f"{done.ran} trial(s) run ({done.errors} recorded as errors, {done.retried} retried), "
           f"{done.skipped} already done, in {done.wall_time_s:.1f} s on {done.workers} "
           f"worker(s)")
     for path in [Path(args.out) / "trials.csv", report, *figures]:
         print(f"wrote {path}")
+    return 0
+
+
+def _cmd_report(args) -> int:
+    from hneuro.campaign.report import regenerate
+
+    print(f"wrote {regenerate(args.folder, args.out)}")
     return 0
 
 
@@ -192,10 +229,21 @@ def _cmd_schema(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from hneuro.sim.bench import run_bench
+    import json
 
-    horizons = tuple(int(n) for n in args.horizons.split(","))
-    run_bench(args.out, horizons=horizons, peer=not args.no_peer)
+    from hneuro.io.atomic import write_text_atomic
+    from hneuro.sim.bench import bench_report, run_bench, update_docs_speed
+
+    if args.report_only:  # regenerate report.md (and --docs) from OUT/bench.json, run nothing
+        source = args.out / "bench.json"
+        write_text_atomic(args.out / "report.md", bench_report(json.loads(source.read_text())))
+        print(f"wrote {args.out / 'report.md'}")
+    else:
+        horizons = tuple(int(n) for n in args.horizons.split(","))
+        run_bench(args.out, horizons=horizons, peer=not args.no_peer)
+    if args.docs is not None:
+        changed = update_docs_speed(args.docs, args.out / "bench.json")
+        print(f"{'updated' if changed else 'unchanged'}: {args.docs}")
     return 0
 
 
@@ -230,16 +278,23 @@ def _loop_arguments(p: argparse.ArgumentParser, *, solver: str, seed_help: str) 
     p.add_argument("--scenario", default=None,
                    help="scenario TOML file or bundled name: each swing's controller, "
                         "disturbance, fatigue floors")
-    p.add_argument("--plant-subject", default=None, metavar="TRUE",
+    p.add_argument("--plant-subject", default=None, metavar="PERSON",
                    help="the person the plant simulates (a subject file or bundled name; "
                         "default SUBJECT, the controller's model); a scenario [mismatch] "
                         "applies to it")
     p.add_argument("--safety", choices=SAFETY_FORMS, default=None,
                    help="safety form (default: the scenario's [controller] safety)")
     p.add_argument("--no-fatigue-cbf", action="store_true", help="drop the fatigue ZCBFs")
-    p.add_argument("--solver", choices=SOLVERS, default=solver)
-    p.add_argument("--no-disturbance", action="store_true")
+    p.add_argument("--solver", choices=SOLVERS, default=solver,
+                   help="ipopt: each step's NLP solved to convergence; rti: one SQP iteration "
+                        "on HPIPM per step, real time (default: "
+                        f"{solver or 'the scenario' + chr(39) + 's [controller] solver'})")
+    p.add_argument("--no-disturbance", action="store_true",
+                   help="switch the scenario's disturbance off")
     p.add_argument("--seed", type=int, default=None, help=seed_help)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="set any scenario key (hneuro schema scenario), e.g. --set "
+                        "controller.gamma_obstacle=30; repeatable")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -260,7 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_examples)
 
     p = sub.add_parser("run", help="one closed-loop swing; writes summary.json, trajectory.csv")
-    _loop_arguments(p, solver="ipopt", seed_help="draw random disturbance phases from this seed")
+    _loop_arguments(p, solver=None, seed_help="draw random disturbance phases from this seed")
     p.add_argument("--view", action="store_true", help="stream the run to meshcat")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.set_defaults(func=_cmd_run)
@@ -288,6 +343,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--horizons", default="10,20,40,80",  # hneuro.sim.bench.HORIZONS
                    help="comma-separated N values")
     p.add_argument("--no-peer", action="store_true", help="skip the peers (acados, do-mpc)")
+    p.add_argument("--report-only", action="store_true",
+                   help="run nothing: write OUT/report.md from OUT/bench.json")
+    p.add_argument("--docs", type=Path, default=None, metavar="MD",
+                   help="also regenerate this file's generated block from OUT/bench.json "
+                   "(docs/speed.md, with --out experiments/bench)")
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("campaign", help="many disturbed swings on Dask: trials.csv, report.md")
@@ -300,6 +360,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true",
                    help="continue the campaign in --out, skipping its finished trials")
     p.set_defaults(func=_cmd_campaign)
+
+    p = sub.add_parser("report", help="regenerate a campaign folder's report.md from its "
+                                      "trials table alone")
+    p.add_argument("folder", type=Path, help="campaign folder (trials.csv or trials.csv.gz)")
+    p.add_argument("--out", type=Path, default=None, help="report file (default FOLDER/report.md)")
+    p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser("view", help="replay a run or session folder in meshcat, or export one "
                                     "HTML file")

@@ -331,6 +331,10 @@ class IpoptSolver:
             self.last_solution = sol
         return sol
 
+    def counters(self) -> dict[str, int]:
+        """Event counts since construction: Ipopt takes no halved steps."""
+        return {"halved_steps": 0}
+
     def reset(self) -> None:
         """Forget the warm start (the next solve starts from its guess, else a rollout)."""
         self.last_primal = self.last_lam_g = self.last_lam_x = None

@@ -55,6 +55,11 @@ class OcpSolver(Protocol):
         P (N, np); return its wall time [s]. A no-op (0.0) when there is nothing to prepare."""
         ...
 
+    def counters(self) -> dict[str, int]:
+        """Event counts since construction (``halved_steps``: SQP steps a preparation halved
+        or undid; a solver without such events reports 0)."""
+        ...
+
     def solve(self, x0: ArrayLike, P: ArrayLike, guess: Guess | None = None) -> OcpSolution:
         """Feedback for the measured state x0 (nx,) with parameters P (N, np); ``guess`` is
         used only when the solver has nothing better (see the module docstring)."""

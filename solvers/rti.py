@@ -14,13 +14,10 @@ feedback. A step, of the initialization's or of the loop's, whose plan the next 
 linearize finitely is halved there until it can (:data:`MAX_STEP_HALVINGS`; checked on the
 linearization that preparation computes anyway: a normal step pays a finiteness scan, 54 µs on
 the leg at N = 20).
-With ``corrections = k > 0``, a step whose new plan violates its own nonlinear path rows by more
-than ``correction_tol`` beyond its slacks (the QP's linearization was wrong about them) is iterated
-again, unshifted, from the same x0, at most k times — the real-time iteration's extra iterations
-where they matter, after a measurement, so their time counts as feedback. On the leg a plan that
-switches sides of the obstacle is such a step: from a shifted plan on the other side one QP step
-predicted the toe 13 mm inside the disc while its linearized rows held. Off by default: on the
-mismatch campaigns the converged plans collided more often than RTI's (README, Safety forms).
+One QP step per control step, always: extra unshifted SQP iterations after the measurement
+where the new plan violated its own rows (RTI correction iterations) were tried and removed — on
+the mismatch campaigns their converged plans collided more often than plain RTI's (README,
+Safety forms).
 
 QP: min sum 0.5||r_k + Jx dx_k + Ju du_k||^2 + 0.5||rN + JN dx_N||^2 + w sum s
         + 0.5*regularization*||(dx, du, s)||^2
@@ -39,11 +36,9 @@ On the leg (``hneuro bench``, example subject, robust-relaxed, median per step, 
 Speed); sparse needed hundreds of ProxQP iterations from N = 40 and failed. On the Van der
 Pol toy (``python -m hneuro.solvers.toybench``, no path constraint) the condensed QP solved in
 0.05-0.18 ms at N = 10-40 against sparse's 0.16-1.33 ms.
-``fallback_backend`` (default none): when the backend's QP fails, the same QP — the same
-linearization, the same dx_0 — is solved once more by this other backend before the step
-counts as failed (built on first use, cold started). HPIPM failed in 13 steps of one
-robust-relaxed swing that the condensed ProxQP QP solved (README, Safety forms). Not
-time-bounded: on QPs HPIPM had failed, a cold ProxQP ran its iteration caps for 20-49 s.
+A step whose QP fails is a failed step (the plan kept, the next solve restarts from its
+guess); a second backend solving the same QP again was tried and removed: not time-bounded, a
+cold ProxQP ran its iteration caps for 20-49 s on QPs HPIPM had failed (README, Safety forms).
 Known limitation of ProxQP: with soft path constraints (L1 slacks) in CLOSED loop it often
 needs thousands of iterations / hits max_iter, worst for the unscaled sparse backend; such
 steps are reported as failures (plan kept). Fixed-problem iteration converges.
@@ -87,10 +82,6 @@ DEFAULT_RESTART_SQP_ITERS = 1
 # 132's step 3 put the plan at 477°: 50 steps failed, the fallback applied that plan's inputs and
 # the hip reached 232°; halved at the next preparation, one step failed and the toe cleared.
 MAX_STEP_HALVINGS = 5
-#: How far [row units] a plan may violate its own nonlinear path rows beyond its slacks before a
-#: correction iteration runs. On the leg's obstacle row h₁/R², 0.05 is a toe ~1 mm deeper than
-#: the plan's linearization promised (R = 4 cm); plain RTI's plans had a median of 0.003.
-DEFAULT_CORRECTION_TOL = 0.05
 
 
 def _finite(lin: Linearization) -> bool:
@@ -133,15 +124,9 @@ class RtiSolver:
         compiled: bool = True,
         init_sqp_iters: int = DEFAULT_INIT_SQP_ITERS,
         restart_sqp_iters: int = DEFAULT_RESTART_SQP_ITERS,
-        fallback_backend: str | None = None,
-        corrections: int = 0,
-        correction_tol: float = DEFAULT_CORRECTION_TOL,
     ) -> None:
-        for b in (backend, fallback_backend):
-            if b is not None and b not in BACKENDS:
-                raise ValueError(f"backend must be one of {tuple(BACKENDS)}, got {b!r}")
-        if fallback_backend == backend:
-            fallback_backend = None  # the same QP solved again fails again
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {tuple(BACKENDS)}, got {backend!r}")
         self.desc = desc
         self.backend = backend
         self.tr = Transcription(desc)
@@ -158,26 +143,11 @@ class RtiSolver:
             update_preconditioner=update_preconditioner,
         )
         self.qp: ReusableQp = BACKENDS[backend](self.tr, settings, regularization)
-        self.fallback_backend = fallback_backend
-        # the second solver runs on a few steps only: cold, nothing carried between them
-        self._fallback_settings = dataclasses.replace(
-            settings, warm_start=False, update_preconditioner=fallback_backend == "sparse")
-        self._regularization = regularization
-        self._fallback_qp: ReusableQp | None = None
-        # the last preparation's linearization, plan inputs and slacks (for the fallback QP)
-        self._lin: tuple[Linearization, FloatArray, FloatArray] | None = None
-        self.fallback_qp_solves = 0  # steps the fallback QP solved since construction
         # since construction: plans whose last SQP step the next preparation halved or undid
         # (the model overflowed at them), and the halvings (1/2 of what was left) that took
         self.halved_steps = self.step_halvings = 0
         self.init_sqp_iters = int(init_sqp_iters)
         self.restart_sqp_iters = int(restart_sqp_iters)
-        if corrections < 0 or not correction_tol >= 0.0:
-            raise ValueError(f"corrections must be >= 0 and correction_tol >= 0, got "
-                             f"{corrections}, {correction_tol}")
-        self.corrections, self.correction_tol = int(corrections), float(correction_tol)
-        self._slack_incidence = self.tr.rows.slack_incidence(desc.n_soft)  # (m, n_soft)
-        self.correction_iters = 0  # correction iterations run since construction
         self.qp_result_hook: Callable[[QpOutcome], QpOutcome] | None = None
         self.X: FloatArray | None = None  # current plan (N+1, nx)
         self.U: FloatArray | None = None  # (N, nu)
@@ -197,6 +167,11 @@ class RtiSolver:
     def integrator(self) -> cs.Function:
         """RK4 interval map (x, u, p) -> (x_end, X_sub) the plan follows."""
         return self.tr.F
+
+    def counters(self) -> dict[str, int]:
+        """Event counts since construction: ``halved_steps``, plans whose last SQP step the
+        next preparation halved or undid."""
+        return {"halved_steps": self.halved_steps}
 
     def reset(self) -> None:
         """Forget the plan, the QP warm start and any pending preparation or restart."""
@@ -304,18 +279,12 @@ class RtiSolver:
         X, U, _ = self._plan()
         lin = self._halve_last_step(self.lin(X, U, Pc), stepped, Pc, shifted)
         self._stepped_from = None
-        self._load(lin)
+        _, U, S = self._plan()
+        self.qp.prepare(lin, U, S)
+        self._prepared = True
+        self._prepared_P = Pc.copy()
         self._prep_time = time.perf_counter() - t0
         return self._prep_time
-
-    def _load(self, lin: Linearization) -> None:
-        """Build the QP from ``lin``, the linearization of the current plan for ``self.P``."""
-        _, U, S = self._plan()
-        assert self.P is not None  # a plan always has its parameters
-        self.qp.prepare(lin, U, S)
-        self._lin = (lin, U, S)
-        self._prepared = True
-        self._prepared_P = self.P.copy()
 
     def feedback(self, x0: npt.ArrayLike) -> OcpSolution:
         """Feedback phase: solve the QP for the measured x0 (nx,) and apply the full step.
@@ -332,16 +301,6 @@ class RtiSolver:
         dx0 = x - Xp[0]
         qp = self.qp
         out = self._raw(qp.solve(dx0))
-        if not out.ok and self.fallback_backend is not None:
-            assert self._lin is not None  # set by the preparation feedback needs
-            qp = self._fallback()
-            qp.prepare(*self._lin)
-            second = self._raw(qp.solve(dx0))
-            if second.ok:
-                out = second
-                self.fallback_qp_solves += 1
-            else:
-                qp = self.qp
         ok = out.ok
         status = out.status if ok or out.status not in SOLVED else "non-finite QP result"
         if ok:
@@ -366,8 +325,7 @@ class RtiSolver:
             preparation_time_s=self._prep_time,
             feedback_time_s=fb_time,
             qp_iterations=out.iterations,
-            extra={"qp_solve_time_s": out.solve_time_s, "shift_guard_used": self.shift_guard_used,
-                   "fallback_qp": qp is not self.qp},
+            extra={"qp_solve_time_s": out.solve_time_s, "shift_guard_used": self.shift_guard_used},
         )
         Xs, Us, Ss = (a.copy() for a in self._plan())
         Ps = self.P
@@ -376,13 +334,6 @@ class RtiSolver:
 
     def _raw(self, out: QpOutcome) -> QpOutcome:
         return out if self.qp_result_hook is None else self.qp_result_hook(out)
-
-    def _fallback(self) -> ReusableQp:
-        if self._fallback_qp is None:
-            assert self.fallback_backend is not None
-            self._fallback_qp = BACKENDS[self.fallback_backend](
-                self.tr, self._fallback_settings, self._regularization)
-        return self._fallback_qp
 
     def step(self, x0: npt.ArrayLike, P: npt.ArrayLike) -> OcpSolution:
         """prepare(P) followed by feedback(x0) (when preparation cannot be done in advance)."""
@@ -415,49 +366,5 @@ class RtiSolver:
         self._prep_time = prep
         sol = self.feedback(x0)
         self._restart = not sol.success
-        if sol.success and self.corrections:
-            sol = self._correct(x0, sol)
         sol.stats.extra["prepared_in_advance"] = in_advance
         return sol
-
-    def plan_violation(self) -> float:
-        """How far the plan violates its own path rows beyond its slacks [row units], at the
-        sub-steps the QP's rows see: 0 where its linearized rows told the truth about them."""
-        X, U, S = self._plan()
-        assert self.P is not None  # a plan always has its parameters
-        return self._violation(self.lin(X, U, self.P), S)
-
-    def _violation(self, lin: Linearization, S: FloatArray) -> float:
-        rows = self.tr.rows
-        v = lin.c + S @ self._slack_incidence.T  # each row with its slack: lo <= v <= hi
-        return float(max(np.max(rows.lo - v, initial=0.0), np.max(v - rows.hi, initial=0.0)))
-
-    def _correct(self, x0: npt.ArrayLike, sol: OcpSolution) -> OcpSolution:
-        """Up to ``corrections`` more unshifted iterations from x0 while the plan violates its
-        rows; their time is feedback time (they follow the measurement). The check is the
-        linearization the correction's QP is then built from. A correction whose QP fails keeps
-        the plan it started from (no restart: that plan is a solved step's)."""
-        assert self.P is not None  # the solve that ran before prepared one
-        first, extra, done = sol.stats, 0.0, 0
-        for _ in range(self.corrections):
-            t0 = time.perf_counter()
-            X, U, S = self._plan()
-            lin = self.lin(X, U, self.P)
-            violated = self._violation(lin, S) > self.correction_tol
-            if violated:
-                self._load(lin)
-            extra += time.perf_counter() - t0
-            if not violated:
-                break
-            nxt = self.feedback(x0)
-            extra += nxt.stats.feedback_time_s
-            done += 1
-            if not nxt.success:
-                break
-            sol = nxt
-        self.correction_iters += done
-        stats = dataclasses.replace(
-            sol.stats, preparation_time_s=first.preparation_time_s,
-            feedback_time_s=first.feedback_time_s + extra,
-            extra={**sol.stats.extra, "corrections": done})
-        return dataclasses.replace(sol, stats=stats)

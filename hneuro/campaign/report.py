@@ -25,37 +25,23 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import binomtest, spearmanr
 
 from hneuro.campaign.spec import base_subject_name
-from hneuro.campaign.table import MISMATCH_COLUMNS
+from hneuro.campaign.statistics import (
+    DASH,
+    Rate,
+    mcnemar_p,
+    quartile_edges,
+    spearman,
+)
+from hneuro.campaign.statistics import percentile as _pct
+from hneuro.campaign.table import read_trials, swept_columns, trials_file
 from hneuro.io.atomic import write_text_atomic
-from hneuro.io.mismatch import MUSCLE_FACTORS
+from hneuro.io.mismatch import MISMATCH_KEYS, MUSCLE_FACTORS
 from hneuro.io.names import ANKLE_MUSCLES, FES_MUSCLES
 
-DASH = "—"
-
-
-@dataclass(frozen=True)
-class Rate:
-    k: int
-    n: int
-
-    @property
-    def value(self) -> float | None:
-        return self.k / self.n if self.n else None
-
-    def interval(self) -> tuple[float, float] | None:
-        if not self.n:
-            return None
-        ci = binomtest(self.k, self.n).proportion_ci(0.95, method="exact")
-        return float(ci.low), float(ci.high)
-
-    def text(self) -> str:
-        if not self.n:
-            return DASH
-        lo, hi = self.interval()
-        return f"{self.k}/{self.n} = {100 * self.value:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
+MISMATCH_COLUMNS = {k: f"mismatch.{k}" for k in MISMATCH_KEYS}  # flat key → its column
+ACCEL_COLUMN = "disturbance.accel_amplitude_deg_s2"
 
 
 @dataclass
@@ -81,10 +67,6 @@ class VariantStats:
     estimate_missed: Rate = Rate(0, 0)
     estimate_false_alarm: Rate = Rate(0, 0)
     min_mu_df_estimated: float | None = None
-
-
-def _pct(x, q) -> float:
-    return float(np.percentile(x, q))
 
 
 def _theorem_counts(rows: list[dict], prefixes: tuple[str, ...]) -> dict[str, int]:
@@ -123,7 +105,7 @@ def variant_stats(name: str, rows: list[dict]) -> VariantStats:
     ok = [r for r in rows if r["status"] == "ok"]
     n = len(ok)
     clear = np.array([r["min_clearance_m"] for r in ok]) * 1e3
-    amp = np.array([r["accel_amplitude_deg_s2"] for r in ok])
+    amp = np.array([r.get(ACCEL_COLUMN, np.nan) for r in ok], float)
     hit = np.array([r["collided"] for r in ok], bool)
     med = np.array([r["solve_time_median_s"] for r in ok]) * 1e3
     p95 = np.array([r["solve_time_p95_s"] for r in ok]) * 1e3
@@ -169,7 +151,7 @@ def effective_factors(row: dict) -> dict[str, float] | None:
     """Plant ÷ model of every quantity a mismatch changes, as :func:`mismatched_subject`
     applies them: the body and device factors, and each muscle's factor times the table-wide
     one (``df.tau_max_scale``, …); None for a row of an older table (no mismatch columns)."""
-    if row.get(MISMATCH_COLUMNS["mass_scale"]) is None:
+    if any(c not in row for c in MISMATCH_COLUMNS.values()):
         return None
     out = {k: row[MISMATCH_COLUMNS[k]] for k in _BODY_FACTORS}
     for name in MUSCLE_FACTORS:
@@ -206,10 +188,6 @@ class MismatchStats:
     by_strongest: dict[str, list[BinStats]]  # variant → quartile bins of that factor
 
 
-def _quartile_edges(values: list[float]) -> list[float]:
-    return [float(e) for e in np.unique(np.quantile(values, [0.0, 0.25, 0.5, 0.75, 1.0]))]
-
-
 def _binned(ok: list[dict], key, edges: list[float]) -> list[BinStats]:
     out = []
     pairs = [(edges[0], edges[0])] if len(edges) == 1 else list(itertools.pairwise(edges))
@@ -231,7 +209,7 @@ def mismatch_stats(rows: list[dict], variants: list[str]) -> MismatchStats | Non
     # one value per trial: paired variants share their draws
     per_trial = {r["trial"]: r for r in ok}
     mags = [mismatch_magnitude(r) for r in per_trial.values()]
-    edges = _quartile_edges(mags)
+    edges = quartile_edges(mags)
     factors = {k: [effective_factors(r)[k] for r in per_trial.values()]
                for k in effective_factors(ok[0])}
     drawn = [k for k, vals in factors.items() if np.ptp(vals) > 0]
@@ -241,13 +219,12 @@ def mismatch_stats(rows: list[dict], variants: list[str]) -> MismatchStats | Non
         for v in variants:
             x = [np.log(effective_factors(r)[k]) for r in by[v]]
             y = [r["min_clearance_m"] for r in by[v]]
-            ok_n = len(x) > 2 and np.ptp(x) > 0 and np.ptp(y) > 0
-            rho[k][v] = float(spearmanr(x, y).statistic) if ok_n else None
+            rho[k][v] = spearman(x, y)
     strongest = max(drawn, default=None, key=lambda k: np.mean(
         [abs(x) for x in rho[k].values() if x is not None] or [0.0]))
     by_strongest: dict[str, list[BinStats]] = {}
     if strongest is not None:
-        s_edges = _quartile_edges(factors[strongest])
+        s_edges = quartile_edges(factors[strongest])
         by_strongest = {v: _binned(by[v], lambda r: effective_factors(r)[strongest], s_edges)
                         for v in variants}
     return MismatchStats(
@@ -317,19 +294,31 @@ class PairedStats:
     clearance_diff_mm: dict[str, float]  # a − b: median, p5, p95
 
 
-def grid_point(variant: str) -> str:
-    """The grid settings in a variant's name (``/N5/g300``; "" when the spec sweeps none)."""
-    parts = variant.split("/")
-    return "/".join(x for x in parts if x[:1] in "Ng" and x[1:2].isdigit())
+FORM_KEY = "controller.safety"
+
+
+def grid_points(rows: list[dict]) -> dict[str, str]:
+    """Each variant's grid cell: its swept settings but the safety form, as ``key=value``
+    joined by ``/`` ("" when the spec sweeps nothing else)."""
+    swept = [k for k in swept_columns(list(rows[0])) if k != FORM_KEY] if rows else []
+    cells = {}
+    for r in rows:
+        if r["variant"] not in cells:
+            cells[r["variant"]] = "/".join(f"{k.rpartition('.')[2]}={r[k]:g}"
+                                           if isinstance(r[k], float)
+                                           else f"{k.rpartition('.')[2]}={r[k]}"
+                                           for k in swept)
+    return cells
 
 
 def paired_stats(rows: list[dict], variants: list[str]) -> list[PairedStats]:
-    """Every pair of variants at the same grid point (:func:`grid_point`), compared trial by
+    """Every pair of variants in the same grid cell (:func:`grid_points`), compared trial by
     trial (the variants of a trial share every draw, so a difference is the controller's)."""
     ok = {(r["trial"], r["variant"]): r for r in rows if r["status"] == "ok"}
+    cell = grid_points(rows)
     out = []
     for a, b in itertools.combinations(variants, 2):
-        if grid_point(a) != grid_point(b):
+        if cell.get(a) != cell.get(b):
             continue
         both = sorted(t for t, v in ok if v == a and (t, b) in ok)
         ra, rb = [ok[(t, a)] for t in both], [ok[(t, b)] for t in both]
@@ -337,7 +326,7 @@ def paired_stats(rows: list[dict], variants: list[str]) -> list[PairedStats]:
         only_b = sum(y["collided"] and not x["collided"] for x, y in zip(ra, rb, strict=True))
         d = 1e3 * np.array([x["min_clearance_m"] - y["min_clearance_m"]
                             for x, y in zip(ra, rb, strict=True)])
-        p = (float(binomtest(only_a, only_a + only_b).pvalue) if only_a + only_b else None)
+        p = mcnemar_p(only_a, only_b)
         out.append(PairedStats(a, b, len(both), only_a, only_b, p,
                                {"median": _pct(d, 50), "p5": _pct(d, 5), "p95": _pct(d, 95)}
                                if d.size else {}))
@@ -352,15 +341,15 @@ def _of(k: int, n: int) -> str:
     return f"{k}/{n}" if n else DASH
 
 
-def _grid_lines(stats: list[VariantStats]) -> list[str]:
-    """One table over the grid points, a column per safety form: collided k/n [exact 95 %
-    interval] and the worst clearance (none when the spec sweeps no grid)."""
-    points = list(dict.fromkeys(grid_point(s.variant) for s in stats))
-    if points == [""]:
+def _grid_lines(stats: list[VariantStats], rows: list[dict]) -> list[str]:
+    """One table over the grid cells, a column per safety form: collided k/n [exact 95 %
+    interval] and the worst clearance (none when the spec sweeps nothing but the form)."""
+    rest = grid_points(rows)
+    if set(rest.values()) <= {""}:
         return []
-    rest = {s.variant: s.variant.split("/", 1)[1] for s in stats}  # without the form
-    forms = list(dict.fromkeys(s.variant.split("/", 1)[0] for s in stats))
-    cells = {(s.variant.split("/", 1)[0], rest[s.variant]): s for s in stats}
+    form = {r["variant"]: r.get(FORM_KEY, "scenario's") for r in rows}
+    forms = list(dict.fromkeys(form[s.variant] for s in stats))
+    cells = {(form[s.variant], rest[s.variant]): s for s in stats}
     L = ["", "## Grid: collisions per cell", "",
          "Collided k/n [exact 95 % interval], worst clearance [mm]; a column per safety form, "
          "the same trials in every cell.", "",
@@ -375,23 +364,26 @@ def _grid_lines(stats: list[VariantStats]) -> list[str]:
     return L
 
 
-def report_markdown(rows: list[dict], variants: list[str], *, title: str = "Campaign",
-                    spec_file: str | None = None, wall_time_s: float | None = None,
-                    workers: int | None = None,
+def variants_of(rows: list[dict]) -> list[str]:
+    """The variant names in the table's order (trial-major, the spec's variant order)."""
+    return list(dict.fromkeys(r["variant"] for r in rows))
+
+
+def report_markdown(rows: list[dict], *, title: str = "Campaign",
                     stats: list[VariantStats] | None = None) -> str:
-    """The report's text; ``stats`` (in ``variants`` order) when already computed."""
+    """The report's text, a function of the table's rows alone; ``stats`` (in the table's
+    variant order) when already computed."""
+    variants = variants_of(rows)
     by = {v: [r for r in rows if r["variant"] == v] for v in variants}
     stats = stats or [variant_stats(v, by[v]) for v in variants]
     trials = sorted({r["trial"] for r in rows})
-    L = [f"# {title}", ""]
-    if spec_file:
-        L.append(f"Spec: `{spec_file}`. ")
+    L = [f"# {title}", "",
+         "Generated by `hneuro report` from this folder's trials table; do not edit (prose "
+         "goes in notes.md).", ""]
     L.append(f"{len(trials)} trial(s) × {len(variants)} variant(s) = {len(rows)} swing(s) in "
              "the table. Every variant of a trial faces the same subject, obstacle and "
              "disturbance. Rates are k/n with exact 95 % intervals; \"—\" means no trial "
              "behind the number.")
-    if wall_time_s is not None:
-        L.append(f"This call ran in {wall_time_s:.1f} s on {workers} Dask worker(s).")
     L += ["", "## Safety outcomes", "",
           "| variant | ok | errors | collided | reached target | worst clearance [mm] | "
           "p5 [mm] | median [mm] |", "|---|---|---|---|---|---|---|---|"]
@@ -401,7 +393,7 @@ def report_markdown(rows: list[dict], variants: list[str], *, title: str = "Camp
                  f"{s.reached.text()} | {_f(c.get('worst'), '+.2f')} | {_f(c.get('p5'), '+.2f')}"
                  f" | {_f(c.get('median'), '+.2f')} |")
     L += ["", "Clearance is the minimum over 1 ms plant samples of ‖z_toe − z_c‖ − R."]
-    L += _grid_lines(stats)
+    L += _grid_lines(stats, rows)
     pairs = paired_stats(rows, variants)
     if pairs:
         L += ["", "## Paired: variant against variant on the same trials", "",
@@ -513,16 +505,28 @@ def report_markdown(rows: list[dict], variants: list[str], *, title: str = "Camp
 
 
 def _rate_json(d: dict) -> dict:
-    r = Rate(**d)
-    return {"k": r.k, "n": r.n, "rate": r.value, "ci95": r.interval()}
+    return Rate(**d).to_json()
 
 
-def write_report(out_dir: str | Path, rows: list[dict], variants: list[str], **kw) -> Path:
+def report_title(folder: str | Path) -> str:
+    return f"Campaign {Path(folder).resolve().name}"
+
+
+def regenerate(folder: str | Path, out: str | Path | None = None) -> Path:
+    """``hneuro report``: a campaign folder's ``report.md`` (or ``out``) from its trials table
+    (``trials.csv`` or the committed ``trials.csv.gz``) alone."""
+    rows = read_trials(trials_file(folder))
+    target = Path(out) if out is not None else Path(folder) / "report.md"
+    return write_text_atomic(target, report_markdown(rows, title=report_title(folder)))
+
+
+def write_report(out_dir: str | Path, rows: list[dict]) -> Path:
     """``report.md`` and ``report.json`` (the per-variant statistics and the findings)."""
     out = Path(out_dir)
+    variants = variants_of(rows)
     per_variant = [variant_stats(v, [r for r in rows if r["variant"] == v]) for v in variants]
     path = write_text_atomic(out / "report.md",
-                             report_markdown(rows, variants, stats=per_variant, **kw))
+                             report_markdown(rows, title=report_title(out), stats=per_variant))
     stats = {s.variant: asdict(s) for s in per_variant}
     for s in stats.values():
         for key in ("collided", "reached", "left_C", "left_C_prime", "estimate_missed",

@@ -26,7 +26,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from hneuro.campaign.spec import CampaignSpec, sample_trial, trial_keys, variant_by_name
-from hneuro.campaign.table import TrialStore, error_row
+from hneuro.campaign.table import TrialStore, columns, error_row
 from hneuro.campaign.trial import run_trial
 from hneuro.io.atomic import write_text_atomic
 from hneuro.io.errors import ConfigError
@@ -125,7 +125,7 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int | None
 
     out = Path(out_dir)
     _prepare_folder(spec, out, resume)
-    store = TrialStore(out / "trials.csv")
+    store = TrialStore(out / "trials.csv", columns(spec))
     store.load()
     order = trial_keys(spec)
     pending = [k for k in order if k not in store.rows]
@@ -168,8 +168,8 @@ def run_campaign(spec: CampaignSpec, out_dir: str | Path, *, workers: int | None
                         continue
                     else:
                         message = _describe(fut.exception())
-                        row = error_row(variants[key[1]], sample_trial(spec, key[0]), message,
-                                        attempt)
+                        row = error_row(spec, variants[key[1]], sample_trial(spec, key[0]),
+                                        message, attempt)
                         errors += 1
                     fut.release()
                     store.append(row)

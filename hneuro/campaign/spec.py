@@ -1,61 +1,51 @@
-"""A campaign: many disturbed swings over sampled subjects, obstacles and disturbances.
+"""A campaign: many disturbed swings over sampled subjects, obstacles, people and disturbances.
 
 The specification is one TOML file (validated like every other input; relative paths are relative
 to it). Every key is declared once, with its unit, default and range, in
-:data:`hneuro.io.settings.CAMPAIGN` (``hneuro schema campaign``); the obstacle and disturbance keys
-are the scenario file's, in the same units. Ranges are ``[low, high]`` (uniform) or a single
-number (fixed)::
+:data:`hneuro.io.settings.CAMPAIGN` (``hneuro schema campaign``). A campaign varies scenario
+settings in two ways, both by the scenario keys' own names and units (``hneuro schema
+scenario``):
+
+- **draws**, one per trial: ``[obstacle]``, ``[disturbance]``, ``[mismatch]``, ``[plant]`` and
+  ``[sensing]`` give a range ``[low, high]`` (uniform; factors of ``[mismatch]`` uniform in their
+  logarithm) or one number (fixed) for a scenario key;
+- **variants**, every combination run on every trial: ``[variants]`` gives a list of values for
+  any dotted scenario key.
+
+::
 
     trials = 200                  # per variant
     seed = 1
-    scenario = "my_scenario.toml" # optional: controller, swing and fatigue settings
+    scenario = "uncertain_person" # optional: the scenario the draws and variants change
     [subjects]
-    files = ["../urdf/subjects/example.toml"]     # one drawn per trial (uniformly)
+    files = ["example"]           # one drawn per trial (uniformly)
     height_m = [1.55, 1.95]       # optional: rescale the drawn subject (Winter's fractions are
     mass_kg = [50.0, 100.0]       # linear, so segment lengths and masses scale with H and M)
     [obstacle]                    # relative to each trial's own desired toe path
-    along_swing = [0.3, 0.7]      # fraction of the swing time at which the centre is on the path
-    below_path_m = [0.0, 0.02]    # how far below that path point the centre sits [m]
+    along_swing = [0.3, 0.7]
+    below_path_m = [0.0, 0.02]
     radius_m = [0.03, 0.05]
-    [disturbance]                 # Section V's sinusoids, one phase for every channel
+    [disturbance]
     accel_amplitude_deg_s2 = [0.0, 48.3]
-    activation_amplitude = [0.0, 0.025]
-    frequency_hz = [1.0, 3.0]
-    phase_deg = [0.0, 360.0]      # read as radians (TrialSetting, trials.csv: phase_rad)
-    [mismatch]                    # optional: the plant is another person (plant ÷ model)
-    mass_scale = [0.8, 1.2]       # any factor of a scenario's [mismatch], drawn log-uniformly
+    phase_deg = [0.0, 360.0]
     [mismatch.muscles.df]
-    tau_max_scale = [0.5, 1.2]    # one muscle's own factor, times the table-wide one
-    [plant]
-    fes_delay_s = [0.0, 0.05]     # optional: FES electromechanical delay [s]
-    [sensing]                     # optional: measurement noise [rad, rad/s] and delay [s]
-    q_noise_rad = [0.0, 0.001]
-    [variants]                    # every combination is a variant
-    safety = ["robust", "nominal", "euclidean"]
-    fatigue_cbf = [true]
-    solver = ["rti"]
-    full_state = [false]          # true: the idealized loop (a, μ measured), for comparison
-    horizon = [5, 20]             # optional grids: the controller's N and γ₁
-    gamma_obstacle = [100.0, 1500.0]
+    tau_max_scale = [0.5, 1.2]
+    [variants]
+    "controller.safety" = ["robust", "nominal", "euclidean"]
+    "controller.solver" = ["rti"]
+    "controller.gamma_obstacle" = [30.0, 1500.0]
 
-A trial is a pure function of (spec, variant, trial index): its random draws come from the
-generator seeded with ``(seed, index)`` and do not depend on the variant, so all variants of one
-trial face the same subject, obstacle and disturbance (paired comparisons), and a worker that
-reuses a built controller resets everything a swing could leave behind. Running a trial is
-:mod:`hneuro.campaign.trial`; this module only reads the spec and draws the trials.
+A trial is a pure function of (spec, variant, trial index): its draws come from the generator
+seeded with ``(seed, index)``, in the schema's order, and do not depend on the variant, so all
+variants of one trial face the same subject, obstacle, person and disturbance (paired
+comparisons). A fixed value draws nothing from the generator. The measurement noise of trial i
+is seeded from a child of the trial's seed sequence (``sensing.seed``), the same for every
+variant. :func:`trial_scenario` turns a trial and a variant into one scenario (through
+:func:`hneuro.io.scenario.override`, the one way to vary a setting); running it is
+:mod:`hneuro.campaign.trial`.
 
-``[mismatch]``, ``[plant] fes_delay_s`` and ``[sensing]`` default to the scenario file's values
-(fixed); a key given here replaces the scenario's. They are drawn after every older key, in the
-schema's order, and a fixed value draws nothing from the generator, so a spec that gives none
-of them draws exactly the trials it drew before they existed. Factors are ratios and drawn
-uniformly in their logarithm; delays and noise levels uniformly. The measurement noise of trial
-i is seeded from (seed, i) too (a child of the trial's seed sequence, so it does not depend on
-which keys are drawn), the same for every variant; the scenario's ``sensing.seed`` is unused.
-``full_state`` is a variant, not a draw: the idealized and the device's loop are two
-controllers run on the same trials.
-
-The old spelling ``phase_rad`` (radians; ``[0.0, 6.2832]`` was the full circle) still reads, with
-a notice, and gives the very same ranges and draws as before.
+Adding a key to the scenario schema makes it a variant with no other change. The old short
+variant names (``safety``, ``solver``, ``horizon``, …) still read, with a notice.
 """
 
 from __future__ import annotations
@@ -64,18 +54,35 @@ import hashlib
 import itertools
 import json
 import re
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from hneuro.io.bundled import resolve_campaign, resolve_scenario, resolve_subject
-from hneuro.io.mismatch import MISMATCH_KEYS, MUSCLE_FACTORS, NO_MISMATCH, Mismatch
-from hneuro.io.names import FES_MUSCLES, SEGMENTS
-from hneuro.io.scenario import Disturbance, SensingSpec, load_scenario
-from hneuro.io.settings import CAMPAIGN
+from hneuro.io.errors import ConfigError
+from hneuro.io.names import SEGMENTS
+from hneuro.io.scenario import Scenario, load_scenario, override, setting_of
+from hneuro.io.settings import CAMPAIGN, SCENARIO, Setting
 from hneuro.io.subject import Segment, Subject, load_subject
-from hneuro.io.tables import Table, read_toml
+from hneuro.io.tables import Table, notice, read_toml
+
+# The variant keys before any scenario key could be swept, and the key each now is.
+OLD_VARIANT_KEYS = {
+    "safety": "controller.safety", "fatigue_cbf": "controller.fatigue_cbf",
+    "solver": "controller.solver", "full_state": "sensing.full_state",
+    "horizon": "controller.horizon", "gamma_obstacle": "controller.gamma_obstacle",
+    "observer_time_constant_s": "controller.observer_time_constant_s",
+}
+# How a variant's name shows a value: the historical short forms, else ``name=value``.
+_LABELS = {
+    "controller.safety": str,
+    "controller.fatigue_cbf": lambda v: "fcbf" if v else "no-fcbf",
+    "controller.solver": str,
+    "sensing.full_state": lambda v: "full-state" if v else "device",
+}
+SEED_KEY = "sensing.seed"  # drawn per trial from its own child stream, not from a range
 
 
 @dataclass(frozen=True)
@@ -100,30 +107,40 @@ class Range:
 
 
 @dataclass(frozen=True)
-class Variant:
-    """One controller configuration that every trial is run with."""
+class Draw:
+    """One scenario key drawn per trial: ``key`` (dotted, the scenario's unit) from ``range``,
+    uniformly in the logarithm when ``log`` (ratios)."""
 
-    safety: str
-    fatigue_cbf: bool
-    solver: str
-    full_state: bool = False  # the idealized loop: a and μ measured instead of estimated
-    horizon: int | None = None  # None: the scenario's
-    gamma_obstacle: float | None = None  # None: the scenario's
-    observer_time_constant_s: float | None = None  # None: the scenario's; 0: off
-    rti_corrections: int | None = None  # None: the scenario's; RTI only
+    key: str
+    range: Range
+    log: bool = False
+
+    def sample(self, rng: np.random.Generator) -> float:
+        return self.range.draw_log(rng) if self.log else self.range.draw(rng)
+
+
+def variant_label(key: str, value: Any) -> str:
+    """How a variant's name shows ``key = value``."""
+    label = _LABELS.get(key)
+    if label is not None:
+        return label(value)
+    return f"{key.rpartition('.')[2]}={value:g}" if isinstance(value, float) else \
+        f"{key.rpartition('.')[2]}={value}"
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One controller configuration that every trial is run with: scenario overrides by dotted
+    key (the values in the spec's order), and the name that labels its rows."""
+
+    overrides: tuple[tuple[str, Any], ...] = ()
 
     @property
     def name(self) -> str:
-        # the device's loop keeps the names variants had before it existed; the grids' settings
-        # are appended only when the spec sweeps them
-        base = f"{self.safety}/{'fcbf' if self.fatigue_cbf else 'no-fcbf'}/{self.solver}"
-        base = f"{base}/full-state" if self.full_state else base
-        if self.horizon is not None:
-            base += f"/N{self.horizon}"
-        base += f"/g{self.gamma_obstacle:g}" if self.gamma_obstacle is not None else ""
-        tau = self.observer_time_constant_s
-        base += f"/observer{tau:g}s" if tau is not None else ""
-        return base + (f"/corr{self.rti_corrections}" if self.rti_corrections is not None else "")
+        return "/".join(variant_label(k, v) for k, v in self.overrides) or "scenario"
+
+    def settings(self) -> dict[str, Any]:
+        return dict(self.overrides)
 
 
 @dataclass(frozen=True)
@@ -133,24 +150,11 @@ class CampaignSpec:
     subject_files: tuple[Path, ...]
     height_m: Range | None
     mass_kg: Range | None
-    along_swing: Range
-    below_path_m: Range
-    radius_m: Range
-    accel_amplitude_deg_s2: Range
-    activation_amplitude: Range
-    frequency_hz: Range
-    phase_rad: Range
+    draws: tuple[Draw, ...]  # in the schema's order: the order of the generator's draws
     variants: tuple[Variant, ...]
+    swept: tuple[str, ...] = ()  # the dotted scenario keys [variants] gives, in its order
     scenario_file: Path | None = None
     file: Path | None = None
-    # flat mismatch key (hneuro.io.mismatch.MISMATCH_KEYS, in that order) → its range; fixed
-    # at the scenario's factor where the spec gives none
-    mismatch: dict[str, Range] = field(
-        default_factory=lambda: {k: Range.fixed(v) for k, v in NO_MISMATCH.flat().items()})
-    fes_delay_s: Range = Range.fixed(0.0)
-    q_noise_rad: Range = Range.fixed(0.0)
-    dq_noise_rad_s: Range = Range.fixed(0.0)
-    sensing_delay_s: Range = Range.fixed(0.0)
 
     def fingerprint(self) -> str:
         """SHA-256 of the spec and the contents of every file it names: a resumed campaign
@@ -161,51 +165,89 @@ class CampaignSpec:
                 h.update(Path(f).read_bytes())
         return h.hexdigest()
 
+    def scenario(self) -> Scenario:
+        """The scenario every trial starts from (its file's, or the defaults)."""
+        return load_scenario(self.scenario_file)
+
 
 @dataclass(frozen=True)
 class TrialSetting:
-    """What trial ``index`` draws (SI units but the disturbance's °/s², as in the spec)."""
+    """What trial ``index`` draws: its subject file (rescaled to ``height_m`` [m], ``mass_kg``
+    [kg] unless None) and a value for every drawn scenario key, in the key's unit."""
 
     index: int
     subject_file: Path
-    height_m: float | None  # None: the file's subject as it is
+    height_m: float | None
     mass_kg: float | None
-    along_swing: float
-    below_path_m: float
-    radius_m: float
-    accel_amplitude_deg_s2: float
-    activation_amplitude: float
-    frequency_hz: float
-    phase_rad: float
-    # the plant as another person: every factor under its flat key (1 where none applies)
-    mismatch: dict[str, float] = field(default_factory=NO_MISMATCH.flat)
-    fes_delay_s: float = 0.0  # [s]
-    q_noise_rad: float = 0.0  # [rad], standard deviation
-    dq_noise_rad_s: float = 0.0  # [rad/s], standard deviation
-    sensing_delay_s: float = 0.0  # [s]
+    values: dict[str, float]  # dotted scenario key → value (fixed ones too)
     sensing_seed: int = 0  # of the measurement noise, from (seed, index)
 
-    def disturbance(self) -> Disturbance:
-        return Disturbance(enabled=True,
-                           accel_amplitude_rad_s2=float(np.deg2rad(self.accel_amplitude_deg_s2)),
-                           activation_amplitude=self.activation_amplitude,
-                           frequency_hz=self.frequency_hz, phase_rad=self.phase_rad)
-
-    def plant_mismatch(self) -> Mismatch:
-        """The drawn factors as the closed loop takes them."""
-        return Mismatch.from_flat(self.mismatch)
-
-    def sensing(self, full_state: bool) -> SensingSpec:
-        """What the device measures in this trial (``full_state``: the variant's loop)."""
-        return SensingSpec(full_state=full_state, q_noise_rad=self.q_noise_rad,
-                           dq_noise_rad_s=self.dq_noise_rad_s, delay_s=self.sensing_delay_s,
-                           seed=self.sensing_seed)
+    def overrides(self) -> dict[str, Any]:
+        return {**self.values, SEED_KEY: self.sensing_seed}
 
 
 # ----------------------------------------------------------------------------- reading a spec
-def _range(tab: Table, name: str) -> Range | None:
-    low_high = tab.get(name)
-    return None if low_high is None else Range(*low_high)
+def draw_settings() -> tuple[Setting, ...]:
+    """The campaign's ranges over scenario keys, in declaration (= draw) order."""
+    return tuple(s for s in CAMPAIGN.settings if s.kind == "range" and s.key in SCENARIO)
+
+
+def _read_draws(root: Table, base: Scenario) -> tuple[Draw, ...]:
+    """Every range of the spec over a scenario key; a key the spec does not give is fixed at
+    its campaign default, or (none declared) at the scenario's value."""
+    tables: dict[str, Table] = {}
+
+    def table(path: str) -> Table:
+        if path not in tables:
+            parent, _, name = path.rpartition(".")
+            tables[path] = (table(parent) if parent else root).sub(name)
+        return tables[path]
+
+    draws = []
+    for s in draw_settings():
+        path, _, name = s.key.rpartition(".")
+        tab = table(path)
+        renamed = any(r.new == s.key for r in CAMPAIGN.renamed)
+        (low_high, old) = tab.get_renamed(name) if renamed else (tab.get(name), False)
+        if old:  # the only old spelling is phase_rad: the same range in degrees
+            low_high = tuple(float(np.rad2deg(x)) for x in low_high)
+        if low_high is None:
+            low_high = (setting_of(base, s.key),) * 2
+        draws.append(Draw(s.key, Range(*map(float, low_high)), log=s.key.startswith("mismatch.")))
+    for path in sorted(tables, key=len, reverse=True):  # innermost first
+        tables[path].done()
+    return tuple(draws)
+
+
+def _read_variants(tab: Table, base: Scenario, file: Path) -> tuple[tuple[str, ...],
+                                                                   tuple[Variant, ...]]:
+    """The swept keys and every combination of their values, each checked by building its
+    scenario (a bad value names ``variants.<key>`` in the spec)."""
+    grid: dict[str, list] = {}
+    for name in tab.names():
+        raw = tab.raw(name)
+        key = name
+        if name in OLD_VARIANT_KEYS:
+            key = OLD_VARIANT_KEYS[name]
+            notice(file, f"variants.{name}", f"old spelling, read as \"{key}\"; rename it")
+        elif name == "rti_corrections":
+            raise tab.error(name, "removed: RTI's correction iterations lost to plain RTI "
+                            "(experiments/forms_corrected); delete the key")
+        if key not in SCENARIO or "<" in key:
+            raise tab.error(name, "not a scenario key (hneuro schema scenario lists them; "
+                            "write it dotted and quoted: \"controller.gamma_obstacle\")")
+        if key in grid:
+            raise tab.error(name, f"sweeps {key} twice")
+        if not isinstance(raw, list) or not raw:
+            raise tab.error(name, f"must be a non-empty list of values, got {raw!r}")
+        if len({json.dumps(v) for v in raw}) != len(raw):
+            raise tab.error(name, f"lists a value twice: {raw!r}")
+        grid[key] = raw
+    variants = tuple(Variant(tuple(zip(grid, combo, strict=True)))
+                     for combo in itertools.product(*grid.values()))
+    for v in variants:  # every key, value and cross-key rule, before any trial runs
+        override(base, v.settings(), source=file, key_prefix="variants.")
+    return tuple(grid), variants
 
 
 def load_campaign(path: str | Path) -> CampaignSpec:
@@ -218,7 +260,7 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     scenario_file = None
     if root.has("scenario"):
         scenario_file = resolve_scenario(root.get("scenario"), path.parent)
-    scenario = load_scenario(scenario_file)  # the defaults of what the spec does not draw
+    base = load_scenario(scenario_file)
 
     t = root.sub("subjects")
     subject_files = tuple(resolve_subject(f, path.parent) for f in t.get("files"))
@@ -231,71 +273,27 @@ def load_campaign(path: str | Path) -> CampaignSpec:
             raise root.error("subjects", f"{f} describes its own URDF ([model]); it cannot be "
                              "rescaled by height_m / mass_kg")
 
-    t = root.sub("obstacle")
-    along = _range(t, "along_swing")
-    below = _range(t, "below_path_m")
-    radius = _range(t, "radius_m")
-    t.done()
-
-    t = root.sub("disturbance")
-    accel = _range(t, "accel_amplitude_deg_s2")
-    act = _range(t, "activation_amplitude")
-    freq = _range(t, "frequency_hz")
-    (low, high), in_rad = t.get_renamed("phase_deg")
-    # the old phase_rad is used as written, so an old spec draws (and fingerprints) as before
-    phase = Range(low, high) if in_rad else Range(float(np.deg2rad(low)),
-                                                  float(np.deg2rad(high)))
-    t.done()
-
-    mismatch = _mismatch_ranges(root.sub("mismatch"), scenario.mismatch.flat())
-
-    t = root.sub("plant")
-    fes_delay = _range(t, "fes_delay_s") or Range.fixed(scenario.fes_delay_s)
-    t.done()
-
-    t = root.sub("sensing")
-    sens = scenario.sensing
-    q_noise = _range(t, "q_noise_rad") or Range.fixed(sens.q_noise_rad)
-    dq_noise = _range(t, "dq_noise_rad_s") or Range.fixed(sens.dq_noise_rad_s)
-    sensing_delay = _range(t, "delay_s") or Range.fixed(sens.delay_s)
-    t.done()
-
-    t = root.sub("variants")
-    safety, fatigue, solver, full, horizons, gammas, taus, corrections = (
-        t.get(k) for k in ("safety", "fatigue_cbf", "solver", "full_state", "horizon",
-                           "gamma_obstacle", "observer_time_constant_s", "rti_corrections"))
-    t.done()
+    draws = _read_draws(root, base)
+    swept, variants = _read_variants(root.sub("variants"), base, path)
     root.done()
-    full = full or (sens.full_state,)
-    horizons = tuple(int(n) for n in horizons) if horizons else (None,)
-    gammas = tuple(float(g) for g in gammas) if gammas else (None,)
-    taus = tuple(float(x) for x in taus) if taus else (None,)
-    corrections = tuple(int(k) for k in corrections) if corrections else (None,)
-    variants = tuple(Variant(*v) for v in itertools.product(safety, fatigue, solver, full,
-                                                             horizons, gammas, taus,
-                                                             corrections))
-    return CampaignSpec(trials=trials, seed=seed, subject_files=subject_files, height_m=height,
-                        mass_kg=mass, along_swing=along, below_path_m=below, radius_m=radius,
-                        accel_amplitude_deg_s2=accel, activation_amplitude=act,
-                        frequency_hz=freq, phase_rad=phase, variants=variants,
-                        scenario_file=scenario_file, file=path, mismatch=mismatch,
-                        fes_delay_s=fes_delay, q_noise_rad=q_noise, dq_noise_rad_s=dq_noise,
-                        sensing_delay_s=sensing_delay)
+    spec = CampaignSpec(trials=trials, seed=seed, subject_files=subject_files, height_m=height,
+                        mass_kg=mass, draws=draws, variants=variants, swept=swept,
+                        scenario_file=scenario_file, file=path)
+    try:  # the draws' extremes against the scenario's cross-key rules
+        trial_scenario(spec, variants[0], _extreme_setting(spec), base)
+    except ConfigError as exc:
+        raise ConfigError(path, exc.key, f"at the ends of the ranges: {exc.problem}") from None
+    return spec
 
 
-def _mismatch_ranges(tab: Table, base: dict[str, float]) -> dict[str, Range]:
-    """The ``[mismatch]`` table's ranges under their flat keys, in :data:`MISMATCH_KEYS` order;
-    a factor the spec does not give is fixed at ``base`` (the scenario's). An unknown factor or
-    muscle is an unknown key (:meth:`Table.done`)."""
-    given: dict[str, Range | None] = {k: _range(tab, k) for k in MISMATCH_KEYS if "." not in k}
-    muscles = tab.sub("muscles")
-    for g in FES_MUSCLES:
-        t = muscles.sub(g)
-        given |= {f"muscles.{g}.{n}": _range(t, n) for n in MUSCLE_FACTORS}
-        t.done()
-    muscles.done()
-    tab.done()
-    return {k: given[k] or Range.fixed(base[k]) for k in MISMATCH_KEYS}
+def _range(tab: Table, name: str) -> Range | None:
+    low_high = tab.get(name)
+    return None if low_high is None else Range(*low_high)
+
+
+def _extreme_setting(spec: CampaignSpec) -> TrialSetting:
+    return TrialSetting(0, spec.subject_files[0], None, None,
+                        {d.key: d.range.high for d in spec.draws})
 
 
 # ----------------------------------------------------------------------------- one trial
@@ -306,22 +304,27 @@ def sample_trial(spec: CampaignSpec, index: int) -> TrialSetting:
     f = spec.subject_files[int(rng.integers(len(spec.subject_files)))]
     height = spec.height_m.draw(rng) if spec.height_m else None
     mass = spec.mass_kg.draw(rng) if spec.mass_kg else None
-    # Keyword arguments are evaluated left to right: this is the draw order, do not reorder.
-    old = dict(
-        along_swing=spec.along_swing.draw(rng), below_path_m=spec.below_path_m.draw(rng),
-        radius_m=spec.radius_m.draw(rng),
-        accel_amplitude_deg_s2=spec.accel_amplitude_deg_s2.draw(rng),
-        activation_amplitude=spec.activation_amplitude.draw(rng),
-        frequency_hz=spec.frequency_hz.draw(rng), phase_rad=spec.phase_rad.draw(rng))
-    # Drawn after all of the above (fixed values draw nothing), so older specs are unchanged.
-    mismatch = {k: r.draw_log(rng) for k, r in spec.mismatch.items()}
-    new = dict(fes_delay_s=spec.fes_delay_s.draw(rng), q_noise_rad=spec.q_noise_rad.draw(rng),
-               dq_noise_rad_s=spec.dq_noise_rad_s.draw(rng),
-               sensing_delay_s=spec.sensing_delay_s.draw(rng))
+    values = {d.key: d.sample(rng) for d in spec.draws}  # dict order: the draw order
     # A child stream: the noise of trial i does not change when another key becomes a range.
     noise_seed = int(seq.spawn(1)[0].generate_state(1)[0])
-    return TrialSetting(index=index, subject_file=f, height_m=height, mass_kg=mass, **old,
-                        mismatch=mismatch, **new, sensing_seed=noise_seed)
+    return TrialSetting(index=index, subject_file=f, height_m=height, mass_kg=mass,
+                        values=values, sensing_seed=noise_seed)
+
+
+def trial_subject(setting: TrialSetting) -> Subject:
+    """The trial's subject: its file's, rescaled if the spec draws height or mass."""
+    subject = load_subject(setting.subject_file)
+    if setting.height_m is None and setting.mass_kg is None:
+        return subject
+    return rescaled_subject(subject, setting.height_m, setting.mass_kg)
+
+
+def trial_scenario(spec: CampaignSpec, variant: Variant, setting: TrialSetting,
+                   base: Scenario | None = None) -> Scenario:
+    """The one scenario of (trial, variant): the spec's scenario (``base``, if already read)
+    with the trial's draws and the variant's settings."""
+    base = spec.scenario() if base is None else base
+    return override(base, {**setting.overrides(), **variant.settings()}, source=spec.file)
 
 
 def rescaled_subject(subject: Subject, height_m: float | None, mass_kg: float | None) -> Subject:
@@ -356,4 +359,3 @@ def trial_keys(spec: CampaignSpec) -> list[tuple[int, str]]:
 
 def variant_by_name(spec: CampaignSpec) -> dict[str, Variant]:
     return {v.name: v for v in spec.variants}
-

@@ -27,9 +27,9 @@ Forms (:data:`~hneuro.io.names.SAFETY_FORMS`), each a row g ≥ 0 at every const
   constrained samples (Zeng, Zhang, Sreenath, "Safety-critical model predictive control with
   discrete-time control barrier function", ACC 2021, the paper's ref. [22]), with
   1 − λ = exp(−γ h_s) for a sample spacing h_s [s], the exact sampled decay of ḣ = −γh, so the
-  γ sweeps mean the same for it; ``[controller] discrete_robust = true`` subtracts h_s ξ(x_j),
-  the robust term integrated over one sample; ``[controller] discrete_lookahead_s = κ``
-  puts the obstacle row on h₁ + κḣ₁ (an exponential CBF, :func:`barrier_row`).
+  γ sweeps mean the same for it. It carries no robust term (subtracting h_s ξ(x_j), the robust
+  term over one sample, and an obstacle row on h₁ + κḣ₁, an exponential CBF, were tried and
+  removed: README, Safety forms).
 
 Never less safe than nominal. Neither robust-relaxed nor robust-tunable alone kept the toe out
 of the disc at γ = 300 (single runs, both subjects, RTI): on the boundary both still demand
@@ -81,10 +81,8 @@ class FormFlags:
 Structure = tuple[bool, bool]
 
 
-def form_flags(form: str, *, tunable_lambda: float = 0.0,
-               discrete_robust: bool = False) -> FormFlags:
-    """The :class:`FormFlags` of a safety form (``tunable_lambda``: λ of robust-tunable;
-    ``discrete_robust``: the discrete form with its robust margin)."""
+def form_flags(form: str, *, tunable_lambda: float = 0.0) -> FormFlags:
+    """The :class:`FormFlags` of a safety form (``tunable_lambda``: λ of robust-tunable)."""
     if form not in SAFETY_FORMS:
         raise ValueError(f"safety form must be one of {SAFETY_FORMS}, got {form!r}")
     return {
@@ -93,7 +91,7 @@ def form_flags(form: str, *, tunable_lambda: float = 0.0,
         "euclidean": FormFlags(0.0, 0.0, 0.0, 0.0, False),
         "robust-relaxed": FormFlags(1.0, 1.0, 0.0, 0.0, True, True),
         "robust-tunable": FormFlags(1.0, 1.0, float(tunable_lambda), 0.0, False, True),
-        "discrete": FormFlags(0.0, float(discrete_robust), 0.0, 1.0, False),
+        "discrete": FormFlags(0.0, 0.0, 0.0, 1.0, False),
     }[form]
 
 
@@ -159,24 +157,16 @@ def fatigue_robust_term(mu, a, T_f, T_r, mu_min):
 
 
 def barrier_row(h, h_dot, xi, gamma, beta, rho, *, omega=1.0, xi_decay=0.0, h_ref=1.0,
-                discrete=0.0, h_prev=0.0, xi_prev=0.0, h_s=1.0, lookahead=0.0, h_dot_prev=0.0):
+                discrete=0.0, h_prev=0.0, h_s=1.0):
     """The constraint g ≥ 0 of a form (its numbers from :func:`form_flags`):
 
-    (1 − δ) [β (ḣ + ω γ h − ρ e^(−λ h/h_ref) ξ) + (1 − β) h] + δ [H − e^(−γ h_s) H_prev
-    − ρ h_s ξ_prev],  H = h + κ ḣ,
+    (1 − δ) [β (ḣ + ω γ h − ρ e^(−λ h/h_ref) ξ) + (1 − β) h] + δ [h − e^(−γ h_s) h_prev],
 
-    δ = ``discrete``, λ = ``xi_decay``, κ = ``lookahead`` [s]; h_prev, ḣ_prev and ξ_prev at the
-    previous sample, h_s [s] apart. With the defaults (ω = 1, λ = 0, δ = 0, κ = 0) it is the
-    paper's ḣ + γh − ρξ, numerically exact.
-
-    κ > 0 makes the discrete row an exponential CBF (Nguyen & Sreenath, "Exponential control
-    barrier functions for enforcing high relative-degree safety-critical constraints", ACC
-    2016): H ≥ 0 with h ≥ 0 at the start keeps h ≥ 0 (ḣ ≥ −h/κ), and H responds to the
-    acceleration within one sample, where h responds only to its integral.
+    δ = ``discrete``, λ = ``xi_decay``; h_prev at the previous sample, h_s [s] apart. With the
+    defaults (ω = 1, λ = 0, δ = 0) it is the paper's ḣ + γh − ρξ, numerically exact.
     """
     # cs.exp takes floats and symbols alike
     weight = cs.exp(-xi_decay * h / h_ref)
     continuous = beta * (h_dot + omega * gamma * h - rho * weight * xi) + (1.0 - beta) * h
-    sampled = (h + lookahead * h_dot - cs.exp(-gamma * h_s) * (h_prev + lookahead * h_dot_prev)
-               - rho * h_s * xi_prev)
+    sampled = h - cs.exp(-gamma * h_s) * h_prev
     return (1.0 - discrete) * continuous + discrete * sampled

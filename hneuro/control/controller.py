@@ -70,10 +70,7 @@ def make_solver(name: str, desc: OcpDescription, settings: ControllerSettings, *
         # QP to ~0.1 s; it is then a fallback, not a stall.
         return RtiSolver(desc, backend=rti_backend or settings.rti_qp, qp_max_iter=40,
                          qp_max_iter_in=50, compiled=compiled, init_sqp_iters=rti_init_iters,
-                         restart_sqp_iters=rti_restart_iters,
-                         fallback_backend=(None if settings.rti_qp_fallback == "none"
-                                           else settings.rti_qp_fallback),
-                         corrections=settings.rti_corrections)
+                         restart_sqp_iters=rti_restart_iters)
     raise ValueError(f"solver must be one of {SOLVERS}, got {name!r}")
 
 
@@ -90,7 +87,6 @@ class Decision:
     iterations: int  # Ipopt iterations, or the RTI feedback's QP iterations
     status: str
     slack_active: bool
-    corrections: int = 0  # RTI iterations after the first, where its plan misled (solvers.rti)
 
 
 def place_obstacle(scenario: Scenario, reference: Reference) -> ObstacleShape:
@@ -144,9 +140,6 @@ class MpcController:
         self._built: dict[Structure, tuple[MpcProblem, OcpSolver]] = {}
         self.problem, self.solver = self._structure(self._flags(safety or c.safety).structure)
         n_steps = int(np.ceil(scenario.time_limit / self.dt)) + 1
-        # the observer's bias along the plan: 1 at its start, exp(−t/τ_fade) at stage time t
-        self._bias_weights = (None if c.observer_fade_s == 0.0
-                              else np.exp(-self.dt * np.arange(self.N) / c.observer_fade_s))
         self.P_all = np.zeros((n_steps + self.N, LAYOUT.size))
         self.obstacle = obstacle
         self.set_reference(reference)
@@ -155,8 +148,7 @@ class MpcController:
 
     def _flags(self, safety: str) -> FormFlags:
         c = self.settings
-        flags = form_flags(safety, tunable_lambda=c.tunable_lambda,
-                           discrete_robust=c.discrete_robust)
+        flags = form_flags(safety, tunable_lambda=c.tunable_lambda)
         if flags.discrete and c.enforce == "nodes" and c.substeps > 1:
             raise ConfigError(self.scenario.file, "controller.enforce",
                               "the discrete safety form compares consecutive sub-steps; with "
@@ -250,15 +242,10 @@ class MpcController:
         self.P_all[k:, LAYOUT.slices["accel_bias"]] = bias
 
     def parameters(self, k: int) -> np.ndarray:
-        """P (N, np) for the horizon starting at control step k (with ``[controller]
-        observer_fade_s``, the bias faded along it: a copy)."""
+        """P (N, np) for the horizon starting at control step k: a view of the table (the
+        observer's bias held over the whole horizon)."""
         k = min(k, len(self.P_all) - self.N)
-        P = self.P_all[k:k + self.N]
-        if self._bias_weights is None:
-            return P
-        P = P.copy()
-        P[:, LAYOUT.slices["accel_bias"]] *= self._bias_weights[:, None]
-        return P
+        return self.P_all[k:k + self.N]
 
     def reset(self) -> None:
         """Forget warm starts and the previous plan (before a new swing)."""
@@ -317,5 +304,4 @@ class MpcController:
         return Decision(u=u, solution=sol, fallback=not ok, solve_time_s=st.solve_time_s,
                         preparation_time_s=st.preparation_time_s,
                         feedback_time_s=st.feedback_time_s, iterations=int(st.iterations),
-                        status=st.status, slack_active=bool(sol.active_slacks),
-                        corrections=int(st.extra.get("corrections", 0)))
+                        status=st.status, slack_active=bool(sol.active_slacks))

@@ -166,7 +166,7 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     terminal = cs.Function("terminal_residual", [s, p], [rN], ["x", "p"], ["rN"])
 
     # Path constraints at the sub-step times frac ∈ (0, 1] of the interval; the discrete form
-    # also needs every row's h and ξ one sub-step earlier. Every form pays for that evaluation,
+    # also needs every row's h one sub-step earlier. Every form pays for that evaluation,
     # and it is not worth a structure of its own: with a 4-input path constraint for the other
     # forms, RTI at N = 20 took 8.01 against 8.03 ms per step (robust-relaxed, HPIPM).
     fk, J = system.leg.casadi()["fk"], system.leg.casadi()["J"]
@@ -195,20 +195,17 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     # Row scales (h₁ by 1/R², h₂, h₃ by 100), also robust-tunable's h_ref.
     h_refs = [radius**2, 1.0 / FATIGUE_ROW_SCALE, 1.0 / FATIGUE_ROW_SCALE]
     gammas = [P["gamma1"], P["gamma23"], P["gamma23"]]
-    lookaheads = [c.discrete_lookahead_s, 0.0, 0.0]  # κ: the obstacle row's only
+
     def scaled(i, g):
         if i == 0:
             return P["obstacle_on"] * (g / radius**2) + (1.0 - P["obstacle_on"])
         return P["fatigue_on"] * (FATIGUE_ROW_SCALE * g) + (1.0 - P["fatigue_on"])
 
     rows, backing = [], []
-    for i, ((h, h_dot, xi), (h_prev, h_dot_prev, xi_prev)) in enumerate(zip(now, before,
-                                                                         strict=True)):
+    for i, ((h, h_dot, xi), (h_prev, _, _)) in enumerate(zip(now, before, strict=True)):
         g = barrier_row(h, h_dot, xi, gammas[i], P["beta"], P["rho"],
                         omega=omega[i] if relaxed else 1.0, xi_decay=P["xi_decay"],
-                        h_ref=h_refs[i], discrete=P["discrete"], h_prev=h_prev,
-                        xi_prev=xi_prev, h_s=h_s, h_dot_prev=h_dot_prev,
-                        lookahead=lookaheads[i])
+                        h_ref=h_refs[i], discrete=P["discrete"], h_prev=h_prev, h_s=h_s)
         rows.append(scaled(i, g))
         if backed:  # the nominal row beneath: β = 1, ρ = 0
             backing.append(scaled(i, barrier_row(h, h_dot, xi, gammas[i], 1.0, 0.0)))

@@ -1,15 +1,22 @@
-"""Files that ship with hneuro — the leg template, the example subjects, the campaign specs — found
-by name, and the URDFs of the example-robot-data wheel.
+"""Files that ship with hneuro — the leg template and what a user starts from: example subjects,
+scenarios, campaign specs and walking sessions — found by name, and the URDFs of the
+example-robot-data wheel.
 
-The files live in two data packages mapped in pyproject.toml: ``hneuro.urdf`` (the checkout's
-``urdf/``: ``leg.urdf``, ``subjects/*.toml``) and ``hneuro.campaigns`` (``campaigns/*.toml``).
-They are found with importlib.resources, which gives the checkout's folder in an editable install
-and the copy in site-packages in a plain wheel install — never a path beside the source tree.
+The files live in two data packages mapped in pyproject.toml, which names each file:
+``hneuro.urdf`` (the checkout's ``urdf/``: ``leg.urdf``; ``subjects/``: ``example``, ``small``,
+``fatigue_prone``) and ``hneuro.campaigns`` (``campaigns/``: the campaign specs ``default``,
+``mismatch``, ``subjects``; ``scenarios/``: ``paper`` — the paper's Section V written out, the
+same as no scenario file — ``uncertain_person`` and ``walking``; ``sessions/``: ``fatigue`` and
+``obstacles``). They are found with importlib.resources, which gives the checkout's folder in an
+editable install and the copy in site-packages in a plain wheel install — never a path beside the
+source tree. The research campaigns, their scenarios and notes are the checkout's
+``experiments/``, which is not package data: run one by its path
+(``hneuro campaign experiments/forms/spec.toml``).
 
-Wherever hneuro takes a subject, scenario or campaign file it also takes the name of a bundled one
-(the file stem: ``example``, ``small``, ``fatigue_prone``; ``default``, ``subjects``):
-:func:`resolve_subject`, :func:`resolve_scenario`, :func:`resolve_campaign`. An existing file
-always wins over a bundled name.
+Wherever hneuro takes a subject, scenario, campaign or session file it also takes the name of a
+bundled one (the file stem): :func:`resolve_subject`, :func:`resolve_scenario`,
+:func:`resolve_campaign`, :func:`resolve_session`. An existing file always wins over a bundled
+name.
 """
 
 from __future__ import annotations
@@ -47,8 +54,8 @@ DEFAULT_SUBJECT = SUBJECTS_DIR / "example.toml"
 CAMPAIGNS_DIR = _package_dir("hneuro.campaigns")
 
 # Where each kind of bundled file lives (None: none ships). Every scenario key defaults to the
-# paper's Section V, so giving no scenario file is the example; the bundled scenarios are the
-# experiments' (campaigns/scenarios/), the sessions hneuro walk's (campaigns/sessions/).
+# paper's Section V, so giving no scenario file is the example (``paper`` writes it out); the
+# bundled scenarios are in campaigns/scenarios/, hneuro walk's sessions in campaigns/sessions/.
 _FOLDERS: dict[str, Path | None] = {
     "subject": SUBJECTS_DIR,
     "scenario": CAMPAIGNS_DIR / "scenarios",
@@ -62,8 +69,8 @@ _DESCRIPTION_CHARS = 90  # one terminal line beside the name and path
 
 @dataclass(frozen=True)
 class Bundled:
-    """One bundled file: ``kind`` (subject, scenario, campaign), ``name`` (the file stem, what a
-    user types), ``path`` and a one-line ``description``."""
+    """One bundled file: ``kind`` (subject, scenario, campaign, session), ``name`` (the file stem,
+    what a user types), ``path`` and a one-line ``description``."""
 
     kind: str
     name: str
@@ -72,7 +79,8 @@ class Bundled:
 
 
 def bundled_names(kind: str) -> tuple[str, ...]:
-    """The names of the bundled files of ``kind`` (subject, scenario, campaign), sorted."""
+    """The names of the bundled files of ``kind`` (subject, scenario, campaign, session),
+    sorted."""
     folder = _FOLDERS[kind]
     return tuple(sorted(p.stem for p in folder.glob("*.toml"))) if folder else ()
 
@@ -119,7 +127,8 @@ def resolve_subject(name_or_path: str | Path, base: Path | None = None) -> Path:
 
 
 def resolve_scenario(name_or_path: str | Path, base: Path | None = None) -> Path:
-    """A scenario TOML file by path or bundled name (``walking``, ``slow_swing``, …)."""
+    """A scenario TOML file by path or bundled name (``paper``, ``uncertain_person``,
+    ``walking``)."""
     return resolve("scenario", name_or_path, base)
 
 
@@ -129,7 +138,7 @@ def resolve_session(name_or_path: str | Path, base: Path | None = None) -> Path:
 
 
 def resolve_campaign(name_or_path: str | Path, base: Path | None = None) -> Path:
-    """A campaign spec by path or bundled name (``default``, ``subjects``)."""
+    """A campaign spec by path or bundled name (``default``, ``mismatch``, ``subjects``)."""
     return resolve("campaign", name_or_path, base)
 
 
@@ -147,7 +156,7 @@ def subject_path(name: str = "example") -> Path:
 
 
 def campaign_path(name: str = "default") -> Path:
-    """A bundled campaign spec by name (``default``, ``subjects``)."""
+    """A bundled campaign spec by name (``default``, ``mismatch``, ``subjects``)."""
     return bundled_path("campaign", name)
 
 

@@ -272,6 +272,8 @@ def _encode(v: Any) -> Any:
 
 
 def _decode(tp: Any, v: Any, file: str | Path, key: str, meta: Mapping[str, Any]) -> Any:
+    if tp is Any:  # a value as the user's file wrote it (settings): any JSON value
+        return v
     origin, args = typing.get_origin(tp), typing.get_args(tp)
     if origin in (types.UnionType, typing.Union):  # X | None
         if v is None and type(None) in args:
@@ -446,10 +448,8 @@ class RunSummary(_Record):
     sensing_delay_s: float | None = field(default=None, metadata=_OMIT_IF_NONE)
     # the longest run of consecutive solver failures (each applied the plan's next input)
     max_consecutive_failures: int | None = field(default=None, metadata=_OMIT_IF_NONE)
-    # RTI: steps that ran a correction iteration ([controller] rti_corrections; Ipopt: None)
-    corrected_steps: int | None = field(default=None, metadata=_OMIT_IF_NONE)
-    # RTI: SQP steps into the model's overflow that a preparation halved or undid (solvers.rti;
-    # the initialization's and the loop's; Ipopt: None)
+    # SQP steps into the model's overflow that a preparation halved or undid (solvers.rti;
+    # the initialization's and the loop's; Ipopt takes none)
     halved_steps: int | None = field(default=None, metadata=_OMIT_IF_NONE)
     toe_error_m: float | None = field(default=None, metadata=_OMIT_IF_NONE)  # disc margin [m]
     # ε of [controller] length_uncertainty: the disc grown by ε‖z‖ per state
@@ -458,6 +458,9 @@ class RunSummary(_Record):
     # the largest |d̂| it reached [rad/s²]
     observer_time_constant_s: float | None = field(default=None, metadata=_OMIT_IF_NONE)
     accel_bias_inf_rad_s2: float | None = field(default=None, metadata=_OMIT_IF_NONE)
+    # every scenario key the run's file and overrides set (dotted; the rest are the defaults
+    # of ``hneuro schema scenario``): the effective settings, recorded once
+    settings: dict[str, Any] | None = field(default=None, metadata=_OMIT_IF_NONE)
 
     file_name: ClassVar[str] = SUMMARY_FILE
 

@@ -17,12 +17,16 @@ The old spellings ``path_fraction`` (= ``along_swing``) and ``depth_fraction`` (
 
 from __future__ import annotations
 
+import copy
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from hneuro.io.bundled import resolve_scenario
+from hneuro.io.errors import ConfigError
 from hneuro.io.mismatch import Mismatch, read_mismatch
 from hneuro.io.names import ACTUATORS, ANKLE_MUSCLES, FES_MUSCLES
 from hneuro.io.settings import SCENARIO
@@ -64,6 +68,7 @@ class Disturbance:
     # None: accel_amplitude_rad_s2 as given; else that fraction of the reference's peak |q̈_d|
     # (resolved by the closed loop, which knows the reference).
     accel_fraction: float | None = None
+    scale: float = _DIST["scale"]  # multiplies both amplitudes (after accel_fraction)
 
     def phases(self) -> tuple[np.ndarray, np.ndarray]:
         """Phases [rad] of the 3 joint channels and the 6 activation channels."""
@@ -146,20 +151,17 @@ class ControllerSettings:
     start_max_cpu_time_s: float = _CTL["start_max_cpu_time_s"]
     hessian: str = _CTL["hessian"]
     rti_qp: str = _CTL["rti_qp"]  # "hpipm" | "condensed" | "sparse": RTI's QP solver
-    rti_qp_fallback: str = _CTL["rti_qp_fallback"]  # tried where rti_qp fails; "none": off
-    rti_corrections: int = _CTL["rti_corrections"]  # RTI iterations more where a plan misleads
     sampling_margin_m: float | None = None  # None: the inter-sample sagitta (controller.py)
     enforce: str = _CTL["enforce"]  # "substeps" | "nodes": where the barrier rows hold
     safety: str = _CTL["safety"]  # the form used when none is asked for
+    fatigue_cbf: bool = _CTL["fatigue_cbf"]  # the fatigue ZCBFs on
+    solver: str = _CTL["solver"]  # "ipopt" | "rti"
     toe_error_m: float = _CTL["toe_error_m"]  # [m] model-error margin on the disc
     length_uncertainty: float = _CTL["length_uncertainty"]  # ε: lengths within (1 ± ε)×
     observer_time_constant_s: float = _CTL["observer_time_constant_s"]  # [s]; 0: no observer
-    observer_fade_s: float = _CTL["observer_fade_s"]  # [s]; 0: the bias held over the horizon
     tunable_lambda: float = _CTL["tunable_lambda"]
     relaxed_weight: float = _CTL["relaxed_weight"]
     robust_slack_weight: float = _CTL["robust_slack_weight"]
-    discrete_robust: bool = _CTL["discrete_robust"]
-    discrete_lookahead_s: float = _CTL["discrete_lookahead_s"]  # [s] κ: h₁ + κḣ₁ sampled
 
 
 @dataclass(frozen=True)
@@ -178,6 +180,8 @@ class Scenario:
     # the plant as another person (hneuro.io.mismatch); all ones: the plant is the subject
     mismatch: Mismatch = field(default_factory=Mismatch)
     file: Path | None = None
+    # the file's TOML as read, with any overrides applied (:func:`override` starts from it)
+    source: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def time_limit(self) -> float:
@@ -195,7 +199,54 @@ def load_scenario(path: str | Path | None) -> Scenario:
     if path is None:
         return Scenario()
     path = resolve_scenario(path)
-    root = Table(read_toml(path), path, schema=SCENARIO)
+    return scenario_from_dict(read_toml(path), path)
+
+
+def override(scenario: Scenario, overrides: Mapping[str, Any], *,
+             source: str | Path | None = None, key_prefix: str = "") -> Scenario:
+    """``scenario`` with some keys set: ``{"controller.gamma_obstacle": 30.0, …}``, any dotted
+    key of :data:`~hneuro.io.settings.SCENARIO`, in its file unit (``_deg`` keys in degrees).
+
+    The one way to vary a setting: the campaign's variants and draws, the paper's sweeps and the
+    command line's options all come through here. The overrides are written into the file's
+    TOML and the result read as a file would be, so every key is checked against the schema and
+    every cross-key rule holds. A bad value is reported against ``source`` (default: the
+    scenario's file) under ``key_prefix + key``.
+    """
+    data = copy.deepcopy(scenario.source)
+    for key, value in overrides.items():
+        if key not in SCENARIO or "<" in key:
+            raise ConfigError(source or scenario.file, key_prefix + key,
+                              "not a scenario key (hneuro schema scenario lists them)")
+        *tables, name = key.split(".")
+        node = data
+        for t in tables:
+            node = node.setdefault(t, {})
+        value = value.item() if isinstance(value, np.generic) else value
+        node[name] = list(value) if isinstance(value, tuple) else value
+    try:
+        return scenario_from_dict(data, scenario.file)
+    except ConfigError as exc:
+        if source is None:
+            raise
+        raise ConfigError(source, key_prefix + exc.key if exc.key else None,
+                          exc.problem) from None
+
+
+def setting_of(scenario: Scenario, key: str) -> Any:
+    """The value of dotted ``key`` as the scenario's file gives it, else its declared default
+    (for keys read as written — a number, a flag — not for those the loader converts)."""
+    node: Any = scenario.source
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return SCENARIO.default(key)
+        node = node[part]
+    return node
+
+
+def scenario_from_dict(data: dict[str, Any], path: Path | None) -> Scenario:
+    """The scenario of a file's TOML ``data`` (already read), reported against ``path``."""
+    root = Table(data, path, schema=SCENARIO)
 
     t = root.sub("obstacle")
     radius = t.get("radius_m")
@@ -253,6 +304,7 @@ def load_scenario(path: str | Path | None) -> Scenario:
         phase_rad=float(np.deg2rad(t.get("phase_deg"))),
         random_phase=t.get("random_phase"),
         seed=t.get("seed"),
+        scale=t.get("scale"),
     )
     t.done()
 
@@ -267,5 +319,4 @@ def load_scenario(path: str | Path | None) -> Scenario:
     root.done()
     return Scenario(obstacle=obstacle, swing=swing, time_limit_s=time_limit, fatigue=fatigue,
                     controller=ctl, disturbance=dist, plant_dt_s=plant_dt, fes_delay_s=fes_delay,
-                    sensing=sensing, mismatch=mismatch,
-                    file=path)
+                    sensing=sensing, mismatch=mismatch, file=path, source=data)

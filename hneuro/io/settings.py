@@ -14,8 +14,9 @@ differ per name (:class:`PerName`). Cross-key rules (c5 ≥ 2 c4, μ₀ ≤ μ(t
 the loaders and stated here in ``rule``.
 
 A :class:`Renamed` key is an old spelling that still reads (with one notice line) under its own
-old declaration; the loader converts its value. This module needs only the standard library and
-the name tuples: reading a file never imports Pinocchio, casadi or ProxQP.
+old declaration; the loader converts its value. A :class:`Removed` key is refused, with what
+replaced it. This module needs only the standard library and the name tuples: reading a file
+never imports Pinocchio, casadi or ProxQP.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ KINDS = {
     "number": "number", "integer": "integer", "boolean": "boolean", "string": "string",
     "path": "path", "choice": "choice", "vector": "vector", "names": "names", "rows": "rows",
     "range": "range", "subset": "list", "paths": "paths", "numbers": "numbers",
-    "integers": "integers",
+    "integers": "integers", "values": "list",
 }
 
 
@@ -191,6 +192,21 @@ class Renamed:
 
 
 @dataclass(frozen=True)
+class Removed:
+    """A key that no longer exists: a file that still sets it is refused with one line naming
+    it and ``replaced_by`` (what replaced it, or why it went), never silently ignored — its
+    value would change nothing, and the file's author would believe it did."""
+
+    key: str
+    replaced_by: str
+
+    @property
+    def problem(self) -> str:
+        """The error's text after the file and key."""
+        return f"removed ({self.replaced_by}; delete the key)"
+
+
+@dataclass(frozen=True)
 class Schema:
     """The keys of one kind of file, in declaration order."""
 
@@ -198,6 +214,7 @@ class Schema:
     title: str
     declared: tuple[Setting, ...]
     renamed: tuple[Renamed, ...] = field(default=())
+    removed: tuple[Removed, ...] = field(default=())
 
     @cached_property
     def settings(self) -> tuple[Setting, ...]:
@@ -211,6 +228,9 @@ class Schema:
             if s.key in index and index[s.key] is not s and "<" not in s.key:
                 raise ValueError(f"{self.name}: {s.key} declared twice")
             index[s.key] = s
+        for r in self.removed:  # a key is either there or gone
+            if r.key in index:
+                raise ValueError(f"{self.name}: {r.key} is declared and removed")
         return index
 
     def __getitem__(self, key: str) -> Setting:
@@ -230,6 +250,10 @@ class Schema:
     def defaults(self, table: str) -> dict[str, Any]:
         """{name: default} of the keys directly in ``table`` (e.g. ``"controller"``)."""
         return {s.name: s.default for s in self.settings if s.key == f"{table}.{s.name}"}
+
+    def removal(self, key: str) -> Removed | None:
+        """The :class:`Removed` entry of concrete ``key``, or None if it was never removed."""
+        return next((r for r in self.removed if r.key == key), None)
 
     def renamed_to(self, new_key: str) -> Renamed:
         for r in self.renamed:
@@ -432,20 +456,6 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("controller.rti_qp", "choice", "-",
             "RTI's QP solver: HPIPM on the stage-wise QP, or ProxQP on the condensed (dense) "
             "or the sparse QP", "hpipm", choices=("hpipm", "condensed", "sparse")),
-    # HPIPM failed in 13 steps of one robust-relaxed swing (forms_hpipm trial 72, −24 mm) whose
-    # QPs the condensed ProxQP solved. Off by default: a cold ProxQP on a QP HPIPM failed took
-    # 20-49 s per step in forms_hpipm trial 854 within its 40 x 50 iteration caps.
-    Setting("controller.rti_qp_fallback", "choice", "-",
-            "QP solver tried on the same QP when rti_qp's fails, before the step counts as a "
-            "failure (none: no second try; not time-bounded)", "none",
-            choices=("none", "hpipm", "condensed", "sparse")),
-    # A plan that switches sides of the obstacle is where one Gauss-Newton step's linearization
-    # misleads: forms_uncertain trial 32's plan put the toe 13 mm inside the disc while its
-    # linearized rows held, and the swing collided (solvers.rti, corrections). Off by default:
-    # on the mismatch campaigns the corrected plans collided more often (7 against 1 of 1200).
-    Setting("controller.rti_corrections", "integer", "1",
-            "RTI: extra SQP iterations per step, run only while the new plan violates its own "
-            "barrier rows (0: the plain real-time iteration)", 0, Bounds(0, 5)),
     Setting("controller.sampling_margin_m", "number", "m",
             "disc inflation covering the gap between checked samples (0 allowed)", bounds=NONNEG,
             note="sagitta (v h)²/(8R)"),
@@ -470,17 +480,17 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("controller.observer_time_constant_s", "number", "s",
             "time constant of the joint-acceleration bias observer (0: off, the paper's MPC)",
             0.0, NONNEG),
-    # The bias held over the horizon is offset-free MPC's model; a bias that comes from a
-    # transient (a muscle answering late) is wrong by the end of a 0.4 s horizon.
-    Setting("controller.observer_fade_s", "number", "s",
-            "the observer's bias fades along the prediction as exp(−t/τ_fade) from the plan's "
-            "start (0: held over the whole horizon)", 0.0, NONNEG),
     # On RTI's default QP (HPIPM) the only form without a collision in forms.toml's 1000 trials
     # (0/1000, against nominal's 2 and robust-relaxed's 3) and in the RTI γ sweep; on the
     # mismatch campaigns no form differs from another (README: Safety forms).
     Setting("controller.safety", "choice", "-",
             "safety form when no --safety is given (hneuro.control.barriers)", "discrete",
             choices=SAFETY_FORMS),
+    Setting("controller.fatigue_cbf", "boolean", "-",
+            "the fatigue ZCBFs (μ_pf, μ_df ≥ μ₀) in the MPC", True),
+    # Ipopt solves each step's NLP to convergence; RTI one SQP iteration on HPIPM (real time).
+    Setting("controller.solver", "choice", "-", "the OCP solver when no --solver is given",
+            "ipopt", choices=SOLVERS),
     # λ = 5 in a single-run trial (issue 12): ξ₁ at e⁻⁵ once h₁ = R², i.e. the toe 0.41 R out
     Setting("controller.tunable_lambda", "number", "1",
             "robust-tunable: robust term weighted by exp(−λ h/h_ref)", 5.0, NONNEG),
@@ -489,14 +499,6 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("controller.robust_slack_weight", "number", "1",
             "robust-relaxed, robust-tunable: L1 weight of the robust rows' slacks (the nominal "
             "rows beneath keep slack_weight)", 10.0, POSITIVE),
-    Setting("controller.discrete_robust", "boolean", "-",
-            "discrete: subtract h_s ξ (the robust term over one sample)", False),
-    # h₁ has relative degree 2 from the motors' torques: no input moves it within one sub-step,
-    # so a toe approaching faster than the last plan predicted (a leg that is not its model)
-    # meets a first-stage row nothing can satisfy. h₁ + κḣ₁ is one degree lower.
-    Setting("controller.discrete_lookahead_s", "number", "s",
-            "discrete: the obstacle row's barrier is h₁ + κ ḣ₁ with κ this value, a standoff "
-            "of about κ × the toe's approach speed (0: h₁ itself)", 0.0, NONNEG),
     # Section V of the paper
     Setting("disturbance.enabled", "boolean", "-", "the Section V sinusoidal disturbance",
             True),
@@ -516,6 +518,9 @@ SCENARIO = Schema("scenario", "Scenario file", (
             "joint-acceleration amplitude as a fraction of the reference swing's peak |q̈_d| "
             "(the paper's reading: 0.15); excludes accel_amplitude_deg_s2",
             bounds=Bounds(0.0, 10.0), note="none: accel_amplitude_deg_s2"),
+    # the paper's disturbance sweep (Fig. 2): the amplitudes as given, times this factor
+    Setting("disturbance.scale", "number", "1",
+            "multiplies both amplitudes (after accel_fraction is resolved)", 1.0, NONNEG),
     Setting("plant.dt_int_s", "number", "s", "plant integration step", 1e-3,
             Bounds(1e-5, 1e-3)),
     Setting("plant.fes_delay_s", "number", "s",
@@ -548,6 +553,23 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Renamed(Setting("obstacle.depth_fraction", "number", "1",
                     "old: below_path_m in units of the radius", 0.5, Bounds(-1.0, 1.0)),
             "obstacle.below_path_m", "below_path_m = depth_fraction × radius_m"),
+), removed=(
+    # Knobs that lost in the research (README, Safety forms), each off by default: the default
+    # path is the one the product kept, so a file without them computes as before to the bit.
+    Removed("controller.rti_qp_fallback",
+            "RTI's second QP solver was not real-time safe (a cold ProxQP ran 20-49 s on QPs "
+            "HPIPM had failed); a failed QP is a failed step, the previous plan's input applied"),
+    Removed("controller.rti_corrections",
+            "RTI's correction iterations lost to plain RTI in the safety-forms experiments"),
+    Removed("controller.observer_fade_s",
+            "fading the observer's bias along the plan changed nothing on the mismatch "
+            "campaigns; the bias is held over the whole horizon"),
+    Removed("controller.discrete_robust",
+            "the discrete form carries no robust margin; the robust forms are --safety robust, "
+            "robust-relaxed and robust-tunable"),
+    Removed("controller.discrete_lookahead_s",
+            "the discrete row on h₁ + κ ḣ₁ collided more often on the mismatch campaigns "
+            "(13 against 1 of 600 people); the row is on h₁ itself"),
 ))
 
 # ================================================================================ campaign
@@ -607,25 +629,10 @@ CAMPAIGN = Schema("campaign", "Campaign file", (
             bounds=SCENARIO["sensing.dq_noise_rad_s"].bounds, note="the scenario's"),
     Setting("sensing.delay_s", "range", "s", "measurement delay of q and q̇",
             bounds=SCENARIO["sensing.delay_s"].bounds, note="the scenario's"),
-    Setting("variants.safety", "subset", "-", "safety forms to run", ("robust",),
-            choices=SAFETY_FORMS),
-    Setting("variants.fatigue_cbf", "subset", "-", "with and/or without the fatigue ZCBFs",
-            (True,), choices=(True, False)),
-    Setting("variants.solver", "subset", "-", "solvers to run", ("rti",), choices=SOLVERS),
-    Setting("variants.full_state", "subset", "-",
-            "the idealized loop (a, μ measured: true) and/or the device's (estimated: false)",
-            choices=(True, False), note="the scenario's"),
-    # grids (issue 12): the controller's horizon and γ₁ as variants, every combination
-    Setting("variants.horizon", "integers", "1", "prediction horizons N to run",
-            bounds=SCENARIO["controller.horizon"].bounds, note="the scenario's"),
-    Setting("variants.gamma_obstacle", "numbers", "1", "obstacle ZCBF gains γ₁ to run",
-            bounds=POSITIVE, note="the scenario's"),
-    Setting("variants.observer_time_constant_s", "numbers", "s",
-            "bias observer time constants τ to run (0: off)", bounds=NONNEG,
+    # Any scenario key, by its dotted name (quoted in TOML); every combination is a variant.
+    Setting("variants.<scenario key>", "values", "-",
+            "values of a scenario key to run, e.g. \"controller.gamma_obstacle\" = [30, 1500]",
             note="the scenario's"),
-    Setting("variants.rti_corrections", "integers", "1",
-            "RTI correction iterations to run (0: plain RTI; Ipopt variants ignore it)",
-            bounds=SCENARIO["controller.rti_corrections"].bounds, note="the scenario's"),
 ), renamed=(
     Renamed(Setting("disturbance.phase_rad", "range", "rad", "old: phase_deg in radians",
                     (0.0, 6.283185307179586)),
@@ -679,13 +686,15 @@ def _rows(schema: Schema) -> list[tuple[str, ...]]:
 
 def text_table(schema: Schema) -> str:
     """``hneuro schema``: a header, one aligned line per concrete key, then the old spellings
-    (lines starting with ``#``)."""
+    and the removed keys (lines starting with ``#``)."""
     rows = [COLUMNS, *_rows(schema)]
     widths = [max(len(r[i]) for r in rows) for i in range(len(COLUMNS) - 1)]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=False)) + "  " + r[-1]
              for r in rows]
     for r in schema.renamed:
         lines.append(f"# old spelling {r.old.key} ({r.old.unit}): read as {r.new} ({r.how})")
+    for g in schema.removed:
+        lines.append(f"# removed {g.key}: {g.replaced_by}")
     return "\n".join(line.rstrip() for line in lines)
 
 
@@ -701,6 +710,9 @@ def markdown_table(schema: Schema) -> str:
         lines.append("")
         lines.append(f"Old spelling `{r.old.key}` ({r.old.unit}) still reads, with a notice: "
                      f"as `{r.new}` ({r.how}).")
+    for g in schema.removed:
+        lines.append("")
+        lines.append(f"Removed `{g.key}`: a file that sets it is refused ({g.replaced_by}).")
     return "\n".join(lines)
 
 

@@ -3,8 +3,10 @@
 A :class:`Table` wraps one TOML table with its file and dotted path so that every accessor can
 raise a :class:`~hneuro.io.errors.ConfigError` naming exactly where the problem is. Accessors
 consume keys; :meth:`Table.done` then rejects whatever is left (unknown keys are typos, never
-ignored). A table that carries a :class:`~hneuro.io.settings.Schema` reads each key through its
-declaration (:meth:`Table.get`): type, range, default and the error messages all come from there.
+ignored; a key the schema lists as :class:`~hneuro.io.settings.Removed` is refused as removed,
+with what replaced it, not as a typo). A table that carries a
+:class:`~hneuro.io.settings.Schema` reads each key through its declaration (:meth:`Table.get`):
+type, range, default and the error messages all come from there.
 
 Old spellings of renamed keys are read with :meth:`Table.get_renamed`, which reports each use as
 one notice line (:func:`notice`): on stderr when nothing configured :mod:`logging`, as a warning
@@ -127,7 +129,7 @@ class Table:
         if not isinstance(data, dict):
             raise ConfigError(file, path or None, f"must be a table, got {type(data).__name__}")
         self._data = dict(data)
-        self.file = Path(file)
+        self.file = Path(file) if file is not None else None  # None: built in code
         self.path = path
         self.schema = schema
 
@@ -336,13 +338,22 @@ class Table:
             raise self.error(name, f"lists a value twice: {raw!r}")
         return tuple(raw)
 
+    def names(self) -> list[str]:
+        """The keys not yet taken out."""
+        return list(self._data)
+
     def raw(self, name: str):
         """Take a value out unchecked (for structured values the caller validates)."""
         return self._data.pop(name)
 
     def done(self) -> None:
-        """Reject unknown keys (typos must not be silently ignored)."""
+        """Reject unknown keys (typos must not be silently ignored) and removed ones (a value
+        that changes nothing any more must not look as if it did)."""
         for name in self._data:
+            gone = (self.schema.removal(schema_key(self.key(name))) if self.schema is not None
+                    else None)
+            if gone is not None:
+                raise self.error(name, gone.problem)
             known = (self.schema.children(schema_key(self.path)) if self.schema is not None
                      else [])
             close = difflib.get_close_matches(name, known, n=1)

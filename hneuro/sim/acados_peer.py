@@ -423,6 +423,10 @@ class AcadosRtiSolver:
         self._needs_shift = True
         return status, time.perf_counter() - t0
 
+    def counters(self) -> dict[str, int]:
+        """Event counts (the OcpSolver protocol): acados halves no steps of ours."""
+        return {"halved_steps": 0}
+
     def solve(self, x0: Any, P: Any, guess: Guess | None = None) -> OcpSolution:
         d = self._desc
         t0 = time.perf_counter()

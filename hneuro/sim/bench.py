@@ -16,13 +16,16 @@ never in the test suite.
 from __future__ import annotations
 
 import json
+import os
 import pickle
+import platform
 import subprocess
 import sys
 import tempfile
 import time
 import warnings
 from dataclasses import replace
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +34,7 @@ import numpy as np
 
 from hneuro.io.atomic import write_text_atomic
 from hneuro.io.bundled import subject_path
-from hneuro.io.scenario import NO_DISTURBANCE, Scenario
+from hneuro.io.scenario import NO_DISTURBANCE, Scenario, override
 from hneuro.io.subject import load_subject
 from hneuro.model.layout import Q
 from hneuro.model.plant import Plant
@@ -251,9 +254,8 @@ def peer_acados(loop: ClosedLoop, condensing: str, ref: dict, log=print) -> dict
         "first_step_vs_ipopt": check, "build_s": build_s}}
 
 
-def _bench_scenario(N: int) -> Scenario:
-    base = Scenario()
-    return replace(base, controller=replace(base.controller, horizon=N))
+def _bench_scenario(N: int, solver: str = "ipopt") -> Scenario:
+    return override(Scenario(), {"controller.horizon": N, "controller.solver": solver})
 
 
 def acados_rows(N: int, ref: dict) -> dict[str, dict]:
@@ -261,7 +263,7 @@ def acados_rows(N: int, ref: dict) -> dict[str, dict]:
     "toe"), cross-checked against ``ref`` (:func:`first_step_ipopt`), from a fresh loop on the
     bench's subject and scenario. Runs in a process of its own
     (:func:`acados_rows_in_own_process`)."""
-    loop = ClosedLoop(load_subject(subject_path("example")), _bench_scenario(N), solver="ipopt")
+    loop = ClosedLoop(load_subject(subject_path("example")), _bench_scenario(N))
     out = {}
     for cond in ACADOS_CONDENSING:
         if cond == "full" and N > ACADOS_FULL_MAX_N:
@@ -285,12 +287,72 @@ def acados_rows_in_own_process(N: int, ref: dict) -> dict[str, dict]:
     return rows
 
 
+def moment() -> dict[str, Any]:
+    """When, and how busy the machine was: UTC time (ISO 8601, seconds) and the 1-, 5- and
+    15-minute load averages (runnable processes, ``os.getloadavg``). Per-step times on a
+    2-core machine double when another process holds a core, so a reader needs the load at
+    both ends of the run to judge them."""
+    return {"time_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+            "loadavg": [round(x, 2) for x in os.getloadavg()]}
+
+
+def _cpu_model() -> str:
+    try:  # Linux; elsewhere platform.processor() is the best there is
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "?"
+
+
+def _git_commit() -> dict[str, Any] | None:
+    """The hneuro checkout's HEAD and whether tracked files differ from it (None: no git, or
+    not a checkout). A dirty tree means the numbers are of code no commit holds."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], check=True,
+                              capture_output=True, text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain",
+                                "--untracked-files=no"], check=True, capture_output=True,
+                               text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {"commit": head, "dirty": bool(dirty)}
+
+
+def machine_info() -> dict[str, Any]:
+    """What the numbers ran on: CPU model and count, OS, Python and the versions of the
+    libraries the solvers are (casadi: Ipopt, HPIPM, ProxQP; pinocchio: the dynamics)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    def ver(dist: str) -> str | None:
+        try:
+            return version(dist)
+        except PackageNotFoundError:
+            return None
+
+    return {"cpu_model": _cpu_model(), "cpu_count": os.cpu_count(),
+            "platform": platform.platform(), "python": platform.python_version(),
+            "versions": {"casadi": cs.__version__, "pinocchio": ver("pin"),
+                         "numpy": np.__version__, "hneuro": ver("hneuro")},
+            "git": _git_commit()}
+
+
 def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_steps: int = 10,
               log=print) -> dict:
-    """Run the benchmark, print the table and write ``bench.json``."""
+    """Run the benchmark, print the rows and write ``bench.json`` and ``report.md``
+    (:func:`bench_report` of the JSON as written, so the report holds nothing the JSON does
+    not)."""
     subject = load_subject(subject_path("example"))
     rows: list[dict[str, Any]] = []
-    results: dict[str, Any] = {}
+    base = Scenario().controller
+    results: dict[str, Any] = {
+        "machine": machine_info() | {"start": moment()},
+        "settings": {"subject": "example", "scenario": "paper (default)", "safety": base.safety,
+                     "dt_s": base.dt_s, "horizons": [int(n) for n in horizons], "peer": peer,
+                     "peer_steps": peer_steps}}
+    t_start = time.perf_counter()
     acados_ok = False
     if peer:
         from hneuro.sim.acados_peer import skip_message, why_unavailable
@@ -301,10 +363,10 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
             results["peer_acados"] = {"skipped": why_not}
             log(skip_message(why_not))
     for N in horizons:
-        sc = _bench_scenario(N)
         runs = {}
         for label, solver, qp in RUNS:
-            loop = ClosedLoop(subject, sc, solver=solver, rti_backend=qp)
+            sc = _bench_scenario(N, solver)
+            loop = ClosedLoop(subject, sc, rti_backend=qp)
             loop.run(progress=False)  # warm-up: compiled code loaded, caches filled
             r = loop.run(progress=False)
             s = r.summary
@@ -398,11 +460,242 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
             elif cond is not None:
                 results["growth"][name]["qp"] = cond
             log(f"  {name}: per-step time grows as N^{slope:.2f}")
+    results["machine"]["end"] = moment()
+    results["machine"]["wall_time_s"] = round(time.perf_counter() - t_start, 1)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(out / "bench.json", json.dumps(results, indent=2) + "\n")
-    log(f"wrote {out / 'bench.json'}")
+    text = json.dumps(results, indent=2) + "\n"
+    write_text_atomic(out / "bench.json", text)
+    write_text_atomic(out / "report.md", bench_report(json.loads(text)))
+    log(f"wrote {out / 'bench.json'} and {out / 'report.md'}")
     return results
+
+
+#: The marker comments around a generated block in a hand-written markdown file; the opening
+#: one names the committed JSON the block is generated from.
+GENERATED_OPEN = "<!-- generated: {source} -->"
+GENERATED_CLOSE = "<!-- /generated -->"
+#: The committed bench run docs/speed.md is generated from (relative to the repository root).
+COMMITTED_BENCH = "experiments/bench/bench.json"
+
+
+def _ms(x: float | None) -> str:
+    """A time in ms to the README's precision: three significant figures at most, integers
+    from 100 ms on (the spread between swings is larger than a digit more)."""
+    if x is None or not np.isfinite(x):
+        return "–"
+    return f"{x:.0f}" if x >= 100 else f"{x:.1f}" if x >= 1 else f"{x:.2f}"
+
+
+def _pick(rows: list[dict], N: int, solver: str, variant: str | None) -> dict | None:
+    """The row of ``solver`` at horizon N; ``variant`` is the RTI QP backend or acados's
+    condensing (None for Ipopt)."""
+    for r in rows:
+        if r["solver"] == solver and r["N"] == N and r.get("condensing", r.get("qp")) == variant:
+            return r
+    return None
+
+
+def _cell(row: dict | None, split: bool = False, missing: str = "–") -> str:
+    """'median / p95 ms', with the preparation + feedback medians if ``split`` and the
+    fallbacks (steps whose solve failed) if any."""
+    if row is None:
+        return missing
+    st = row["per_step"]
+    out = f"{_ms(st['median_ms'])} / {_ms(st['p95_ms'])} ms"
+    if split:
+        out += f" ({_ms(row['preparation']['median_ms'])} + {_ms(row['feedback']['median_ms'])})"
+    if row["solver_failures"]:
+        out += f", {row['solver_failures']} fallbacks"
+    return out
+
+
+#: The series of the per-step table: (column heading, solver, variant, prep + feedback split).
+_OURS = (("Ipopt", "ipopt", None, False),
+         ("our RTI, HPIPM (prep + feedback)", "rti", "hpipm", True),
+         ("our RTI, condensed ProxQP", "rti", "condensed", False))
+_PEERS = (("acados SQP-RTI, partial condensing (prep + feedback)", "acados", "partial", True),
+          ("acados, full condensing", "acados", "full", False))
+
+
+def _horizons(results: dict) -> list[int]:
+    return sorted({int(r["N"]) for r in results["rows"]})
+
+
+def _has_acados(results: dict) -> bool:
+    return any(r["solver"] == "acados" for r in results["rows"])
+
+
+def speed_table(results: dict) -> str:
+    """The per-step table of a bench run (markdown, no trailing newline): per horizon N the
+    median / p95 controller time per step [ms] of each solver over the whole disturbed swing;
+    with the acados peer, its two condensings and our RTI's median over acados partial's."""
+    rows = results["rows"]
+    acados = _has_acados(results)
+    cols = _OURS + (_PEERS if acados else ())
+    head = ["N"] + [c[0] for c in cols] + (["ours (HPIPM) ÷ acados partial"] if acados else [])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for N in _horizons(results):
+        cells = [str(N)]
+        for _, solver, variant, split in cols:
+            missing = "not run" if solver == "acados" else "–"
+            cells.append(_cell(_pick(rows, N, solver, variant), split, missing))
+        if acados:
+            part = _pick(rows, N, "acados", "partial")
+            ratio = None if part is None else part.get("ours_rti_over_acados")
+            cells.append("–" if ratio is None else f"{ratio:.2f}×")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def outcome_table(results: dict) -> str:
+    """Per row what the swing did (markdown, no trailing newline): real-time factor (median
+    per-step time ÷ control step), collision, smallest toe clearance [mm], landing reached,
+    fallbacks, median solver iterations per step, largest toe-path gap to Ipopt's [mm] and
+    the median speed-up over Ipopt."""
+    head = ["N", "solver", "real-time factor", "collided", "min clearance [mm]", "reached",
+            "fallbacks", "iterations (median)", "toe path gap to Ipopt [mm]", "× Ipopt's speed"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    order = {(s, v): i for i, (_, s, v, _) in enumerate(_OURS + _PEERS)}
+    for r in sorted(results["rows"], key=lambda r: (r["N"], order.get(
+            (r["solver"], r.get("condensing", r.get("qp"))), 99))):
+        variant = r.get("condensing", r.get("qp"))
+        gap, speed = r.get("toe_path_gap_to_ipopt_mm"), r.get("speedup_over_ipopt")
+        lines.append("| " + " | ".join([
+            str(r["N"]), r["solver"] + (f" ({variant})" if variant else ""),
+            f"{r['real_time_factor']:.3f}", "yes" if r["collided"] else "no",
+            f"{r['min_clearance_mm']:+.2f}", "yes" if r["reached_target"] else "no",
+            str(r["solver_failures"]), f"{r['iterations_median']:g}",
+            "–" if gap is None else f"{gap:.3f}", "–" if speed is None else f"{speed:.1f}×",
+        ]) + " |")
+    return "\n".join(lines)
+
+
+def machine_lines(results: dict) -> list[str]:
+    """Where and when the bench ran, and how loaded the machine was (markdown lines); "not
+    recorded" for a bench.json older than these fields."""
+    m = results.get("machine")
+    if not m:
+        return ["Machine, date and load: not recorded in this bench.json."]
+    v, git = m.get("versions", {}), m.get("git")
+    commit = ("no git checkout" if not git else f"hneuro commit `{git['commit'][:12]}`"
+              + (" with uncommitted changes to tracked files" if git["dirty"] else ""))
+    start, end = m["start"], m.get("end", {})
+
+    def load(x: dict) -> str:
+        return " / ".join(f"{a:.2f}" for a in x["loadavg"]) if x else "–"
+
+    return [f"Machine: {m['cpu_model']}, {m['cpu_count']} CPUs, {m['platform']}, Python "
+            f"{m['python']}; casadi {v.get('casadi')}, pinocchio {v.get('pinocchio')}, numpy "
+            f"{v.get('numpy')}; {commit}.",
+            f"Run: {start['time_utc']} to {end.get('time_utc', '–')} "
+            f"({m.get('wall_time_s', '–')} s); load average (1 / 5 / 15 min) {load(start)} at "
+            f"the start, {load(end)} at the end. The bench runs on one core and adds ~1 to the "
+            f"end's load: with {m['cpu_count']} CPUs, a 1-minute load above "
+            f"{m['cpu_count'] - 1} at the start or {m['cpu_count']} at the end means other "
+            "processes competed for the cores, and the times are inflated."]
+
+
+def _settings_line(results: dict) -> str:
+    st = results.get("settings")
+    if not st:
+        return "Settings: not recorded in this bench.json."
+    peers = "with the peers" if st["peer"] else "without the peers (`--no-peer`)"
+    return (f"Subject `{st['subject']}`, {st['scenario']} scenario, safety form "
+            f"`{st['safety']}`, control step {1e3 * st['dt_s']:g} ms, horizons "
+            f"{', '.join(map(str, st['horizons']))}, {peers}. Each row is the whole disturbed "
+            "swing after one warm-up swing; times are median / p95 controller time per step.")
+
+
+def _growth_lines(results: dict) -> list[str]:
+    g = results.get("growth", {})
+    if not g:
+        return ["Growth: fewer than two horizons, not fitted."]
+    return ["Per-step time against N (least squares on log t, log N): "
+            + "; ".join(f"{name} {e['model']}" for name, e in g.items()) + "."]
+
+
+def _peer_lines(results: dict) -> list[str]:
+    out = []
+    ac = results.get("peer_acados")
+    if ac and "skipped" in ac:
+        out.append(f"acados: skipped ({ac['skipped']}).")
+    checks = [r for r in results["rows"] if r["solver"] == "acados"]
+    if checks:
+        out += ["", "acados's first step against our Ipopt's (tolerances: "
+                f"|Δu₀| ≤ {CROSS_CHECK_U0_TOL:g}, toe path ≤ {CROSS_CHECK_TOE_MM:g} mm):", "",
+                "| N | condensing | max abs Δu₀ | toe path gap [mm] | agrees | Δu₀ to our GN-SQP "
+                "| toe gap to RTI's swing [mm] |", "|---|---|---|---|---|---|---|"]
+        for r in sorted(checks, key=lambda r: (r["N"], r["condensing"])):
+            c = r["first_step_vs_ipopt"]
+            sqp = c.get("u0_max_abs_diff_to_our_sqp")
+            out.append(f"| {r['N']} | {r['condensing']} | {c['u0_max_abs_diff']:.1e} | "
+                       f"{c['toe_path_gap_mm']:.4f} | {'yes' if c['agrees'] else 'no'} | "
+                       f"{'–' if sqp is None else f'{sqp:.1e}'} | "
+                       f"{r['toe_path_gap_to_rti_mm']:.3f} |")
+    dm = results.get("peer_do_mpc_N20")
+    if dm:
+        line = (f"do-mpc {dm['do_mpc_version']} at N = 20, first {dm['n_steps']} steps: "
+                f"{_ms(dm['per_step']['median_ms'])} ms per step (median); ours: Ipopt "
+                f"{dm['ours_over_peer']:.3g}× and RTI {dm['ours_rti_over_peer']:.3g}× its time.")
+        c = dm.get("first_step_vs_ipopt")
+        if c:
+            line += (f" First step against our Ipopt's: |Δu₀| {c['u0_max_abs_diff']:.1e}, toe "
+                     f"path {c['toe_path_gap_mm']:.4f} mm ({'agrees' if c['agrees'] else 'differs'}"
+                     f"; do-mpc's Ipopt {c['peer_status']}, {c['peer_iterations']} iterations).")
+        out += ["", line]
+    elif results.get("settings", {}).get("peer") is False:
+        out.append("Peers (acados, do-mpc): not run.")
+    return out
+
+
+def bench_report(results: dict) -> str:
+    """The bench's report (markdown, ends in a newline), a pure function of ``bench.json``'s
+    contents: settings, machine and load, the per-step table (:func:`speed_table`), each
+    row's outcome, the growth with N and the peers' cross-checks."""
+    lines = ["# Speed: `hneuro bench`", "",
+             "Generated from `bench.json` by `hneuro.sim.bench.bench_report`; do not edit "
+             "(prose goes in notes.md).", "", _settings_line(results), "",
+             *machine_lines(results), "", "## Per-step time", "", speed_table(results), "",
+             *_growth_lines(results), "", "## Outcome per row", "", outcome_table(results)]
+    peers = _peer_lines(results)
+    while peers and not peers[0]:  # the section's own blank line is there already
+        peers.pop(0)
+    if peers:
+        lines += ["", "## Peers", "", *peers]
+    return "\n".join(lines) + "\n"
+
+
+def docs_speed_block(path: str | Path, source: str = COMMITTED_BENCH) -> str:
+    """docs/speed.md's generated block from the bench.json at ``path`` (``source`` is the name
+    the opening marker gives it): the markers, the settings, machine and load lines, the
+    per-step table and the growth line. No trailing newline."""
+    results = json.loads(Path(path).read_text())
+    body = [_settings_line(results), "", *machine_lines(results), "", speed_table(results), "",
+            *_growth_lines(results)]
+    return "\n".join([GENERATED_OPEN.format(source=source), *body, GENERATED_CLOSE])
+
+
+def generated_block(text: str) -> str:
+    """The one generated block of a markdown text, markers included; ValueError if there is
+    not exactly one."""
+    start = text.find("<!-- generated: ")
+    end = text.find(GENERATED_CLOSE)
+    if start < 0 or end < start or text.find("<!-- generated: ", start + 1) >= 0:
+        raise ValueError("expected exactly one '<!-- generated: … -->' … "
+                         f"'{GENERATED_CLOSE}' block")
+    return text[start:end + len(GENERATED_CLOSE)]
+
+
+def update_docs_speed(docs: str | Path, path: str | Path, source: str = COMMITTED_BENCH) -> bool:
+    """Replace the generated block of the markdown file ``docs`` by :func:`docs_speed_block`
+    of ``path``; returns whether the file changed. The hand-written text around it stays."""
+    docs = Path(docs)
+    text = docs.read_text()
+    new = text.replace(generated_block(text), docs_speed_block(path, source))
+    if new != text:
+        write_text_atomic(docs, new)
+    return new != text
 
 
 def _fmt(row: dict) -> str:

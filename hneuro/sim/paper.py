@@ -16,7 +16,7 @@ variants.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +24,7 @@ import numpy as np
 from hneuro.io.atomic import write_text_atomic
 from hneuro.io.bundled import subject_path
 from hneuro.io.names import PAPER_FORMS, SAFETY_FORMS
-from hneuro.io.scenario import Scenario, load_scenario
+from hneuro.io.scenario import Scenario, load_scenario, override
 from hneuro.io.subject import Subject, load_subject
 from hneuro.sim.closedloop import ClosedLoop, RunResult
 
@@ -70,30 +70,38 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
     scales = (1.0, 16.0) if quick else DISTURBANCE_SCALES
     res = PaperResults(out, gammas=gammas, scales=scales)
 
+    scenario = override(scenario, {"controller.solver": solver})
     log(f"building the controller for {subject.name} ({solver}) …")
-    loop = ClosedLoop(subject, scenario, solver=solver)
+    loop = ClosedLoop(subject, scenario)
 
-    def every_form(on: ClosedLoop, name: str, group: str, forms=PAPER_FORMS, **run) -> None:
+    def swing(on: ClosedLoop, sc: Scenario, settings: dict):
+        """One swing of ``sc`` with ``settings`` (dotted scenario keys) on a built loop."""
+        on.configure(override(sc, settings))
+        return on.run(progress=progress)
+
+    def every_form(on: ClosedLoop, name: str, group: str, forms=PAPER_FORMS,
+                   sc: Scenario = scenario, **settings) -> None:
         for form in forms:
-            r = on.run(safety=form, fatigue_cbf=True, progress=progress, **run)
+            r = swing(on, sc, {"controller.safety": form, "controller.fatigue_cbf": True,
+                               **settings})
             _save(res, f"{name}_{form}", r, group)
             log(_line(f"{name}_{form}", r.summary))
 
     every_form(loop, "fig1", "fig1", forms=SAFETY_FORMS)
-    r = loop.run(safety="robust", fatigue_cbf=False, progress=progress)
+    r = swing(loop, scenario, {"controller.safety": "robust", "controller.fatigue_cbf": False})
     _save(res, f"fig2_{subject.name}_no_fatigue_cbf", r, f"fig2_{subject.name}")
     res.groups[f"fig2_{subject.name}"].insert(0, "fig1_robust")
     log(_line(f"fig2_{subject.name}_no_fatigue_cbf", r.summary))
 
     # The paper reads its 48.3 °/s² as 15 % of the largest expected angular acceleration; on
     # this swing the same number is ~1.5 % of the peak |q̈_d|. Fig. 1 at the paper's reading:
-    relative = replace(scenario.disturbance, accel_fraction=PAPER_ACCEL_FRACTION)
-    every_form(loop, "relative", "paper_relative_disturbance", disturbance=relative)
+    every_form(loop, "relative", "paper_relative_disturbance",
+               **{"disturbance.accel_fraction": PAPER_ACCEL_FRACTION})
     # Fig. 1 in the idealized loop (a and μ measured) beside the realistic one above.
-    ideal = replace(scenario, sensing=replace(scenario.sensing, full_state=True))
+    ideal = override(scenario, {"sensing.full_state": True})
     if not scenario.sensing.full_state:
         log(f"building the idealized loop for {subject.name} (a and μ measured) …")
-        every_form(ClosedLoop(subject, ideal, solver=solver), "ideal", "idealized_loop")
+        every_form(ClosedLoop(subject, ideal), "ideal", "idealized_loop", sc=ideal)
 
     for form in SAFETY_FORMS:
         res.gamma_sweep[form] = []
@@ -101,7 +109,8 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
             if form == "euclidean" and res.gamma_sweep[form]:  # h ≥ 0 has no γ
                 res.gamma_sweep[form].append(res.gamma_sweep[form][0])
                 continue
-            r = loop.run(safety=form, fatigue_cbf=True, gamma_obstacle=g, progress=progress)
+            r = swing(loop, scenario, {"controller.safety": form, "controller.fatigue_cbf": True,
+                                       "controller.gamma_obstacle": g})
             name = f"gamma_{form}_{g:g}"
             _save(res, name, r, "gamma_sweep")
             res.gamma_sweep[form].append(r.summary["min_clearance_m"])
@@ -109,8 +118,9 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
     for form in PAPER_FORMS:
         res.disturbance_sweep[form] = []
         for scale in scales:
-            r = loop.run(safety=form, fatigue_cbf=True, accel_scale=scale,
-                         disturbance=scale > 0, progress=progress)
+            r = swing(loop, scenario, {"controller.safety": form, "controller.fatigue_cbf": True,
+                                       "disturbance.scale": scale,
+                                       "disturbance.enabled": scale > 0})
             name = f"disturbance_{form}_x{scale:g}"
             _save(res, name, r, "disturbance_sweep")
             res.disturbance_sweep[form].append(r.summary["min_clearance_m"])
@@ -121,8 +131,9 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
     for form in PAPER_FORMS:
         res.campaign[form] = []
         for seed in (CAMPAIGN_SEEDS[:2] if quick else CAMPAIGN_SEEDS):
-            r = loop.run(safety=form, fatigue_cbf=True, seed=seed, accel_scale=CAMPAIGN_SCALE,
-                         progress=progress)
+            r = swing(loop, scenario, {"controller.safety": form, "controller.fatigue_cbf": True,
+                                       "disturbance.seed": seed, "disturbance.random_phase": True,
+                                       "disturbance.scale": CAMPAIGN_SCALE})
             res.campaign[form].append(r.summary["min_clearance_m"])
         c = res.campaign[form]
         log(f"  campaign {form:<10} x{CAMPAIGN_SCALE:g}, {len(c)} phases: "
@@ -133,9 +144,9 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
     if not scenario.sensing.full_state:  # where estimating μ matters most: a tiring muscle
         fig2.append((ideal, "ideal_", "idealized_loop"))
     for sc, prefix, group in fig2:
-        floop = ClosedLoop(fatigue_subject, sc, solver=solver)
+        floop = ClosedLoop(fatigue_subject, sc)
         for on in (True, False):
-            r = floop.run(safety="robust", fatigue_cbf=on, progress=progress)
+            r = swing(floop, sc, {"controller.safety": "robust", "controller.fatigue_cbf": on})
             name = (f"{prefix}fig2_{fatigue_subject.name}_"
                     f"{'fatigue_cbf' if on else 'no_fatigue_cbf'}")
             _save(res, name, r, group)

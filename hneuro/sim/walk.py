@@ -27,7 +27,7 @@ from hneuro.control.controller import path_point, place_obstacle
 from hneuro.control.reference import Reference
 from hneuro.io.errors import ConfigError
 from hneuro.io.names import ACTUATORS, ANKLE_MUSCLES, FES_MUSCLES
-from hneuro.io.scenario import Scenario
+from hneuro.io.scenario import Scenario, override
 from hneuro.io.session import Session
 from hneuro.io.sessionfolder import SessionSummary, step_dir, write_session
 from hneuro.io.subject import Subject
@@ -75,12 +75,10 @@ class Walk:
     """A session on one closed loop: build once, :meth:`run` the swings."""
 
     def __init__(self, subject: Subject, scenario: Scenario | None = None,
-                 session: Session | None = None, *, solver: str = "rti",
-                 safety: str | None = None, fatigue_cbf: bool = True,
-                 plant_subject: Subject | None = None, compiled: bool = True):
+                 session: Session | None = None, *, plant_subject: Subject | None = None,
+                 compiled: bool = True):
         self.session = session or Session.default()
-        self.loop = ClosedLoop(subject, scenario, solver=solver, safety=safety,
-                               fatigue_cbf=fatigue_cbf, plant_subject=plant_subject,
+        self.loop = ClosedLoop(subject, scenario, plant_subject=plant_subject,
                                compiled=compiled)
         self.scenario = self.loop.scenario
         self._level = self.loop.reference
@@ -139,8 +137,7 @@ class Walk:
             raise ConfigError(self.file, key, f"step {step}: {exc.problem}") from None
         return self.session.rise_of(step)
 
-    def run(self, *, disturbance: bool = True, seed: int | None = None,
-            progress: bool | None = None) -> WalkResult:
+    def run(self, *, seed: int | None = None, progress: bool | None = None) -> WalkResult:
         """Every swing of the session in order. ``seed``: swing k draws random disturbance
         phases from (seed, k); None: the scenario's disturbance on every swing."""
         loop, session = self.loop, self.session
@@ -153,11 +150,12 @@ class Walk:
         bar = tqdm(total=session.steps, desc=f"walk {loop.subject.name}", unit="step",
                    disable=None if progress is None else not progress)
         for step in range(1, session.steps + 1):
+            if seed is not None:
+                step_seed = int(np.random.SeedSequence([seed, step]).generate_state(1)[0])
+                loop.configure(override(self.scenario, {"disturbance.seed": step_seed,
+                                                        "disturbance.random_phase": True}))
             rise = self._prepare(step)
-            step_seed = None if seed is None else int(
-                np.random.SeedSequence([seed, step]).generate_state(1)[0])
-            result = loop.run(disturbance=disturbance, seed=step_seed, progress=False,
-                              start=start)
+            result = loop.run(progress=False, start=start)
             runs.append(result)
             rows.append(self._row(step, result, rise, t_session))
             bar.update(1)
@@ -219,11 +217,11 @@ class Walk:
 
 
 def walk(subject: Subject, scenario: Scenario | None = None, session: Session | None = None,
-         *, solver: str = "rti", safety: str | None = None, fatigue_cbf: bool = True,
-         plant_subject: Subject | None = None, disturbance: bool = True,
-         seed: int | None = None, progress: bool | None = None) -> WalkResult:
-    """A walking session (builds the loop once; see :class:`Walk`)."""
-    w = Walk(subject, scenario, session, solver=solver, safety=safety, fatigue_cbf=fatigue_cbf,
-             plant_subject=plant_subject)
-    return w.run(disturbance=disturbance, seed=seed, progress=progress)
+         *, plant_subject: Subject | None = None, seed: int | None = None,
+         progress: bool | None = None) -> WalkResult:
+    """A walking session (builds the loop once; see :class:`Walk`). The controller, its
+    solver and the disturbance are the scenario's: vary them with
+    :func:`hneuro.io.scenario.override`."""
+    w = Walk(subject, scenario, session, plant_subject=plant_subject)
+    return w.run(seed=seed, progress=progress)
 

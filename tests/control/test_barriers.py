@@ -16,14 +16,13 @@ from hneuro.solvers.transcription import Transcription
 WALL, GAMMA, DT, NSUB = 1.0, 20.0, 0.1, 2  # h = WALL − position; γ [1/s]; Δt, sub-steps
 
 
-def _discrete_wall(N: int = 15, lookahead: float = 0.0) -> OcpDescription:
+def _discrete_wall(N: int = 15) -> OcpDescription:
     """Position → 1.5 (past the wall at 1), held back by the discrete form's row (hard)."""
     x, xp, u, p, s = (cs.SX.sym(n, k) for n, k in (("x", 2), ("xp", 2), ("u", 1), ("p", 1),
                                                     ("s", 1)))
     f = form_flags("discrete")
     row = barrier_row(WALL - x[0], -x[1], 0.0, GAMMA, f.beta, f.rho, discrete=f.discrete,
-                      h_prev=WALL - xp[0], h_s=DT / NSUB, lookahead=lookahead,
-                      h_dot_prev=-xp[1])
+                      h_prev=WALL - xp[0], h_s=DT / NSUB)
     xe = cs.SX.sym("xe", 2)
     return OcpDescription(
         ode=cs.Function("ode", [x, u, p, s], [cs.vertcat(x[1], u)]), dt=DT, N=N, n_sub=NSUB,
@@ -52,20 +51,6 @@ def _plan(desc: OcpDescription, solver: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 @pytest.mark.parametrize("solver", ["ipopt", "rti"])
-def test_discrete_lookahead_bounds_the_approach_speed(solver):
-    """With κ, H = h + κḣ keeps the sampled decay, so the mass never approaches the wall faster
-    than h/κ and stops short of it; without κ the same plan approaches faster than that."""
-    kappa = 0.3
-    h, h_dot = _plan(_discrete_wall(lookahead=kappa), solver)
-    H = h + kappa * h_dot
-    ratio = np.exp(-GAMMA * DT / NSUB)
-    assert np.all(H[1:] >= ratio * H[:-1] - 1e-6)
-    assert np.all(H >= -1e-6) and np.min(h) > -1e-9
-    h0, h0_dot = _plan(_discrete_wall(), solver)
-    assert np.min(h0 + kappa * h0_dot) < -0.05  # the bound is not the plain form's
-
-
-@pytest.mark.parametrize("solver", ["ipopt", "rti"])
 def test_discrete_form_keeps_the_sampled_decay(solver):
     """h(x_{j+1}) ≥ e^(−γ h_s) h(x_j) at every pair of consecutive sub-steps of the plan,
     active where the tracking cost pushes the mass at the wall."""
@@ -77,9 +62,9 @@ def test_discrete_form_keeps_the_sampled_decay(solver):
 
 
 def test_every_form_has_flags():
-    flags = {f: form_flags(f, tunable_lambda=5.0, discrete_robust=True) for f in SAFETY_FORMS}
+    flags = {f: form_flags(f, tunable_lambda=5.0) for f in SAFETY_FORMS}
     assert flags["robust"] == form_flags("robust")  # the paper's form ignores the new options
-    assert flags["discrete"].rho == 1.0 and form_flags("discrete").rho == 0.0
+    assert flags["discrete"].rho == 0.0  # the discrete form has no robust term
     assert flags["robust-tunable"].xi_decay == 5.0
     assert flags["robust-relaxed"].relaxed and not flags["robust-tunable"].relaxed
     assert [f for f in SAFETY_FORMS if flags[f].backed] == ["robust-relaxed", "robust-tunable"]

@@ -130,15 +130,15 @@ def test_the_bias_enters_the_next_preparation_not_the_measured_steps_feedback(ex
     assert len(after_a_solved_step) > 20 and all(after_a_solved_step)
 
 
-@pytest.mark.parametrize("fade_s", [0.0, 0.03])
-def test_the_bias_is_held_over_the_plan_or_fades_along_it(example_subject, fade_s):
-    sc = replace(SC, controller=replace(SC.controller, observer_fade_s=fade_s))
-    ctl = ClosedLoop(example_subject, sc, solver="rti", compiled=False).controller
+def test_the_bias_is_held_over_the_plan(example_subject):
+    """Offset-free MPC's model: the bias set from step 3 on is in every stage of step 3's plan,
+    unfaded, and in none of step 2's first stage (fading it along the plan was tried and
+    removed)."""
+    ctl = ClosedLoop(example_subject, SC, solver="rti", compiled=False).controller
     d = np.array([10.0, -20.0, 200.0])
     ctl.set_accel_bias(3, d)
-    P = ctl.parameters(3)[:, BIAS]
-    t = sc.controller.dt_s * np.arange(sc.controller.horizon)  # each stage's start
-    np.testing.assert_allclose(P, np.exp(-t / fade_s)[:, None] * d if fade_s else
-                               np.tile(d, (len(t), 1)), rtol=1e-15)
+    held = np.tile(d, (SC.controller.horizon, 1))
+    np.testing.assert_array_equal(ctl.parameters(3)[:, BIAS], held)
     assert not ctl.parameters(2)[0, BIAS].any()  # before step 3: none
+    assert ctl.parameters(2)[1:, BIAS].all()  # step 2's plan sees it from its second stage
     np.testing.assert_array_equal(ctl.P_all[3:, BIAS], np.tile(d, (len(ctl.P_all) - 3, 1)))

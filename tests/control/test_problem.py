@@ -125,32 +125,6 @@ def test_barrier_row_signs(problem, problems, safety):
             [SETTINGS.slack_weight] * 3
 
 
-def test_discrete_lookahead_charges_the_approach_speed(example_system, problem):
-    """[controller] discrete_lookahead_s = κ puts the obstacle row on H = h₁ + κḣ₁: at rest
-    the row is the plain one; a toe 2R from the centre closing in at 2 m/s (κḣ₁ = −4R², so
-    H = −R²) meets the plain row and not the lookahead one, by κ(1 − e^(−γh_s))ḣ₁/R²."""
-    kappa, zc, R = 0.02, np.array([0.1, -0.9]), 0.04
-    ahead = build_problem(example_system, replace(SETTINGS, discrete_lookahead_s=kappa), MU_D)
-    P = _params(1, zc=zc, radius=R, safety="discrete")[0]
-    s = _state_with_toe_at(problem, zc + np.array([0.0, 2.0 * R]))
-    leg = _LEG_CACHE["leg"]
-    q = s[:3]
-    s_moving = s.copy()  # the toe straight down at the centre, 2 m/s
-    s_moving[3:5] = np.linalg.lstsq(leg.J(q)[:, :2], np.array([0.0, -2.0]), rcond=None)[0]
-    u = np.zeros(6)
-
-    def row(prob, state):
-        return float(prob.description.path_at(state, u, P, 1.0, state)[0])
-
-    assert row(ahead, s) == pytest.approx(row(problem, s), abs=1e-12)
-    plain, looking = row(problem, s_moving), row(ahead, s_moving)
-    assert plain > 0 > looking
-    h_dot = 2.0 * (leg.fk(q) - zc) @ leg.J(q) @ s_moving[3:6]
-    gamma = P[LAYOUT.slices["gamma1"]][0]
-    decay = 1.0 - np.exp(-gamma * SETTINGS.dt_s / SETTINGS.substeps)
-    assert looking - plain == pytest.approx(kappa * decay * h_dot / R**2, rel=1e-9)
-
-
 def test_relaxed_decay_multipliers_relax_away_from_the_boundary_only(problems):
     """ḣ + ωγh − ξ: a large ω meets the row outside the disc, no ω helps on the boundary."""
     prob = problems["robust-relaxed"]

@@ -1,9 +1,13 @@
 """Bundled files by name: every example resolves and loads, a wrong name lists the choices, and the
-CLI takes names wherever it takes a subject or campaign file."""
+CLI takes names wherever it takes a subject or campaign file. What ships is what a user starts
+from (at most 12 files); the research campaigns live in the checkout's experiments/, not in the
+package."""
 
 from __future__ import annotations
 
 import importlib.resources
+import tomllib
+from dataclasses import fields
 from pathlib import Path
 
 import pytest
@@ -22,26 +26,24 @@ from hneuro.io.bundled import (
     subject_path,
 )
 from hneuro.io.errors import ConfigError
+from hneuro.io.scenario import load_scenario
+from hneuro.io.session import load_session
 
 SUBJECTS = ("example", "fatigue_prone", "small")
-CAMPAIGNS = ("default", "enforce_margin", "enforce_no_margin", "enforce_nodes", "forms",
-             "forms_corrected", "forms_discrete", "forms_hpipm", "forms_observer",
-             "forms_tunable", "forms_uncertain", "horizon_gamma", "horizon_gamma_short",
-             "mismatch", "mismatch_forms", "mismatch_length", "mismatch_length_check",
-             "mismatch_length_fresh", "mismatch_margin", "mismatch_margin_2x",
-             "mismatch_margin_ipopt", "mismatch_observer", "mismatch_observer_fresh",
-             "mismatch_observer_tau", "mismatch_uncertain", "mismatch_uncertain_fresh",
-             "slow_swing", "subjects")
-SCENARIOS = ("length_uncertainty", "no_margin", "nodes", "rti_corrections", "slow_swing",
-             "toe_error",
-             "toe_error_2x", "uncertain_person", "walking")
+CAMPAIGNS = ("default", "mismatch", "subjects")
+SCENARIOS = ("paper", "uncertain_person", "walking")
 SESSIONS = ("fatigue", "obstacles")
+MAX_BUNDLED = 12  # hneuro examples: a short list to start from, not the project's history
+
+ROOT = Path(__file__).resolve().parents[2]
+EXPERIMENTS = ROOT / "experiments"  # the checkout's research campaigns (not package data)
+in_checkout = pytest.mark.skipif(not EXPERIMENTS.is_dir(), reason="experiments/ is the checkout's")
 
 
 def test_bundled_names_are_the_shipped_files():
     assert bundled_names("subject") == SUBJECTS
-    assert bundled_names("campaign") == CAMPAIGNS  # the specs, not the *_report.md beside them
-    assert bundled_names("scenario") == SCENARIOS  # the experiments' (campaigns/scenarios/)
+    assert bundled_names("campaign") == CAMPAIGNS
+    assert bundled_names("scenario") == SCENARIOS
     assert bundled_names("session") == SESSIONS
 
 
@@ -64,7 +66,7 @@ def test_every_bundled_campaign_resolves_and_loads(name, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     path = resolve_campaign(name)
     assert path == campaign_path(name)
-    spec = load_campaign(path)  # its "../urdf/subjects/..." entries hold beside the specs
+    spec = load_campaign(path)  # its subjects are bundled names, resolved from any folder
     assert spec.trials >= 1 and all(Path(f).is_file() for f in spec.subject_files)
 
 
@@ -78,7 +80,7 @@ def test_unknown_name_is_one_error_naming_the_choices(tmp_path, monkeypatch):
     with pytest.raises(ConfigError, match=", ".join(CAMPAIGNS)):
         resolve_campaign("nosuch")
     with pytest.raises(ConfigError, match=", ".join(SCENARIOS)):
-        resolve_scenario("paper")
+        resolve_scenario("slow_swing")  # an experiment's (experiments/scenarios/), not bundled
     assert resolve_scenario("walking") == bundled.CAMPAIGNS_DIR / "scenarios" / "walking.toml"
     with pytest.raises(ConfigError, match="example, fatigue_prone, small"):
         hneuro.load_subject("nosuch")
@@ -147,3 +149,69 @@ def test_cli_examples_lists_one_line_per_bundled_file(capsys):
         fields = line.split()
         assert fields[:2] == [kind, name] and Path(fields[2]).is_file()
         assert Path(fields[2]).stem == name and len(fields) > 3  # and a description
+
+
+def test_hneuro_examples_is_a_short_list(capsys):
+    assert main(["examples"]) == 0
+    assert len(capsys.readouterr().out.splitlines()) <= MAX_BUNDLED
+    # nothing but the TOML files named above sits in the data folders (no report, no research)
+    for folder in (bundled.SUBJECTS_DIR, bundled.CAMPAIGNS_DIR, bundled.CAMPAIGNS_DIR / "scenarios",
+                   bundled.CAMPAIGNS_DIR / "sessions"):
+        assert {p.name for p in folder.iterdir() if p.is_file()} - {"__init__.py"} == {
+            p.name for p in folder.glob("*.toml")}
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_every_bundled_scenario_loads(name, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert load_scenario(name).file == resolve_scenario(name)
+
+
+@pytest.mark.parametrize("name", SESSIONS)
+def test_every_bundled_session_loads(name, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    load_session(name)
+
+
+def test_the_paper_scenario_is_the_defaults_written_out():
+    paper, defaults = load_scenario("paper"), load_scenario(None)
+    for f in fields(paper):
+        if f.name not in ("file", "source"):
+            assert getattr(paper, f.name) == getattr(defaults, f.name), f.name
+    written = tomllib.loads(resolve_scenario("paper").read_text())
+    assert {"obstacle", "swing", "fatigue", "controller", "disturbance"} <= set(written)
+    assert {"dt_s", "horizon", "gamma_obstacle", "gamma_fatigue"} <= set(written["controller"])
+
+
+def _experiments() -> list[Path]:
+    return sorted(EXPERIMENTS.glob("*/spec.toml")) if EXPERIMENTS.is_dir() else []
+
+
+@in_checkout
+def test_no_research_spec_or_scenario_is_bundled():
+    names = {p.parent.name for p in _experiments()}
+    assert len(names) > 20
+    assert names & set(bundled_names("campaign")) == set(CAMPAIGNS)  # the three copies below
+    research = {p.stem for p in (EXPERIMENTS / "scenarios").glob("*.toml")}
+    assert research and not research & set(bundled_names("scenario"))
+
+
+@in_checkout
+@pytest.mark.parametrize("name", CAMPAIGNS)
+def test_the_experiments_copies_of_the_bundled_specs_are_the_same(name):
+    assert (EXPERIMENTS / name / "spec.toml").read_bytes() == campaign_path(name).read_bytes()
+
+
+@in_checkout
+@pytest.mark.parametrize("spec", _experiments(), ids=lambda p: p.parent.name)
+def test_every_runnable_experiment_loads_and_every_retired_one_is_refused(spec, tmp_path,
+                                                                         monkeypatch):
+    # make experiments runs each folder that has no file named "retired"
+    monkeypatch.chdir(tmp_path)  # its paths are relative to the spec or bundled names
+    assert (spec.parent / "notes.md").is_file()
+    if (spec.parent / "retired").exists():
+        with pytest.raises(ConfigError):
+            load_campaign(spec)
+    else:
+        loaded = load_campaign(spec)
+        assert loaded.trials >= 1 and all(Path(f).is_file() for f in loaded.subject_files)

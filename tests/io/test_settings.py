@@ -18,7 +18,18 @@ from hneuro.cli import main
 from hneuro.io.bundled import subject_path
 from hneuro.io.errors import ConfigError
 from hneuro.io.scenario import load_scenario
-from hneuro.io.settings import CAMPAIGN, SCENARIO, SCHEMAS, SUBJECT, Setting, markdown_block
+from hneuro.io.settings import (
+    CAMPAIGN,
+    SCENARIO,
+    SCHEMAS,
+    SUBJECT,
+    Removed,
+    Schema,
+    Setting,
+    markdown_block,
+    markdown_table,
+    text_table,
+)
 from hneuro.io.subject import DEFAULT_MUSCLES, load_subject
 
 README = Path(__file__).resolve().parents[2] / "README.md"
@@ -166,7 +177,6 @@ CAMPAIGN_LANDS = {  # campaign keys whose CampaignSpec field is named otherwise
     "variants.gamma_obstacle": lambda c: sorted({v.gamma_obstacle for v in c.variants}),
     "variants.observer_time_constant_s":
         lambda c: sorted({v.observer_time_constant_s for v in c.variants}),
-    "variants.rti_corrections": lambda c: sorted({v.rti_corrections for v in c.variants}),
 }
 
 
@@ -240,6 +250,60 @@ def test_unknown_key_suggests_the_declared_one(tmp_path):
     path = _write(tmp_path / "typo.toml", {"controller.gama_obstacle": 3.0})
     with pytest.raises(ConfigError, match="did you mean gamma_obstacle"):
         load_scenario(path)
+
+
+# ----------------------------------------------------------------------------- removed keys
+# The knobs that lost in the research, each "off" by default (their code paths are gone).
+REMOVED = ("controller.rti_qp_fallback", "controller.rti_corrections",
+           "controller.observer_fade_s", "controller.discrete_robust",
+           "controller.discrete_lookahead_s")
+
+
+def test_a_file_setting_a_removed_key_is_refused_with_what_replaced_it(tmp_path):
+    path = _write(tmp_path / "old.toml", {"controller.horizon": 12,
+                                          "controller.rti_corrections": 1})
+    with pytest.raises(ConfigError) as err:
+        load_scenario(path)
+    e = err.value
+    assert e.file == str(path) and e.key == "controller.rti_corrections"
+    assert e.problem == ("removed (RTI's correction iterations lost to plain RTI in the "
+                         "safety-forms experiments; delete the key)")
+    assert str(e) == f"{path}: controller.rti_corrections: {e.problem}"  # one line
+    assert "\n" not in str(e)
+
+
+@pytest.mark.parametrize("key", REMOVED)
+def test_every_removed_key_is_refused_as_removed_not_as_a_typo(tmp_path, key):
+    """Even at the value it had by default (which the product still computes), and without a
+    "did you mean" towards a live key."""
+    default = {"controller.rti_qp_fallback": "none", "controller.discrete_robust": False}
+    path = _write(tmp_path / "old.toml", {key: default.get(key, 0)})
+    with pytest.raises(ConfigError) as err:
+        load_scenario(path)
+    assert err.value.key == key and err.value.problem.startswith("removed (")
+    assert err.value.problem.endswith("; delete the key)") and "did you mean" not in str(err.value)
+    assert key not in SCENARIO and SCENARIO.removal(key) is not None
+    assert SCENARIO.removal("controller.horizon") is None  # a live key was never removed
+
+
+def test_a_key_cannot_be_declared_and_removed():
+    live = Setting("a.b", "number", "1", "a live key", 1.0)
+    both = Schema("x", "X file", (live,), removed=(Removed("a.b", "nothing"),))
+    with pytest.raises(ValueError, match="a.b is declared and removed"):
+        both["a.b"]
+
+
+def test_schema_lists_the_removed_keys_last():
+    text = text_table(SCENARIO).splitlines()
+    tail = text[-len(REMOVED):]
+    assert [ln.split()[2].rstrip(":") for ln in tail] == list(REMOVED)
+    assert all(ln.startswith("# removed ") for ln in tail)
+    assert any(ln.startswith("# old spelling ") for ln in text[:-len(REMOVED)])
+    md = markdown_table(SCENARIO)
+    for key in REMOVED:
+        assert f"Removed `{key}`: a file that sets it is refused (" in md
+        assert f"| `{key}` |" not in md  # no row of its own: it is not a key any more
+    assert md.rindex("Removed `") > md.rindex("Old spelling `")
 
 
 # ----------------------------------------------------------------------------- bad values

@@ -227,101 +227,35 @@ def test_runaway_plan_never_reaches_hpipm(monkeypatch):
     assert np.all(np.isfinite(sol.U)) and np.all(np.abs(sol.U) <= 0.75)
 
 
-def test_a_failed_qp_is_solved_again_by_the_fallback_backend():
-    """HPIPM's QP fails (injected: every HPIPM result); the condensed backend solves the same
-    QP, so the step succeeds and is the step a condensed-only solver takes. Without a fallback
-    the same injection is a failure; a failing fallback leaves the plan as before."""
-    from hneuro.solvers.qp_common import HPIPM_SOLVED
-
-    def fail_hpipm(out):
-        if out.status == HPIPM_SOLVED:
-            return dataclasses.replace(out, status="HPIPM_MAX_ITER")
-        return out
-
-    d = van_der_pol()
-    both = RtiSolver(d, backend="hpipm", fallback_backend="condensed", qp_eps_abs=1e-10)
-    ref = RtiSolver(d, backend="condensed", qp_eps_abs=1e-10, warm_start=False)
-    alone = RtiSolver(d, backend="hpipm")
-    for rti in (both, ref, alone):
-        rti.initialize(X0, P, sqp_iters=2)
-    both.qp_result_hook = alone.qp_result_hook = fail_hpipm
-    x = X0 + 0.05
-    for _ in range(4):
-        for rti in (both, ref, alone):
-            rti.prepare(P, shift=False)
-        a, r, n = both.feedback(x), ref.feedback(x), alone.feedback(x)
-        assert a.success and a.stats.extra["fallback_qp"] and not n.success
-        np.testing.assert_allclose(a.U, r.U, atol=1e-6)
-        np.testing.assert_allclose(a.X, r.X, atol=1e-6)
-    assert both.fallback_qp_solves == 4
-    # both backends failing: a failure, the plan kept
-    both.qp_result_hook = lambda out: dataclasses.replace(out, status="PROXQP_MAX_ITER_REACHED")
-    both.prepare(P, shift=False)
-    kept = both.X.copy()
-    bad = both.feedback(x)
-    assert not bad.success and not bad.stats.extra["fallback_qp"]
-    np.testing.assert_array_equal(bad.X, kept)
-    assert both.fallback_qp_solves == 4
-    with pytest.raises(ValueError, match="backend must be one of"):
-        RtiSolver(d, fallback_backend="proxqp")
-
-
-def _jumped(corrections=0, tol=0.0):
-    """Van der Pol with x2 >= -0.3, a converged plan, then a measurement 1.0 away: the first
-    step's plan violates its own row between the nodes (plain RTI: 0.0057 beyond its slacks)."""
+def test_a_step_is_one_qp_even_where_its_plan_violates_its_own_rows():
+    """Plain RTI: a solve is the prepared QP's one step, also where a measurement 1.0 away
+    leaves the new plan violating its own row between the nodes (x2 >= -0.3; 0.0057 beyond its
+    slacks). No further iteration from the same measurement (RTI's correction iterations, tried
+    and removed) and no second QP solver: exactly the feedback taken by hand."""
     d = van_der_pol(x2_min=-0.3)
-    rti = RtiSolver(d, backend="hpipm", corrections=corrections, correction_tol=tol)
-    rti.initialize(X0, P, sqp_iters=3)
-    return rti, X0 + np.array([1.0, -1.0])
-
-
-def test_a_correction_is_one_more_unshifted_iteration_from_the_same_measurement():
-    plain, x = _jumped()
-    first = plain.solve(x, P)
-    assert first.success and plain.plan_violation() > 1e-3
-    plain.prepare(P, shift=False)
-    by_hand = plain.feedback(x)
-    corrected, _ = _jumped(corrections=1)
-    sol = corrected.solve(x, P)
-    assert sol.success and sol.stats.extra["corrections"] == 1
-    np.testing.assert_allclose(sol.X, by_hand.X, atol=1e-12)
-    np.testing.assert_allclose(sol.U, by_hand.U, atol=1e-12)
-    # the next step shifts the corrected plan, as it would a plain one
-    corrected.prepare(P)
-    plain.prepare(P)
-    np.testing.assert_allclose(corrected.X, plain.X, atol=1e-12)
-
-
-def test_corrections_run_only_while_the_plan_violates_its_rows():
-    loose, x = _jumped(corrections=3, tol=1.0)  # 0.0057 is within tolerance
-    plain, _ = _jumped()
-    a, b = loose.solve(x, P), plain.solve(x, P)
-    assert a.stats.extra["corrections"] == 0 and loose.correction_iters == 0
-    np.testing.assert_array_equal(a.U, b.U)
-    tight, _ = _jumped(corrections=10, tol=1e-6)
-    sol = tight.solve(x, P)
-    assert 1 < sol.stats.extra["corrections"] < 10  # stopped when the rows held, not at the cap
-    assert tight.plan_violation() <= 1e-6
-    with pytest.raises(ValueError, match="corrections must be"):
-        RtiSolver(van_der_pol(), corrections=-1)
-
-
-def test_a_failed_correction_keeps_the_solved_step():
-    """The correction's QP fails: the step is still the first QP's (a success, no restart)."""
-    rti, x = _jumped(corrections=2)
-    plain, _ = _jumped()
-    calls = []
-
-    def fail_after_first(out):
-        calls.append(out.status)
-        return out if len(calls) == 1 else dataclasses.replace(out, status="HPIPM_MAX_ITER")
-
-    rti.qp_result_hook = fail_after_first
-    sol, ref = rti.solve(x, P), plain.solve(x, P)
-    assert len(calls) == 2 and sol.success and sol.stats.extra["corrections"] == 1
+    by_solve, by_hand = RtiSolver(d, backend="hpipm"), RtiSolver(d, backend="hpipm")
+    for rti in (by_solve, by_hand):
+        rti.initialize(X0, P, sqp_iters=3)  # leaves the plan prepared for P
+    qps = []
+    by_solve.qp_result_hook = lambda out: qps.append(out.status) or out
+    x = X0 + np.array([1.0, -1.0])
+    sol, ref = by_solve.solve(x, P), by_hand.feedback(x)
+    assert sol.success and len(qps) == 1
+    assert sol.stats.extra["prepared_in_advance"]
+    np.testing.assert_array_equal(sol.X, ref.X)
     np.testing.assert_array_equal(sol.U, ref.U)
-    np.testing.assert_array_equal(rti.X, plain.X)
-    assert rti.prepare(P) > 0.0  # the next step shifts this plan (a restart prepares nothing)
+    # the new plan breaks its own nonlinear row beyond its slacks at some sub-step: what a
+    # correction would have iterated on, and what this solver leaves to the next step
+    x2 = by_solve.tr.constraint_values(sol.X, sol.U, d.check_P(P))[:, :, 0]  # (N, n_sub)
+    assert np.max(-0.3 - (x2 + sol.slacks[:, :1])) > 1e-3
+    # a failed QP is a failed step, the plan kept: never solved again by another backend
+    by_solve.prepare(P)
+    kept = by_solve.X.copy()
+    by_solve.qp_result_hook = lambda out: dataclasses.replace(out, status="HPIPM_MAX_ITER")
+    bad = by_solve.feedback(x)
+    assert not bad.success
+    np.testing.assert_array_equal(bad.X, kept)
+    assert set(bad.stats.extra) == {"qp_solve_time_s", "shift_guard_used"}
 
 
 @pytest.mark.parametrize("bad", [1, 3])
