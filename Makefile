@@ -40,9 +40,9 @@ experiments: $(STAMP)
 	  gzip -n -c out/$$c/trials.csv > experiments/$$c/trials.csv.gz || exit 1; \
 	done
 	$(BIN)/python experiments/scripts/robust_forms_check.py --solver rti --forms $(FORMS) \
-	    --out experiments/forms_check_rti/report.md
+	    --out experiments/forms_check_rti
 	$(BIN)/python experiments/scripts/robust_forms_check.py --solver ipopt --forms $(FORMS) \
-	    --out experiments/forms_check_ipopt/report.md
+	    --out experiments/forms_check_ipopt
 
 # Issue 13's session experiment (about 10 minutes): out/walk/{report.md,no_fcbf,fcbf,shape_*}.
 walk: $(STAMP)

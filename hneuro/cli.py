@@ -301,7 +301,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hneuro", description="Robust MPC with zeroing CBFs for a hybrid neuroprosthesis.")
     sub = parser.add_subparsers(dest="command", required=True)
+    _file_commands(sub)
+    _loop_commands(sub)
+    _study_commands(sub)
+    _output_commands(sub)
+    return parser
 
+
+def _file_commands(sub) -> None:
+    """The commands about files: a subject's URDF and model, the examples, the schema."""
     p = sub.add_parser("urdf", help="write a subject's URDF")
     p.add_argument("subject", help=_SUBJECT_HELP)
     p.add_argument("-o", "--output", required=True, help="output URDF path")
@@ -314,6 +322,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("examples", help="list the bundled subjects and campaign specs")
     p.set_defaults(func=_cmd_examples)
 
+    p = sub.add_parser("schema", help="every configuration key: type, unit, default, range")
+    p.add_argument("kind", nargs="?", choices=("subject", "scenario", "campaign", "session"),
+                   help="one kind of file (default: all four)")
+    p.add_argument("--markdown", action="store_true", help="as the README's tables")
+    p.set_defaults(func=_cmd_schema)
+
+
+def _loop_commands(sub) -> None:
+    """The commands that run the closed loop: one swing, a walking session."""
     p = sub.add_parser("run", help="one closed-loop swing; writes summary.json, trajectory.csv")
     _loop_arguments(p, solver=None, seed_help="draw random disturbance phases from this seed")
     p.add_argument("--view", action="store_true", help="stream the run to meshcat")
@@ -332,6 +349,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="session folder")
     p.set_defaults(func=_cmd_walk)
 
+
+
+def _study_commands(sub) -> None:
+    """The paper's experiment, the bench, campaigns and their reports."""
     p = sub.add_parser("paper", help="the paper's Section V experiment, figures and sweeps")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--solver", choices=SOLVERS, default="ipopt")
@@ -367,6 +388,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="report file (default FOLDER/report.md)")
     p.set_defaults(func=_cmd_report)
 
+
+
+def _output_commands(sub) -> None:
+    """The commands that show a finished run or session."""
     p = sub.add_parser("view", help="replay a run or session folder in meshcat, or export one "
                                     "HTML file")
     p.add_argument("run_dir", type=Path)
@@ -377,13 +402,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", type=Path)
     p.add_argument("--out", type=Path, default=None, help="folder for the PNGs (default: run)")
     p.set_defaults(func=_cmd_plot)
-
-    p = sub.add_parser("schema", help="every configuration key: type, unit, default, range")
-    p.add_argument("kind", nargs="?", choices=("subject", "scenario", "campaign", "session"),
-                   help="one kind of file (default: all four)")
-    p.add_argument("--markdown", action="store_true", help="as the README's tables")
-    p.set_defaults(func=_cmd_schema)
-    return parser
 
 
 def main(argv: list[str] | None = None) -> int:

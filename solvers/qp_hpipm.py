@@ -44,9 +44,9 @@ from .transcription import Transcription
 HPIPM_INF = 1e6
 #: HPIPM's KKT residual target. Its residuals are absolute, and the RTI QP's Gauss-Newton cost
 #: is small near the plan (objective 1e-5 when the plan has converged), so at 1e-6 HPIPM stopped
-#: at steps 5e-3 (median, in input units) from the QP's optimum on a forms.toml swing, where the
-#: condensed ProxQP QP was 1e-6 from it, and the closed loops of the two solvers drifted apart:
-#: forms_hpipm trial 108 entered the disc by 0.32 mm on HPIPM and cleared by 0.88 mm on ProxQP.
+#: at steps 5e-3 (median, in input units) from the QP's optimum on a leg's swing, where the
+#: condensed ProxQP QP was 1e-6 from it, and the closed loops of the two solvers drifted apart
+#: (one swing entered the disc by 0.32 mm on HPIPM and cleared by 0.88 mm on ProxQP).
 #: At 1e-8: 7e-5 (1e-9: 5e-6), for 13 instead of 11 iterations (median). Tighter targets stall:
 #: at 1e-9, 10 of a robust-relaxed swing's 70 QPs reached the iteration cap.
 HPIPM_TOL = 1e-8

@@ -76,11 +76,10 @@ DEFAULT_RESTART_SQP_ITERS = 1
 # A full SQP step from a poor first plan can land where the model itself is not finite (the leg:
 # knee 97°, ankle 99°, 26 rad/s, where the passive moments overflow): every later QP then fails
 # on non-finite data, and each restart takes the same step again. Such a step is halved, up to
-# this many times, until the plan's linearization is finite. forms.toml's nominal trials 920 and
-# 969 and robust-relaxed's 72 and 357 (HPIPM) failed 11-13 steps that way and collided by 13 to
-# 28 mm; with the halving they clear (README, Safety forms). In the main loop, forms_hpipm trial
-# 132's step 3 put the plan at 477°: 50 steps failed, the fallback applied that plan's inputs and
-# the hip reached 232°; halved at the next preparation, one step failed and the toe cleared.
+# this many times, until the plan's linearization is finite. Without it, swings of the leg's
+# safety-forms campaigns failed 11-13 steps that way and collided by 13 to 28 mm, and a plan
+# stepped to 477° made 50 steps fail in a row; with the halving they cleared, with at most one
+# failed step (the project's experiments/forms_hpipm).
 MAX_STEP_HALVINGS = 5
 
 

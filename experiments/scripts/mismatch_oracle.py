@@ -28,14 +28,11 @@ import csv
 import json
 from pathlib import Path
 
-from hneuro.campaign.spec import load_campaign, sample_trial
-from hneuro.control.controller import path_point
+from hneuro.campaign.spec import load_campaign, sample_trial, trial_scenario, trial_subject
 from hneuro.io.errors import ConfigError
 from hneuro.io.mismatch import MISMATCH_KEYS, Mismatch, mismatched_subject
-from hneuro.io.scenario import load_scenario
-from hneuro.io.subject import load_subject
-from hneuro.model.obstacle import ObstacleShape
-from hneuro.sim.closedloop import ClosedLoop
+from hneuro.io.scenario import load_scenario, override
+from hneuro.sim.closedloop import ClosedLoop, structure_key
 
 
 def _keys(*names: str) -> tuple[str, ...]:
@@ -51,22 +48,18 @@ GROUPS = {
 }
 
 
-def _run(loop: ClosedLoop, setting, variant, center) -> dict:
-    """The variant's swing as :func:`hneuro.campaign.trial.run_trial` runs it."""
-    loop.set_obstacle(ObstacleShape.disc(center, setting.radius_m))
-    return loop.run(safety=variant.safety, fatigue_cbf=variant.fatigue_cbf,
-                    gamma_obstacle=variant.gamma_obstacle,
-                    observer_time_constant_s=variant.observer_time_constant_s,
-                    disturbance=setting.disturbance(), progress=False).summary
+def _plant(scenario, mismatch: Mismatch):
+    """``scenario`` with the plant's factors set to ``mismatch`` (all of them)."""
+    return override(scenario, {f"mismatch.{k}": v for k, v in mismatch.flat().items()})
 
 
-def _knowing(subject, known: Mismatch, scenario, variant) -> ClosedLoop | str:
+def _knowing(subject, known: Mismatch, scenario) -> ClosedLoop | str:
     """A controller whose model is ``subject`` times ``known`` (the oracle: the whole
     mismatch), built for this trial only — or why it cannot be: a leg too weak for the
     scenario's swing fails its reference check, and the campaign's controller never met it."""
     try:
         return ClosedLoop(mismatched_subject(subject, known, name="known"), scenario,
-                          solver=variant.solver, safety=variant.safety, compiled=False)
+                          compiled=False)
     except ConfigError as e:
         return f"— ({e.problem.split(' — ')[0]})"
 
@@ -95,38 +88,38 @@ def main() -> None:
              "| trial | variant | " + " | ".join(f"{r}: clearance [mm] | slack steps | reached"
                                               for r in runs) + " |",
              "|---" * (2 + 3 * len(runs)) + "|"]
-    # the controllers on the subject's model, built once per subject like a campaign worker's:
-    # RTI on the scenario's QP solver (the campaign's, when it ran on today's default), Ipopt
+    # the controllers on the subject's model, built once per subject and structure like a
+    # campaign worker's
     models: dict[tuple, ClosedLoop] = {}
 
-    def model_loop(subject, solver: str) -> ClosedLoop:
-        key = (subject.file, solver)
+    def model_loop(subject, sc) -> ClosedLoop:
+        key = (subject.file, structure_key(sc))
         if key not in models:
-            models[key] = ClosedLoop(subject, scenario, solver=solver)
+            models[key] = ClosedLoop(subject, sc)
         return models[key]
 
     for trial, name in collided:
         variant = variants[name]
-        if variant.horizon is not None:
-            raise SystemExit(f"{name}: a horizon grid's variants are not supported")
         setting = sample_trial(spec, trial)
-        subject = load_subject(setting.subject_file)
-        mismatch = setting.plant_mismatch()
-        sensing = setting.sensing(variant.full_state)
-        out = []
-        model = model_loop(subject, variant.solver)
-        center = path_point(model.reference, setting.along_swing, setting.below_path_m)
-        loops = [(model, mismatch)] + ([(model_loop(subject, "ipopt"), mismatch)] if a.ipopt
-                                       else [])
+        subject = trial_subject(setting)
+        sc = trial_scenario(spec, variant, setting)
+        mismatch = sc.mismatch
+        loops = [(model_loop(subject, sc), sc)]
+        if a.ipopt:
+            ipopt = override(sc, {"controller.solver": "ipopt"})
+            loops.append((model_loop(subject, ipopt), ipopt))
         for g in a.knows:
             known, rest = mismatch.split(GROUPS[g])
-            loops.append((_knowing(subject, known, scenario, variant), rest))
-        for loop, mm in loops + [(_knowing(subject, mismatch, scenario, variant), Mismatch())]:
+            loops.append((_knowing(subject, known, sc), _plant(sc, rest)))
+        oracle = _plant(sc, Mismatch())
+        loops.append((_knowing(subject, mismatch, oracle), oracle))
+        out = []
+        for loop, plant_sc in loops:
             if isinstance(loop, str):
                 out.append(f"{loop} | | ")
                 continue
-            loop.set_plant(mm, fes_delay_s=setting.fes_delay_s, sensing=sensing)
-            s = _run(loop, setting, variant, center)
+            loop.configure(plant_sc)
+            s = loop.run(progress=False).summary
             out.append(f"{1e3 * s['min_clearance_m']:+.2f} | {s['slack_steps']} | "
                        f"{'yes' if s['reached_target'] else 'no'}")
         lines.append(f"| {trial} | {name} | " + " | ".join(out) + " |")

@@ -31,7 +31,9 @@ from hneuro.campaign.trial import run_setting
 
 def _replica(spec, variant, trial: int, i: int, relative: float) -> float:
     setting = sample_trial(spec, trial)
-    setting = replace(setting, radius_m=setting.radius_m * (1.0 + i * relative))
+    key = "obstacle.radius_m"
+    setting = replace(setting, values={**setting.values,
+                                       key: setting.values[key] * (1.0 + i * relative)})
     return float(run_setting(spec, variant, setting)["min_clearance_m"])
 
 

@@ -63,10 +63,13 @@ LATE = 20  # the last swings whose peak hip flexion range shows the alternation
 
 def make_walk(subject, scenario, session, *, fatigue_cbf: bool):
     """The one place a session's :class:`~hneuro.sim.walk.Walk` is built: RTI, the scenario's
-    safety form, fatigue ZCBFs on or off."""
+    safety form, fatigue ZCBFs on or off (both set as the scenario's keys, the one way a
+    setting varies)."""
+    from hneuro.io.scenario import override
     from hneuro.sim.walk import Walk
 
-    return Walk(subject, scenario, session, solver="rti", fatigue_cbf=fatigue_cbf)
+    sc = override(scenario, {"controller.solver": "rti", "controller.fatigue_cbf": fatigue_cbf})
+    return Walk(subject, sc, session)
 
 
 def _run_session(walk, out: Path, seed: int) -> float:

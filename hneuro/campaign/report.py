@@ -394,6 +394,16 @@ def report_markdown(rows: list[dict], *, title: str = "Campaign",
                  f" | {_f(c.get('median'), '+.2f')} |")
     L += ["", "Clearance is the minimum over 1 ms plant samples of ‖z_toe − z_c‖ − R."]
     L += _grid_lines(stats, rows)
+    for section in (_paired_lines, _disturbance_lines, _fatigue_lines, _mismatch_section,
+                    _subject_lines, _time_lines, _theorem_lines, _error_lines):
+        L += section(rows, variants, stats)
+    return "\n".join(L) + "\n"
+
+
+def _paired_lines(rows: list[dict], variants: list[str],
+                  stats: list[VariantStats]) -> list[str]:
+    """Variant against variant on the same trials."""
+    L: list[str] = []
     pairs = paired_stats(rows, variants)
     if pairs:
         L += ["", "## Paired: variant against variant on the same trials", "",
@@ -406,6 +416,13 @@ def report_markdown(rows: list[dict], *, title: str = "Campaign",
             L.append(f"| {ps.a} | {ps.b} | {ps.trials} | {ps.only_a} | {ps.only_b} | "
                      f"{_f(ps.p_value, '.2g')} | {_f(c.get('median'), '+.2f')} / "
                      f"{_f(c.get('p5'), '+.2f')} / {_f(c.get('p95'), '+.2f')} |")
+    return L
+
+
+def _disturbance_lines(rows: list[dict], variants: list[str],
+                  stats: list[VariantStats]) -> list[str]:
+    """The largest disturbance each variant survived."""
+    L: list[str] = []
     L += ["",
           "## Largest disturbance survived", "",
           "A_q is the sampled joint-acceleration amplitude. *Envelope*: every trial at or below "
@@ -415,6 +432,13 @@ def report_markdown(rows: list[dict], *, title: str = "Campaign",
     for s in stats:
         L.append(f"| {s.variant} | {_f(s.largest_survived_deg_s2, '.1f')} | "
                  f"{_f(s.envelope_deg_s2, '.1f')} | {_f(s.smallest_collided_deg_s2, '.1f')} |")
+    return L
+
+
+def _fatigue_lines(rows: list[dict], variants: list[str],
+                  stats: list[VariantStats]) -> list[str]:
+    """The fatigue states against their floor, true and estimated."""
+    L: list[str] = []
     L += ["", "## Fatigue", "",
           "C: μ ≥ μ₀ for pf and df at every plant sample (the true μ). C′: h + φ(‖ω‖∞) ≥ 0 "
           "with φ = ζ‖ω‖²/γ (Theorem 2). μ̂ is the controller's estimate (its own model of (2) "
@@ -430,20 +454,41 @@ def report_markdown(rows: list[dict], *, title: str = "Campaign",
         L.append(f"| {s.variant} | {_f(s.min_mu_df, '.5f')} | "
                  f"{_f(s.min_mu_df_estimated, '.5f')} | {s.left_C.text()} | {missed} | "
                  f"{s.estimate_false_alarm.text()} | {s.left_C_prime.text()} |")
+    return L
+
+
+def _mismatch_section(rows: list[dict], variants: list[str],
+                  stats: list[VariantStats]) -> list[str]:
+    """Collisions against the model error (none when the plant is the model)."""
+    L: list[str] = []
     mismatch = mismatch_stats(rows, variants)
     if mismatch is not None:
         L += _mismatch_lines(mismatch, variants)
+    return L
+
+
+def _subject_lines(rows: list[dict], variants: list[str],
+                  stats: list[VariantStats]) -> list[str]:
+    """Per subject, when the trials drew more than one."""
+    L: list[str] = []
     subjects = sorted({base_subject_name(r["subject"]) for r in rows if r["status"] == "ok"})
     if len(subjects) > 1:
         L += ["", "## By subject", "", "| variant | subject | ok | collided | worst clearance "
               "[mm] | left C | worst min μ_df |", "|---|---|---|---|---|---|---|"]
         for v in variants:
             for subj in subjects:
-                s = variant_stats(v, [r for r in by[v]
-                                      if base_subject_name(r["subject"]) == subj])
+                s = variant_stats(v, [r for r in rows if r["variant"] == v
+                                      and base_subject_name(r["subject"]) == subj])
                 L.append(f"| {v} | {subj} | {s.ok} | {s.collided.text()} | "
                          f"{_f(s.clearance_mm.get('worst'), '+.2f')} | {s.left_C.text()} | "
                          f"{_f(s.min_mu_df, '.5f')} |")
+    return L
+
+
+def _time_lines(rows: list[dict], variants: list[str],
+                  stats: list[VariantStats]) -> list[str]:
+    """Solve time per control step."""
+    L: list[str] = []
     L += ["", "## Solve time per control step", "",
           "Of each trial's median step time: the median, p95 and max over trials; and the "
           "largest per-trial p95.", "",
@@ -453,6 +498,13 @@ def report_markdown(rows: list[dict], *, title: str = "Campaign",
         t = s.solve_ms
         L.append(f"| {s.variant} | {_f(t.get('p50'), '.2f')} | {_f(t.get('p95'), '.2f')} | "
                  f"{_f(t.get('max'), '.2f')} | {_f(t.get('worst_p95'), '.2f')} |")
+    return L
+
+
+def _theorem_lines(rows: list[dict], variants: list[str],
+                  stats: list[VariantStats]) -> list[str]:
+    """The theorems' hypotheses and conclusions, and the findings."""
+    L: list[str] = []
     L += ["", "## Theorem check", "",
           "‖ω‖∞ is measured per trial (nominal model from each measured state against the "
           "plant, at every 5 ms sub-step). Hypothesis = the paper's bound on ‖ω̄‖² held "
@@ -493,6 +545,13 @@ def report_markdown(rows: list[dict], *, title: str = "Campaign",
         L.append("None: wherever a hypothesis held, its conclusion held too.")
     else:
         L.append("No trial met a theorem's hypothesis, so the table says nothing either way.")
+    return L
+
+
+def _error_lines(rows: list[dict], variants: list[str],
+                  stats: list[VariantStats]) -> list[str]:
+    """The errors recorded, the first 50."""
+    L: list[str] = []
     errors = [r for r in rows if r["status"] == "error"]
     if errors:
         L += ["", "## Errors", "", "| trial | variant | attempts | message |", "|---|---|---|---|"]
@@ -501,7 +560,7 @@ def report_markdown(rows: list[dict], *, title: str = "Campaign",
             L.append(f"| {r['trial']} | {r['variant']} | {r['attempts']} | {msg} |")
         if len(errors) > 50:
             L.append(f"| … | {len(errors) - 50} more in trials.csv | | |")
-    return "\n".join(L) + "\n"
+    return L
 
 
 def _rate_json(d: dict) -> dict:

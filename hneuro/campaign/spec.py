@@ -233,6 +233,9 @@ def _read_variants(tab: Table, base: Scenario, file: Path) -> tuple[tuple[str, .
         elif name == "rti_corrections":
             raise tab.error(name, "removed: RTI's correction iterations lost to plain RTI "
                             "(experiments/forms_corrected); delete the key")
+        removed = SCENARIO.removal(key)
+        if removed is not None:
+            raise tab.error(name, removed.problem)
         if key not in SCENARIO or "<" in key:
             raise tab.error(name, "not a scenario key (hneuro schema scenario lists them; "
                             "write it dotted and quoted: \"controller.gamma_obstacle\")")
@@ -276,6 +279,16 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     draws = _read_draws(root, base)
     swept, variants = _read_variants(root.sub("variants"), base, path)
     root.done()
+    # A swept key is the variant's: drawn too, its row would record the draw, not what ran.
+    for d in draws:
+        if d.key in swept and d.range.low != d.range.high:
+            raise ConfigError(path, f"variants.{d.key}", f"is also drawn per trial ({d.key} = "
+                              f"[{d.range.low:g}, {d.range.high:g}]); sweep it or draw it, not "
+                              "both")
+    if SEED_KEY in swept:
+        raise ConfigError(path, f"variants.{SEED_KEY}", "is drawn per trial (each trial's "
+                          "own noise seed); it cannot be swept")
+    draws = tuple(d for d in draws if d.key not in swept)  # a fixed one draws nothing
     spec = CampaignSpec(trials=trials, seed=seed, subject_files=subject_files, height_m=height,
                         mass_kg=mass, draws=draws, variants=variants, swept=swept,
                         scenario_file=scenario_file, file=path)

@@ -27,9 +27,9 @@ Forms (:data:`~hneuro.io.names.SAFETY_FORMS`), each a row g ≥ 0 at every const
   constrained samples (Zeng, Zhang, Sreenath, "Safety-critical model predictive control with
   discrete-time control barrier function", ACC 2021, the paper's ref. [22]), with
   1 − λ = exp(−γ h_s) for a sample spacing h_s [s], the exact sampled decay of ḣ = −γh, so the
-  γ sweeps mean the same for it. It carries no robust term (subtracting h_s ξ(x_j), the robust
-  term over one sample, and an obstacle row on h₁ + κḣ₁, an exponential CBF, were tried and
-  removed: README, Safety forms).
+  γ sweeps mean the same for it. It carries no robust term, and its obstacle row is on h₁
+  itself (subtracting h_s ξ(x_j), the robust term over one sample, and a row on h₁ + κḣ₁, an
+  exponential CBF, were tried and removed: README, Safety forms).
 
 Never less safe than nominal. Neither robust-relaxed nor robust-tunable alone kept the toe out
 of the disc at γ = 300 (single runs, both subjects, RTI): on the boundary both still demand
@@ -48,7 +48,7 @@ paper's, unbacked.
 :class:`FormFlags` (parameters of the OCP, so one built solver serves the paper's forms and
 ``discrete``; robust-relaxed's ω and the backing rows are structure, see :data:`Structure`).
 The continuous forms hold at every integrator sub-step, not only at the shooting nodes
-(design.md §5).
+(docs/design.md §5).
 """
 
 from __future__ import annotations
@@ -157,16 +157,24 @@ def fatigue_robust_term(mu, a, T_f, T_r, mu_min):
 
 
 def barrier_row(h, h_dot, xi, gamma, beta, rho, *, omega=1.0, xi_decay=0.0, h_ref=1.0,
-                discrete=0.0, h_prev=0.0, h_s=1.0):
+                discrete=0.0, h_prev=0.0, xi_prev=0.0, h_s=1.0):
     """The constraint g ≥ 0 of a form (its numbers from :func:`form_flags`):
 
-    (1 − δ) [β (ḣ + ω γ h − ρ e^(−λ h/h_ref) ξ) + (1 − β) h] + δ [h − e^(−γ h_s) h_prev],
+    (1 − δ) [β (ḣ + ω γ h − ρ e^(−λ h/h_ref) ξ) + (1 − β) h]
+    + δ [h − e^(−γ h_s) h_prev − ρ h_s ξ_prev],
 
-    δ = ``discrete``, λ = ``xi_decay``; h_prev at the previous sample, h_s [s] apart. With the
-    defaults (ω = 1, λ = 0, δ = 0) it is the paper's ḣ + γh − ρξ, numerically exact.
+    δ = ``discrete``, λ = ``xi_decay``; h_prev and ξ_prev at the previous sample, h_s [s]
+    apart. With the defaults (ω = 1, λ = 0, δ = 0) it is the paper's ḣ + γh − ρξ, numerically
+    exact.
+
+    The term ρ h_s ξ_prev is zero in every form (:func:`form_flags`: the discrete form has
+    ρ = 0, the others δ = 0); it stays in the expression because the OCP takes ρ and δ as
+    parameters, so the term is part of the compiled graph, and without it the generated code
+    rounds differently: the plans moved by ~1e-15 and the closed loop by more. Kept, the OCP
+    computes what it computed when the discrete form could take the term, to the bit.
     """
     # cs.exp takes floats and symbols alike
     weight = cs.exp(-xi_decay * h / h_ref)
     continuous = beta * (h_dot + omega * gamma * h - rho * weight * xi) + (1.0 - beta) * h
-    sampled = h - cs.exp(-gamma * h_s) * h_prev
+    sampled = h - cs.exp(-gamma * h_s) * h_prev - rho * h_s * xi_prev
     return (1.0 - discrete) * continuous + discrete * sampled

@@ -11,7 +11,7 @@ time:
 
 a_v does not depend on a, so the input law has no algebraic loop. With antagonist columns of
 opposite sign the pseudo-inverse asks one muscle of each pair for negative activation, so e_x
-cannot reach zero for FES (design.md §5): the cost lives with that.
+cannot reach zero for FES (docs/design.md §5): the cost lives with that.
 """
 
 from __future__ import annotations

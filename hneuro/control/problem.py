@@ -6,7 +6,7 @@ OCP predicts the nominal joint-space state s = [q, q̇, a, μ] (16) and evaluate
 
 Decision: the held input u_k ∈ [u_min, 1] — exactly the stimulation and motor limits. The paper's
 continuous law (12), u = ā + T_act(ȧ_v + ν), needs ȧ_v, whose symbolic form dominated the graph
-and made the exact Hessian cost seconds per solve (design.md §5). A sampled controller holds u
+and made the exact Hessian cost seconds per solve (docs/design.md §5). A sampled controller holds u
 over the step, so we decide u_k and recover ν_k = (e_x,k+1 − e_x,k)/Δt, the exact discrete form of
 (13): same cost, a bijection between u and ν, no ȧ_v in the graph. Activations are integrated
 with the rest of the state by the same RK4 sub-steps the plant uses (relative error of the
@@ -166,7 +166,7 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     terminal = cs.Function("terminal_residual", [s, p], [rN], ["x", "p"], ["rN"])
 
     # Path constraints at the sub-step times frac ∈ (0, 1] of the interval; the discrete form
-    # also needs every row's h one sub-step earlier. Every form pays for that evaluation,
+    # also needs every row's h and ξ one sub-step earlier. Every form pays for that evaluation,
     # and it is not worth a structure of its own: with a 4-input path constraint for the other
     # forms, RTI at N = 20 took 8.01 against 8.03 ms per step (robust-relaxed, HPIPM).
     fk, J = system.leg.casadi()["fk"], system.leg.casadi()["J"]
@@ -202,10 +202,11 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
         return P["fatigue_on"] * (FATIGUE_ROW_SCALE * g) + (1.0 - P["fatigue_on"])
 
     rows, backing = [], []
-    for i, ((h, h_dot, xi), (h_prev, _, _)) in enumerate(zip(now, before, strict=True)):
+    for i, ((h, h_dot, xi), (h_prev, _, xi_prev)) in enumerate(zip(now, before, strict=True)):
         g = barrier_row(h, h_dot, xi, gammas[i], P["beta"], P["rho"],
                         omega=omega[i] if relaxed else 1.0, xi_decay=P["xi_decay"],
-                        h_ref=h_refs[i], discrete=P["discrete"], h_prev=h_prev, h_s=h_s)
+                        h_ref=h_refs[i], discrete=P["discrete"], h_prev=h_prev,
+                        xi_prev=xi_prev, h_s=h_s)
         rows.append(scaled(i, g))
         if backed:  # the nominal row beneath: β = 1, ρ = 0
             backing.append(scaled(i, barrier_row(h, h_dot, xi, gammas[i], 1.0, 0.0)))

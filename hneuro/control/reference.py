@@ -1,12 +1,12 @@
 """The swing-phase reference: desired joint path q_d(t), toe path z_d(t), activations a_d(t).
 
-q_d is a C² cubic spline through physiological swing keyframes (parameters.md: toe-off, initial,
-mid and terminal swing) with zero velocity at both ends, held at the landing posture after the
-swing. z_d = fk(q_d) with ż_d = J q̇_d and z̈_d = J q̈_d + J̇ q̇_d (Pinocchio). a_d(t) is a bounded
-least-squares allocation of the inverse-dynamics torque τ_d = M q̈_d + h + F over the six actuators
-(one small ProxQP per sample): an equality allocation is infeasible wherever actuators saturate.
-The reference is checked for feasibility: where the allocation leaves more than
-``torque_tolerance`` unmet, :class:`ConfigError` explains which joint lacks how much torque.
+q_d is a C² cubic spline through physiological swing keyframes (docs/parameters.md: toe-off,
+initial, mid and terminal swing) with zero velocity at both ends, held at the landing posture
+after the swing. z_d = fk(q_d) with ż_d = J q̇_d and z̈_d = J q̈_d + J̇ q̇_d (Pinocchio). a_d(t)
+is a bounded least-squares allocation of the inverse-dynamics torque τ_d = M q̈_d + h + F over
+the six actuators (one small ProxQP per sample): an equality allocation is infeasible wherever
+actuators saturate. The reference is checked for feasibility: where the allocation leaves more
+than ``torque_tolerance`` unmet, :class:`ConfigError` explains which joint lacks how much torque.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 Winter, *Biomechanics and Motor Control of Human Movement*, Table 4.1: mass and length as
 fractions of M and H, centre of mass from the proximal joint and radius of gyration about the COM
 as fractions of the segment length. Foot geometry around the ankle is an estimate
-(parameters.md): the toe sits 0.11 H forward of and 0.039 H (ankle height) below the ankle.
+(docs/parameters.md): the toe sits 0.11 H forward of and 0.039 H (ankle height) below the ankle.
 """
 
 from __future__ import annotations

@@ -31,7 +31,7 @@ import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Self, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 
@@ -39,6 +39,7 @@ from hneuro.io.atomic import atomic_path, write_text_atomic
 from hneuro.io.errors import ConfigError
 from hneuro.io.mismatch import MISMATCH_KEYS
 from hneuro.io.names import ACTUATORS, ANKLE_MUSCLES, FES_MUSCLES, JOINTS, MOTORS
+from hneuro.io.records import OMIT_IF_NONE, Record, keys_field
 
 SUMMARY_FILE = "summary.json"
 TRAJECTORY_FILE = "trajectory.csv"
@@ -190,129 +191,10 @@ def trajectory_columns(rows: Sequence[Sequence[float]]) -> dict[str, np.ndarray]
 
 # --- summary.json ---------------------------------------------------------------------------
 
-def _keys(names: tuple[str, ...]) -> Any:
-    """A dict field whose keys are exactly ``names``."""
-    return field(metadata={"keys": names})
-
-
-_OMIT_IF_NONE = {"omit_if_none": True}  # written only when there is a value (RTI's timings)
-
-
-class _Record:
-    """JSON (de)serialization of the summary's frozen dataclasses, driven by their type hints.
-
-    The JSON key of each entry is its field's name, in field order, so the dataclasses below
-    are the one declaration of the keys of ``summary.json``."""
-
-    def to_dict(self) -> dict[str, Any]:
-        """The JSON form: a dict of str, numbers, bools, None, lists and dicts."""
-        out: dict[str, Any] = {}
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if v is None and f.metadata.get("omit_if_none"):
-                continue
-            out[f.name] = _encode(v)
-        return out
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], *, file: str | Path = SUMMARY_FILE,
-                  key: str = "") -> Self:
-        """Parse the JSON form, checking every key and type; raises :class:`ConfigError`
-        naming ``file`` and the dotted key for a missing, unknown or mistyped entry."""
-        if not isinstance(data, Mapping):
-            raise ConfigError(file, key or None, "must be a JSON object")
-        hints = typing.get_type_hints(cls)
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - set(fields))
-        if unknown:
-            raise ConfigError(file, key or None, f"unknown keys: {', '.join(unknown)}")
-        values = {}
-        for name, f in fields.items():
-            dotted = f"{key}.{name}" if key else name
-            if name not in data:
-                if f.metadata.get("omit_if_none"):
-                    values[name] = None
-                    continue
-                raise ConfigError(file, dotted, "missing")
-            values[name] = _decode(hints[name], data[name], file, dotted, f.metadata)
-        out = cls(**values)
-        out._check(file, key)
-        return out
-
-    def _check(self, file: str | Path, key: str) -> None:
-        """Checks beyond the types (none by default); raises :class:`ConfigError`."""
-
-    # A record that is a whole file (summary.json, session.json) names it here.
-    file_name: ClassVar[str] = ""
-
-    def to_json(self) -> str:
-        """The text of the record's file (indented, one trailing newline)."""
-        return json.dumps(self.to_dict(), indent=2) + "\n"
-
-    @classmethod
-    def from_json(cls, text: str, *, file: str | Path | None = None) -> Self:
-        """Parse the text of the record's file; :class:`ConfigError` names ``file`` (default
-        the file's name)."""
-        file = file or cls.file_name
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise ConfigError(file, None, f"not valid JSON: {exc}") from None
-        return cls.from_dict(data, file=file)
-
-
-def _encode(v: Any) -> Any:
-    if isinstance(v, _Record):
-        return v.to_dict()
-    if isinstance(v, tuple | list):
-        return [_encode(x) for x in v]
-    if isinstance(v, dict):
-        return {k: _encode(x) for k, x in v.items()}
-    return v
-
-
-def _decode(tp: Any, v: Any, file: str | Path, key: str, meta: Mapping[str, Any]) -> Any:
-    if tp is Any:  # a value as the user's file wrote it (settings): any JSON value
-        return v
-    origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if origin in (types.UnionType, typing.Union):  # X | None
-        if v is None and type(None) in args:
-            return None
-        (inner,) = [a for a in args if a is not type(None)]
-        return _decode(inner, v, file, key, meta)
-    if isinstance(tp, type) and issubclass(tp, _Record):
-        return tp.from_dict(v, file=file, key=key)
-    if origin is tuple:
-        if not isinstance(v, list | tuple) or len(v) != len(args):
-            raise ConfigError(file, key, f"must be a list of {len(args)} numbers")
-        return tuple(_decode(a, x, file, f"{key}[{i}]", {}) for i, (a, x) in
-                     enumerate(zip(args, v, strict=True)))
-    if origin is dict:
-        if not isinstance(v, Mapping):
-            raise ConfigError(file, key, "must be a JSON object")
-        names = meta.get("keys")
-        if names is not None and set(v) != set(names):
-            raise ConfigError(file, key, f"must have the keys {', '.join(names)}")
-        return {str(k): _decode(args[1], x, file, f"{key}.{k}", {}) for k, x in v.items()}
-    return _scalar(tp, v, file, key)
-
-
-def _scalar(tp: type, v: Any, file: str | Path, key: str) -> Any:
-    is_bool = isinstance(v, bool | np.bool_)
-    if tp is bool and is_bool:
-        return bool(v)
-    if tp is int and not is_bool and isinstance(v, int | np.integer):
-        return int(v)
-    if tp is float and not is_bool and isinstance(v, int | float | np.integer | np.floating):
-        return float(v)
-    if tp is str and isinstance(v, str):
-        return v
-    article = "an" if tp.__name__[0] in "aeiou" else "a"
-    raise ConfigError(file, key, f"must be {article} {tp.__name__}, not {v!r}")
 
 
 @dataclass(frozen=True)
-class Stats(_Record):
+class Stats(Record):
     """Median, 95th percentile and maximum of a per-step quantity, in that quantity's unit."""
 
     median: float
@@ -329,7 +211,7 @@ class Stats(_Record):
 
 
 @dataclass(frozen=True)
-class Gammas(_Record):
+class Gammas(Record):
     """The ZCBF rates γ₁ (obstacle) and γᵢ (fatigue) the swing ran with [1/s]."""
 
     obstacle: float
@@ -337,7 +219,7 @@ class Gammas(_Record):
 
 
 @dataclass(frozen=True)
-class Obstacle(_Record):
+class Obstacle(Record):
     """The obstacle: centre (x, z) [m] in the hip frame and radius [m] — of a disc, or for an
     ellipse ρ = √(a b) with its ``semi_axes_m`` (a, b) [m] along x and z before a rotation by
     ``angle_rad`` (counter-clockwise; both absent for a disc, see
@@ -345,8 +227,8 @@ class Obstacle(_Record):
 
     center_m: tuple[float, float]
     radius_m: float
-    semi_axes_m: tuple[float, float] | None = field(default=None, metadata=_OMIT_IF_NONE)
-    angle_rad: float | None = field(default=None, metadata=_OMIT_IF_NONE)
+    semi_axes_m: tuple[float, float] | None = field(default=None, metadata=OMIT_IF_NONE)
+    angle_rad: float | None = field(default=None, metadata=OMIT_IF_NONE)
 
     def _check(self, file: str | Path, key: str) -> None:
         if not all(map(math.isfinite, (*self.center_m, self.radius_m))) or self.radius_m <= 0:
@@ -354,7 +236,7 @@ class Obstacle(_Record):
 
 
 @dataclass(frozen=True)
-class TheoremVerdict(_Record):
+class TheoremVerdict(Record):
     """One theorem checked on one swing (see :mod:`hneuro.sim.theorems`): ζ, ‖ω‖∞² and the
     bound on it (the paper's, and the proof's ``*_proof``), φ(‖ω‖∞), min h over the swing,
     whether the ZCBF condition was imposed exactly and whether the conclusion h + φ ≥ 0 held.
@@ -377,17 +259,17 @@ class TheoremVerdict(_Record):
 
 
 @dataclass(frozen=True, kw_only=True)
-class Theorems(_Record):
+class Theorems(Record):
     """Theorem 1 (obstacle; None for a swing without one) and Theorem 2 for each ankle
     muscle (fatigue)."""
 
-    theorem1: TheoremVerdict | None = field(default=None, metadata=_OMIT_IF_NONE)
+    theorem1: TheoremVerdict | None = field(default=None, metadata=OMIT_IF_NONE)
     theorem2_pf: TheoremVerdict
     theorem2_df: TheoremVerdict
 
 
 @dataclass(frozen=True, kw_only=True)
-class RunSummary(_Record):
+class RunSummary(Record):
     """``summary.json``: what one closed-loop swing did, in SI units. Keys in file order.
 
     ``min_mu`` is the smallest fatigue state over every plant sample and ``mu0`` its floor, per
@@ -404,9 +286,9 @@ class RunSummary(_Record):
     # The plant's subject (the controller's name when the plant is its model) and the
     # [mismatch] factors applied to it, every key (hneuro.io.mismatch.MISMATCH_KEYS), 1
     # included. Absent in folders written before the plant could be another person.
-    plant_subject: str | None = field(default=None, metadata=_OMIT_IF_NONE)
+    plant_subject: str | None = field(default=None, metadata=OMIT_IF_NONE)
     mismatch: dict[str, float] | None = field(default=None,
-                                              metadata={**_OMIT_IF_NONE, "keys": MISMATCH_KEYS})
+                                              metadata={**OMIT_IF_NONE, "keys": MISMATCH_KEYS})
     safety: str  # robust | nominal | euclidean
     fatigue_cbf: bool
     solver: str  # ipopt | rti
@@ -414,8 +296,8 @@ class RunSummary(_Record):
     min_clearance_m: float | None  # [m] over every plant sample, < 0: inside; None: no obstacle
     reached_target: bool
     final_error_m: float  # ‖z_toe − landing point‖ at the end [m]
-    min_mu: dict[str, float] = _keys(ANKLE_MUSCLES)
-    mu0: dict[str, float] = _keys(ANKLE_MUSCLES)
+    min_mu: dict[str, float] = keys_field(ANKLE_MUSCLES)
+    mu0: dict[str, float] = keys_field(ANKLE_MUSCLES)
     u_within_bounds: bool
     solve_time_s: Stats  # per control step [s]
     iterations: Stats  # solver iterations per control step
@@ -436,31 +318,31 @@ class RunSummary(_Record):
     omega_inf: float  # max ‖ω‖ over the swing (ω mixes m, m/s and 1)
     omega_parts_inf: dict[str, float]  # epsilon [m], delta [m/s], chi, epsilon_mu [1]
     theorems: Theorems
-    preparation_time_s: Stats | None = field(default=None, metadata=_OMIT_IF_NONE)
-    feedback_time_s: Stats | None = field(default=None, metadata=_OMIT_IF_NONE)
+    preparation_time_s: Stats | None = field(default=None, metadata=OMIT_IF_NONE)
+    feedback_time_s: Stats | None = field(default=None, metadata=OMIT_IF_NONE)
     # What the device measured and estimated (absent in folders written before it estimated).
-    full_state: bool | None = field(default=None, metadata=_OMIT_IF_NONE)  # a, μ measured
+    full_state: bool | None = field(default=None, metadata=OMIT_IF_NONE)  # a, μ measured
     min_mu_estimated: dict[str, float] | None = field(
-        default=None, metadata={**_OMIT_IF_NONE, "keys": ANKLE_MUSCLES})
-    accel_amplitude_deg_s2: float | None = field(default=None, metadata=_OMIT_IF_NONE)  # used
-    accel_fraction: float | None = field(default=None, metadata=_OMIT_IF_NONE)  # of peak |q̈_d|
-    fes_delay_s: float | None = field(default=None, metadata=_OMIT_IF_NONE)
-    sensing_delay_s: float | None = field(default=None, metadata=_OMIT_IF_NONE)
+        default=None, metadata={**OMIT_IF_NONE, "keys": ANKLE_MUSCLES})
+    accel_amplitude_deg_s2: float | None = field(default=None, metadata=OMIT_IF_NONE)  # used
+    accel_fraction: float | None = field(default=None, metadata=OMIT_IF_NONE)  # of peak |q̈_d|
+    fes_delay_s: float | None = field(default=None, metadata=OMIT_IF_NONE)
+    sensing_delay_s: float | None = field(default=None, metadata=OMIT_IF_NONE)
     # the longest run of consecutive solver failures (each applied the plan's next input)
-    max_consecutive_failures: int | None = field(default=None, metadata=_OMIT_IF_NONE)
+    max_consecutive_failures: int | None = field(default=None, metadata=OMIT_IF_NONE)
     # SQP steps into the model's overflow that a preparation halved or undid (solvers.rti;
     # the initialization's and the loop's; Ipopt takes none)
-    halved_steps: int | None = field(default=None, metadata=_OMIT_IF_NONE)
-    toe_error_m: float | None = field(default=None, metadata=_OMIT_IF_NONE)  # disc margin [m]
+    halved_steps: int | None = field(default=None, metadata=OMIT_IF_NONE)
+    toe_error_m: float | None = field(default=None, metadata=OMIT_IF_NONE)  # disc margin [m]
     # ε of [controller] length_uncertainty: the disc grown by ε‖z‖ per state
-    length_uncertainty: float | None = field(default=None, metadata=_OMIT_IF_NONE)
+    length_uncertainty: float | None = field(default=None, metadata=OMIT_IF_NONE)
     # the joint-acceleration bias observer (hneuro.control.observer): its τ [s] (0: off) and
     # the largest |d̂| it reached [rad/s²]
-    observer_time_constant_s: float | None = field(default=None, metadata=_OMIT_IF_NONE)
-    accel_bias_inf_rad_s2: float | None = field(default=None, metadata=_OMIT_IF_NONE)
+    observer_time_constant_s: float | None = field(default=None, metadata=OMIT_IF_NONE)
+    accel_bias_inf_rad_s2: float | None = field(default=None, metadata=OMIT_IF_NONE)
     # every scenario key the run's file and overrides set (dotted; the rest are the defaults
     # of ``hneuro schema scenario``): the effective settings, recorded once
-    settings: dict[str, Any] | None = field(default=None, metadata=_OMIT_IF_NONE)
+    settings: dict[str, Any] | None = field(default=None, metadata=OMIT_IF_NONE)
 
     file_name: ClassVar[str] = SUMMARY_FILE
 
@@ -477,7 +359,7 @@ def summary_field_type(path: SummaryPath) -> type:
     for p in path:
         tp = _strip_none(tp)
         origin, args = typing.get_origin(tp), typing.get_args(tp)
-        if isinstance(tp, type) and issubclass(tp, _Record):
+        if isinstance(tp, type) and issubclass(tp, Record):
             fields = {f.name: f for f in dataclasses.fields(tp)}
             if p not in fields:
                 raise KeyError(f"{tp.__name__} has no field {p!r} (path {path})")

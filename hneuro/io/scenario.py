@@ -128,7 +128,7 @@ class FatigueSpec:
 class ControllerSettings:
     """MPC settings. Weights: l = x̄ᵀQx̄ + νᵀRν with Q = diag(q_e, q_r, q_ex, q_mu) blocks.
 
-    Defaults worked in the planning prototype (design.md §5): α = 10, k₁ = 50, Δt = 20 ms,
+    Defaults worked in the planning prototype (docs/design.md §5): α = 10, k₁ = 50, Δt = 20 ms,
     N = 20 with 4 sub-steps (barriers checked every 5 ms).
     """
 
@@ -216,7 +216,9 @@ def override(scenario: Scenario, overrides: Mapping[str, Any], *,
     data = copy.deepcopy(scenario.source)
     for key, value in overrides.items():
         if key not in SCENARIO or "<" in key:
+            removed = SCENARIO.removal(key)
             raise ConfigError(source or scenario.file, key_prefix + key,
+                              removed.problem if removed else
                               "not a scenario key (hneuro schema scenario lists them)")
         *tables, name = key.split(".")
         node = data

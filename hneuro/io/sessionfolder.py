@@ -24,7 +24,8 @@ import numpy as np
 from hneuro.io.atomic import atomic_path, write_text_atomic
 from hneuro.io.errors import ConfigError
 from hneuro.io.names import ANKLE_MUSCLES
-from hneuro.io.runfolder import Column, _keys, _read_numeric_csv, _Record
+from hneuro.io.records import Record, keys_field
+from hneuro.io.runfolder import Column, _read_numeric_csv
 
 SESSION_FILE = "session.json"
 STEPS_FILE = "steps.csv"
@@ -58,7 +59,7 @@ STEP_COLUMNS = tuple(c.name for c in STEPS)
 
 
 @dataclass(frozen=True)
-class SessionSummary(_Record):
+class SessionSummary(Record):
     """``session.json``: what a walking session did (SI units)."""
 
     subject: str
@@ -71,10 +72,10 @@ class SessionSummary(_Record):
     collisions: int  # swings in which the true toe entered an obstacle
     reached: int  # swings that reached their landing point
     rest_s: float  # between two swings [s]
-    mu0: dict[str, float] = _keys(ANKLE_MUSCLES)
-    min_mu: dict[str, float] = _keys(ANKLE_MUSCLES)  # true, over every plant sample
+    mu0: dict[str, float] = keys_field(ANKLE_MUSCLES)
+    min_mu: dict[str, float] = keys_field(ANKLE_MUSCLES)  # true, over every plant sample
     # the first swing during which the true μ fell below μ₀ (None: never)
-    first_step_below_mu0: dict[str, int | None] = _keys(ANKLE_MUSCLES)
+    first_step_below_mu0: dict[str, int | None] = keys_field(ANKLE_MUSCLES)
     simulated_time_s: float = 0.0  # swings and rests [s]
     wall_time_s: float = 0.0  # [s]
     session_file: str | None = field(default=None)

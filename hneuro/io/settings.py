@@ -305,7 +305,7 @@ SUBJECT = Schema("subject", "Subject file", (
     Setting("exoskeleton.motor_T_act_s", "number", "s", "motor time constant (estimate)", 0.02,
             POSITIVE),
     # Peak FES torques and fatigue/recovery times: the 2025 hybrid-neuroprosthesis model;
-    # c2..c6: Anderson, Madigan & Nussbaum 2007, Table 3 (young males); see parameters.md.
+    # c2..c6: Anderson, Madigan & Nussbaum 2007, Table 3 (young males); see docs/parameters.md.
     Setting("muscles.<muscle>.tau_max_Nm", "number", "N·m", "peak FES torque",
             _per_muscle(40.0, 60.0, 60.0, 32.0), POSITIVE),
     Setting("muscles.<muscle>.c2", "number", "1", "torque-angle width: ψ_l = cos(c2 (θ − c3))",
@@ -405,7 +405,7 @@ SCENARIO = Schema("scenario", "Scenario file", (
             PerName(kf=1.0, ke=1.0, pf=0.7, df=0.7), Bounds(0.0, 1.0)),
     Setting("fatigue.mu0.<ankle_muscle>", "number", "1", "fatigue ZCBF floor μ₀", 0.698,
             Bounds(0.0, 1.0), rule="≤ mu_initial"),
-    # planning prototype (design.md §5): α = 10, k₁ = 50, Δt = 20 ms, N = 20, 4 sub-steps
+    # planning prototype (docs/design.md §5): α = 10, k₁ = 50, Δt = 20 ms, N = 20, 4 sub-steps
     Setting("controller.dt_s", "number", "s", "control step Δt", 0.02, Bounds(1e-3, 0.2)),
     Setting("controller.horizon", "integer", "1", "prediction horizon N (control steps)", 20,
             Bounds(2, 200)),
@@ -480,9 +480,9 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("controller.observer_time_constant_s", "number", "s",
             "time constant of the joint-acceleration bias observer (0: off, the paper's MPC)",
             0.0, NONNEG),
-    # On RTI's default QP (HPIPM) the only form without a collision in forms.toml's 1000 trials
-    # (0/1000, against nominal's 2 and robust-relaxed's 3) and in the RTI γ sweep; on the
-    # mismatch campaigns no form differs from another (README: Safety forms).
+    # On RTI's default QP (HPIPM) the form with the fewest collisions in the safety-forms
+    # campaigns and the RTI γ sweep; on the mismatch campaigns no form differed from another
+    # (experiments/forms_discrete, experiments/mismatch_forms).
     Setting("controller.safety", "choice", "-",
             "safety form when no --safety is given (hneuro.control.barriers)", "discrete",
             choices=SAFETY_FORMS),
@@ -557,19 +557,19 @@ SCENARIO = Schema("scenario", "Scenario file", (
     # Knobs that lost in the research (README, Safety forms), each off by default: the default
     # path is the one the product kept, so a file without them computes as before to the bit.
     Removed("controller.rti_qp_fallback",
-            "RTI's second QP solver was not real-time safe (a cold ProxQP ran 20-49 s on QPs "
-            "HPIPM had failed); a failed QP is a failed step, the previous plan's input applied"),
+            "RTI's second QP solver was not real-time safe, a cold ProxQP ran 20-49 s on QPs "
+            "HPIPM had failed; a failed QP is a failed step, the previous plan's input applied"),
     Removed("controller.rti_corrections",
             "RTI's correction iterations lost to plain RTI in the safety-forms experiments"),
     Removed("controller.observer_fade_s",
-            "fading the observer's bias along the plan changed nothing on the mismatch "
-            "campaigns; the bias is held over the whole horizon"),
+            "the observer's bias faded along the plan collided in 2 of the mismatch "
+            "campaign's 300 people against 1 with it held; it is held over the whole horizon"),
     Removed("controller.discrete_robust",
-            "the discrete form carries no robust margin; the robust forms are --safety robust, "
-            "robust-relaxed and robust-tunable"),
+            "the discrete form carries no robust margin; the forms with one are safety = "
+            "robust, robust-relaxed and robust-tunable"),
     Removed("controller.discrete_lookahead_s",
-            "the discrete row on h₁ + κ ḣ₁ collided more often on the mismatch campaigns "
-            "(13 against 1 of 600 people); the row is on h₁ itself"),
+            "the discrete row on h₁ + κ ḣ₁ collided in 13 of the mismatch campaigns' 600 "
+            "people against 1 on h₁; the row is on h₁ itself"),
 ))
 
 # ================================================================================ campaign

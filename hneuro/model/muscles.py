@@ -7,7 +7,7 @@
   ½(c + sqrt(c² + ε²)) so the optimizer sees a C∞ function (ε = 0.02: ≤ 1 % residual torque).
 - ψ_v: Anderson's concentric hyperbola for ω ≥ 0; for ω < 0 (eccentric) a rise to
   ψ_ecc = 1.1 + 0.2 c6 as ψ_ecc − (ψ_ecc − 1)·exp(ω / w), with w chosen so the slope at ω = 0
-  matches the concentric branch (C¹; parameters.md suggests w ≈ 0.5, this gives 0.3–1.5).
+  matches the concentric branch (C¹; docs/parameters.md suggests w ≈ 0.5, this gives 0.3–1.5).
 - Passive moments: Riener & Edrich 1999 (J. Biomech. 32), angles in degrees, plus viscous damping.
   The paper's F is the torque on the left of (1), opposing motion: F = −M_passive + D q̇.
 """

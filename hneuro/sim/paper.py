@@ -16,6 +16,7 @@ variants.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -56,6 +57,57 @@ def _save(results: PaperResults, name: str, result: RunResult, group: str) -> No
     results.groups.setdefault(group, []).append(name)
 
 
+@dataclass
+class _Paper:
+    """One run of the experiment: where it writes, on which scenario, how it reports."""
+
+    res: PaperResults
+    scenario: Scenario
+    progress: bool | None
+    log: Callable[[str], object]
+
+    def swing(self, on: ClosedLoop, settings: dict, sc: Scenario | None = None) -> RunResult:
+        """One swing of ``sc`` (default: the experiment's scenario) with ``settings`` (dotted
+        scenario keys) on a built loop."""
+        on.configure(override(sc or self.scenario, settings))
+        return on.run(progress=self.progress)
+
+    def keep(self, name: str, r: RunResult, group: str) -> None:
+        _save(self.res, name, r, group)
+        self.log(_line(name, r.summary))
+
+    def every_form(self, on: ClosedLoop, name: str, group: str, forms=PAPER_FORMS,
+                   sc: Scenario | None = None, **settings) -> None:
+        for form in forms:
+            r = self.swing(on, {"controller.safety": form, "controller.fatigue_cbf": True,
+                                **settings}, sc)
+            self.keep(f"{name}_{form}", r, group)
+
+    def sweep(self, on: ClosedLoop, form: str, key: str, values, name: str, group: str,
+              also=lambda v: {}) -> list[float]:
+        """Min clearances [m] of ``form`` over ``values`` of the scenario ``key`` (and the
+        settings ``also(value)``), each run kept as ``name.format(form=…, v=…)``."""
+        out = []
+        for v in values:
+            r = self.swing(on, {"controller.safety": form, "controller.fatigue_cbf": True,
+                                key: v, **also(v)})
+            self.keep(name.format(form=form, v=v), r, group)
+            out.append(r.summary["min_clearance_m"])
+        return out
+
+    def phase_campaign(self, on: ClosedLoop, form: str, seeds) -> list[float]:
+        """Min clearances [m] of ``form`` at random disturbance phases (one run per seed)."""
+        out = []
+        for seed in seeds:
+            r = self.swing(on, {"controller.safety": form, "controller.fatigue_cbf": True,
+                                "disturbance.seed": seed, "disturbance.random_phase": True,
+                                "disturbance.scale": CAMPAIGN_SCALE})
+            out.append(r.summary["min_clearance_m"])
+        self.log(f"  campaign {form:<10} x{CAMPAIGN_SCALE:g}, {len(out)} phases: "
+                 f"{sum(x < 0 for x in out)} collided, worst {1e3 * min(out):+.2f} mm")
+        return out
+
+
 def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
               fatigue_subject: Subject | None = None, scenario: Scenario | None = None,
               solver: str = "ipopt", quick: bool = False, progress: bool | None = None,
@@ -65,79 +117,42 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
     out.mkdir(parents=True, exist_ok=True)
     subject = subject or load_subject(subject_path("example"))
     fatigue_subject = fatigue_subject or load_subject(subject_path("fatigue_prone"))
-    scenario = scenario or load_scenario(None)
+    scenario = override(scenario or load_scenario(None), {"controller.solver": solver})
     gammas = (300.0, 1500.0) if quick else GAMMAS
     scales = (1.0, 16.0) if quick else DISTURBANCE_SCALES
     res = PaperResults(out, gammas=gammas, scales=scales)
-
-    scenario = override(scenario, {"controller.solver": solver})
+    paper = _Paper(res, scenario, progress, log)
     log(f"building the controller for {subject.name} ({solver}) …")
     loop = ClosedLoop(subject, scenario)
 
-    def swing(on: ClosedLoop, sc: Scenario, settings: dict):
-        """One swing of ``sc`` with ``settings`` (dotted scenario keys) on a built loop."""
-        on.configure(override(sc, settings))
-        return on.run(progress=progress)
-
-    def every_form(on: ClosedLoop, name: str, group: str, forms=PAPER_FORMS,
-                   sc: Scenario = scenario, **settings) -> None:
-        for form in forms:
-            r = swing(on, sc, {"controller.safety": form, "controller.fatigue_cbf": True,
-                               **settings})
-            _save(res, f"{name}_{form}", r, group)
-            log(_line(f"{name}_{form}", r.summary))
-
-    every_form(loop, "fig1", "fig1", forms=SAFETY_FORMS)
-    r = swing(loop, scenario, {"controller.safety": "robust", "controller.fatigue_cbf": False})
-    _save(res, f"fig2_{subject.name}_no_fatigue_cbf", r, f"fig2_{subject.name}")
+    paper.every_form(loop, "fig1", "fig1", forms=SAFETY_FORMS)
+    r = paper.swing(loop, {"controller.safety": "robust", "controller.fatigue_cbf": False})
+    paper.keep(f"fig2_{subject.name}_no_fatigue_cbf", r, f"fig2_{subject.name}")
     res.groups[f"fig2_{subject.name}"].insert(0, "fig1_robust")
-    log(_line(f"fig2_{subject.name}_no_fatigue_cbf", r.summary))
-
     # The paper reads its 48.3 °/s² as 15 % of the largest expected angular acceleration; on
     # this swing the same number is ~1.5 % of the peak |q̈_d|. Fig. 1 at the paper's reading:
-    every_form(loop, "relative", "paper_relative_disturbance",
-               **{"disturbance.accel_fraction": PAPER_ACCEL_FRACTION})
+    paper.every_form(loop, "relative", "paper_relative_disturbance",
+                     **{"disturbance.accel_fraction": PAPER_ACCEL_FRACTION})
     # Fig. 1 in the idealized loop (a and μ measured) beside the realistic one above.
     ideal = override(scenario, {"sensing.full_state": True})
     if not scenario.sensing.full_state:
         log(f"building the idealized loop for {subject.name} (a and μ measured) …")
-        every_form(ClosedLoop(subject, ideal), "ideal", "idealized_loop", sc=ideal)
+        paper.every_form(ClosedLoop(subject, ideal), "ideal", "idealized_loop", sc=ideal)
 
-    for form in SAFETY_FORMS:
-        res.gamma_sweep[form] = []
-        for g in gammas:
-            if form == "euclidean" and res.gamma_sweep[form]:  # h ≥ 0 has no γ
-                res.gamma_sweep[form].append(res.gamma_sweep[form][0])
-                continue
-            r = swing(loop, scenario, {"controller.safety": form, "controller.fatigue_cbf": True,
-                                       "controller.gamma_obstacle": g})
-            name = f"gamma_{form}_{g:g}"
-            _save(res, name, r, "gamma_sweep")
-            res.gamma_sweep[form].append(r.summary["min_clearance_m"])
-            log(_line(name, r.summary))
+    for form in SAFETY_FORMS:  # euclidean's h ≥ 0 has no γ: one run stands for the row
+        values = gammas[:1] if form == "euclidean" else gammas
+        res.gamma_sweep[form] = paper.sweep(loop, form, "controller.gamma_obstacle", values,
+                                            "gamma_{form}_{v:g}", "gamma_sweep")
+        res.gamma_sweep[form] *= len(gammas) // len(values)
     for form in PAPER_FORMS:
-        res.disturbance_sweep[form] = []
-        for scale in scales:
-            r = swing(loop, scenario, {"controller.safety": form, "controller.fatigue_cbf": True,
-                                       "disturbance.scale": scale,
-                                       "disturbance.enabled": scale > 0})
-            name = f"disturbance_{form}_x{scale:g}"
-            _save(res, name, r, "disturbance_sweep")
-            res.disturbance_sweep[form].append(r.summary["min_clearance_m"])
-            log(_line(name, r.summary))
-
+        res.disturbance_sweep[form] = paper.sweep(
+            loop, form, "disturbance.scale", scales, "disturbance_{form}_x{v:g}",
+            "disturbance_sweep", also=lambda x: {"disturbance.enabled": x > 0})
     # The sweep above uses the paper's one phase; the outcome depends on where the sinusoid
     # stands when the toe passes the obstacle. Random phases (seeded) per channel:
     for form in PAPER_FORMS:
-        res.campaign[form] = []
-        for seed in (CAMPAIGN_SEEDS[:2] if quick else CAMPAIGN_SEEDS):
-            r = swing(loop, scenario, {"controller.safety": form, "controller.fatigue_cbf": True,
-                                       "disturbance.seed": seed, "disturbance.random_phase": True,
-                                       "disturbance.scale": CAMPAIGN_SCALE})
-            res.campaign[form].append(r.summary["min_clearance_m"])
-        c = res.campaign[form]
-        log(f"  campaign {form:<10} x{CAMPAIGN_SCALE:g}, {len(c)} phases: "
-            f"{sum(x < 0 for x in c)} collided, worst {1e3 * min(c):+.2f} mm")
+        res.campaign[form] = paper.phase_campaign(
+            loop, form, CAMPAIGN_SEEDS[:2] if quick else CAMPAIGN_SEEDS)
 
     log(f"building the controller for {fatigue_subject.name} …")
     fig2 = [(scenario, "", f"fig2_{fatigue_subject.name}")]
@@ -146,11 +161,10 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
     for sc, prefix, group in fig2:
         floop = ClosedLoop(fatigue_subject, sc)
         for on in (True, False):
-            r = swing(floop, sc, {"controller.safety": "robust", "controller.fatigue_cbf": on})
-            name = (f"{prefix}fig2_{fatigue_subject.name}_"
-                    f"{'fatigue_cbf' if on else 'no_fatigue_cbf'}")
-            _save(res, name, r, group)
-            log(_line(name, r.summary))
+            r = paper.swing(floop, {"controller.safety": "robust", "controller.fatigue_cbf": on},
+                            sc)
+            paper.keep(f"{prefix}fig2_{fatigue_subject.name}_"
+                       f"{'fatigue_cbf' if on else 'no_fatigue_cbf'}", r, group)
 
     write_text_atomic(out / "results.json", json.dumps({
         "runs": res.runs, "gamma_sweep": {"gamma": list(gammas), **res.gamma_sweep},

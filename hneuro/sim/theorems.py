@@ -112,8 +112,8 @@ class TheoremInputs:
     exact: bool  # no active slack and no solver fallback
     # (34) acts on the true μ only when μ is measured; with μ estimated it acts on μ̂, and
     # μ − μ̂ integrates the activation error through (2) over the whole swing, which φ, built
-    # from one step's ω, does not bound (issue 12: default campaign trial 44 — true μ_df
-    # 7.4e-5 below μ₀ with μ̂ 9.7e-4 above it; the same trial with μ measured ends 4.9e-5 above)
+    # from one step's ω, does not bound (a default-campaign swing ended with the true μ_df
+    # 7.4e-5 below μ₀ and μ̂ 9.7e-4 above it; with μ measured, 4.9e-5 above: experiments/default)
     fatigue_measured: bool = True
     # λ_max of the obstacle's shape matrix P (1 for a disc): an ellipse's ζ₁ is this times the
     # disc's (hneuro.control.barriers.obstacle_robust_term)

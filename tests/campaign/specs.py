@@ -25,9 +25,9 @@ activation_amplitude = [0.0, 0.025]
 frequency_hz = [1.0, 3.0]
 phase_deg = [0.0, 360.0]
 [variants]
-safety = {safety}
-fatigue_cbf = [true]
-solver = ["rti"]
+"controller.safety" = {safety}
+"controller.fatigue_cbf" = [true]
+"controller.solver" = ["rti"]
 """
 
 
@@ -47,13 +47,13 @@ def assert_same_rows(a: dict, b: dict, rtol: float = 1e-9) -> None:
     sums differ in the last bits between processes), timings ignored."""
     import math
 
-    from hneuro.campaign.table import TIMING_COLUMNS, TYPES
+    from hneuro.campaign.table import TIMING_COLUMNS, column_type
 
     assert set(a) == set(b)
     for k in a:
         if k in TIMING_COLUMNS:
             continue
-        if TYPES[k] is float and rtol > 0 and a[k] is not None and b[k] is not None:
+        if column_type(k) is float and rtol > 0 and a[k] is not None and b[k] is not None:
             assert math.isclose(a[k], b[k], rel_tol=rtol, abs_tol=1e-15), (k, a[k], b[k])
         else:
             assert a[k] == b[k], (k, a[k], b[k])

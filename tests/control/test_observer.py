@@ -10,8 +10,10 @@ import casadi as cs
 import numpy as np
 import pytest
 
+from hneuro.control.controller import MpcController, place_obstacle
 from hneuro.control.observer import BIAS_LIMIT_RAD_S2, AccelerationBiasObserver
 from hneuro.control.problem import LAYOUT
+from hneuro.control.reference import Reference
 from hneuro.io.mismatch import Mismatch
 from hneuro.io.scenario import Scenario
 from hneuro.model.layout import NA, NQ, NS, V
@@ -130,11 +132,13 @@ def test_the_bias_enters_the_next_preparation_not_the_measured_steps_feedback(ex
     assert len(after_a_solved_step) > 20 and all(after_a_solved_step)
 
 
-def test_the_bias_is_held_over_the_plan(example_subject):
+def test_the_bias_is_held_over_the_plan(example_system):
     """Offset-free MPC's model: the bias set from step 3 on is in every stage of step 3's plan,
     unfaded, and in none of step 2's first stage (fading it along the plan was tried and
     removed)."""
-    ctl = ClosedLoop(example_subject, SC, solver="rti", compiled=False).controller
+    ref = Reference(example_system, SC.swing, mu_d=SC.fatigue.mu_d6())
+    ctl = MpcController(example_system, SC, ref, place_obstacle(SC, ref), solver="rti",
+                        compiled=False)
     d = np.array([10.0, -20.0, 200.0])
     ctl.set_accel_bias(3, d)
     held = np.tile(d, (SC.controller.horizon, 1))
