@@ -50,7 +50,7 @@ walk: $(STAMP)
 
 # The acados peer: PyPI's only acados wheel also installs a slimmed casadi (no Ipopt) as a
 # top-level package, so it goes into a folder of its own, without that casadi; the bench's shim
-# (hneuro/sim/acados_peer.py) finds it there.
+# (hneuro/studies/acados_peer.py) finds it there.
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
 	test -f $(VENV)/acados/acados/acados_template/__init__.py || $(BIN)/python -m pip install \

@@ -129,7 +129,7 @@ def _cmd_walk(args) -> int:
 
 
 def _cmd_paper(args) -> int:
-    from hneuro.sim.paper import run_paper
+    from hneuro.studies.paper import run_paper
     from hneuro.viz.paper_figures import (
         paper_figures,  # the CLI is the composition root of hneuro and viz
     )
@@ -168,7 +168,15 @@ def _cmd_campaign(args) -> int:
 def _cmd_report(args) -> int:
     from hneuro.campaign.report import regenerate
 
-    print(f"wrote {regenerate(args.folder, args.out)}")
+    folder = Path(args.folder)
+    if (folder / "results.json").is_file():  # the paper's experiment
+        from hneuro.io.atomic import write_text_atomic
+        from hneuro.studies.paper import load_results, results_markdown
+
+        text = results_markdown(load_results(folder / "results.json"))
+        print(f"wrote {write_text_atomic(args.out or folder / 'report.md', text)}")
+        return 0
+    print(f"wrote {regenerate(folder, args.out)}")
     return 0
 
 
@@ -232,7 +240,7 @@ def _cmd_bench(args) -> int:
     import json
 
     from hneuro.io.atomic import write_text_atomic
-    from hneuro.sim.bench import bench_report, run_bench, update_docs_speed
+    from hneuro.studies.bench import bench_report, run_bench, update_docs_speed
 
     if args.report_only:  # regenerate report.md (and --docs) from OUT/bench.json, run nothing
         source = args.out / "bench.json"
@@ -361,7 +369,7 @@ def _study_commands(sub) -> None:
 
     p = sub.add_parser("bench", help="per-step cost of Ipopt, RTI and the acados and do-mpc peers")
     p.add_argument("--out", type=Path, default=Path("out/bench"))
-    p.add_argument("--horizons", default="10,20,40,80",  # hneuro.sim.bench.HORIZONS
+    p.add_argument("--horizons", default="10,20,40,80",  # hneuro.studies.bench.HORIZONS
                    help="comma-separated N values")
     p.add_argument("--no-peer", action="store_true", help="skip the peers (acados, do-mpc)")
     p.add_argument("--report-only", action="store_true",
@@ -382,9 +390,10 @@ def _study_commands(sub) -> None:
                    help="continue the campaign in --out, skipping its finished trials")
     p.set_defaults(func=_cmd_campaign)
 
-    p = sub.add_parser("report", help="regenerate a campaign folder's report.md from its "
-                                      "trials table alone")
-    p.add_argument("folder", type=Path, help="campaign folder (trials.csv or trials.csv.gz)")
+    p = sub.add_parser("report", help="regenerate a campaign's or the paper experiment's "
+                                      "report.md from its committed table alone")
+    p.add_argument("folder", type=Path, help="campaign folder (trials.csv or trials.csv.gz) or "
+                                             "paper folder (results.json)")
     p.add_argument("--out", type=Path, default=None, help="report file (default FOLDER/report.md)")
     p.set_defaults(func=_cmd_report)
 

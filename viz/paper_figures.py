@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hneuro.sim.paper import PaperResults
+from hneuro.studies.paper import PaperResults
 from hneuro.viz.plots import fatigue_figure, sweep_figure, toe_paths_figure
 from hneuro.viz.rundata import load_run
 

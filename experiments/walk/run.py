@@ -89,7 +89,7 @@ def run_sessions(out: Path, steps: int | None, ellipse_steps: int, seed: int) ->
     from hneuro.io.scenario import load_scenario
     from hneuro.io.session import Session, SessionObstacle, load_session
     from hneuro.io.subject import load_subject
-    from hneuro.sim.bench import machine_info, moment
+    from hneuro.studies.bench import machine_info, moment
 
     start, t0 = moment(), time.perf_counter()
     subject, scenario = load_subject("example"), load_scenario("walking")

@@ -299,8 +299,10 @@ FORM_KEY = "controller.safety"
 
 def grid_points(rows: list[dict]) -> dict[str, str]:
     """Each variant's grid cell: its swept settings but the safety form, as ``key=value``
-    joined by ``/`` ("" when the spec sweeps nothing else)."""
-    swept = [k for k in swept_columns(list(rows[0])) if k != FORM_KEY] if rows else []
+    joined by ``/`` ("" when the spec sweeps nothing else; a key swept over one value, as
+    ``"controller.solver" = ["rti"]``, splits no cells)."""
+    swept = [k for k in swept_columns(list(rows[0])) if k != FORM_KEY
+             and len({r[k] for r in rows}) > 1] if rows else []
     cells = {}
     for r in rows:
         if r["variant"] not in cells:

@@ -230,9 +230,8 @@ def _read_variants(tab: Table, base: Scenario, file: Path) -> tuple[tuple[str, .
         if name in OLD_VARIANT_KEYS:
             key = OLD_VARIANT_KEYS[name]
             notice(file, f"variants.{name}", f"old spelling, read as \"{key}\"; rename it")
-        elif name == "rti_corrections":
-            raise tab.error(name, "removed: RTI's correction iterations lost to plain RTI "
-                            "(experiments/forms_corrected); delete the key")
+        elif name == "rti_corrections":  # the one old short name whose key went too
+            key = "controller.rti_corrections"
         removed = SCENARIO.removal(key)
         if removed is not None:
             raise tab.error(name, removed.problem)
@@ -250,6 +249,11 @@ def _read_variants(tab: Table, base: Scenario, file: Path) -> tuple[tuple[str, .
                      for combo in itertools.product(*grid.values()))
     for v in variants:  # every key, value and cross-key rule, before any trial runs
         override(base, v.settings(), source=file, key_prefix="variants.")
+    names = [v.name for v in variants]  # a row is keyed by (trial, variant name)
+    if len(set(names)) < len(names):
+        twice = next(n for n in names if names.count(n) > 1)
+        raise ConfigError(file, "variants", f"two variants are both named {twice!r} (values "
+                          "equal to 6 significant digits); make them differ more")
     return tuple(grid), variants
 
 

@@ -1,2 +1,2 @@
-"""Stage 4, simulation: the closed loop and its record, the modelling error omega and the theorem
-checks, the paper experiment and the bench."""
+"""Stage 4, simulation: the closed loop (build, configure, step loop) and its record, what the
+device senses, the modelling error ω and the theorem checks, walking sessions."""

@@ -9,8 +9,8 @@ import pytest
 
 from hneuro.campaign import trial as campaign
 from hneuro.campaign.runner import run_campaign
-from hneuro.campaign.spec import load_campaign, sample_trial
-from hneuro.campaign.table import MISMATCH_COLUMNS, setting_columns
+from hneuro.campaign.spec import load_campaign, sample_trial, trial_scenario
+from hneuro.campaign.table import columns, read_trials, setting_columns
 from hneuro.campaign.trial import run_trial
 from hneuro.cli import main
 from hneuro.io.bundled import campaign_path
@@ -32,8 +32,9 @@ dq_noise_rad_s = 0.01
 delay_s = [0.0, 0.01]
 """
 
-# What HEAD's sample_trial (before [mismatch] existed) drew for the bundled specs: (along_swing,
+# What sample_trial drew for the bundled specs before [mismatch] existed: (subject, along_swing,
 # below_path_m, radius_m, accel_amplitude_deg_s2, activation_amplitude, frequency_hz, phase_rad)
+# — the phase then in radians, now drawn in degrees from the same variate
 BEFORE = {
     ("default", 0): ("example", 0.5047286498801027, 0.019009273926518706, 0.03288319225439267,
                      45.819768296728874, 0.007795786300262137, 1.8466528979451513,
@@ -48,8 +49,11 @@ BEFORE = {
                        6.8426666965556535, 0.018876168616466238, 1.2291781773246646,
                        0.7080662653840958),
 }
-OLDER_FIELDS = ("along_swing", "below_path_m", "radius_m", "accel_amplitude_deg_s2",
-                "activation_amplitude", "frequency_hz", "phase_rad")
+OLDER_KEYS = ("obstacle.along_swing", "obstacle.below_path_m", "obstacle.radius_m",
+              "disturbance.accel_amplitude_deg_s2", "disturbance.activation_amplitude",
+              "disturbance.frequency_hz")
+PHASE = "disturbance.phase_deg"
+MISMATCH = tuple(f"mismatch.{k}" for k in MISMATCH_KEYS)
 
 
 def _with(path, text: str, before: str = "[variants]"):
@@ -58,14 +62,18 @@ def _with(path, text: str, before: str = "[variants]"):
 
 
 def _older(setting) -> tuple:
-    return (setting.subject_file.stem, *(getattr(setting, f) for f in OLDER_FIELDS))
+    return (setting.subject_file.stem, *(setting.values[k] for k in OLDER_KEYS),
+            setting.values[PHASE])
 
 
 @pytest.mark.parametrize("name, index", list(BEFORE))
 def test_bundled_specs_draw_what_they_drew_before(name, index):
     s = sample_trial(load_campaign(campaign_path(name)), index)
-    assert _older(s) == BEFORE[(name, index)]  # to the bit
-    assert set(s.mismatch.values()) == {1.0} and s.fes_delay_s == s.q_noise_rad == 0.0
+    *older, phase_rad = BEFORE[(name, index)]
+    assert _older(s)[:-1] == tuple(older)  # to the bit
+    assert s.values[PHASE] == pytest.approx(np.rad2deg(phase_rad), rel=1e-14, abs=0)
+    assert {s.values[k] for k in MISMATCH} == {1.0}
+    assert s.values["plant.fes_delay_s"] == s.values["sensing.q_noise_rad"] == 0.0
 
 
 def test_new_ranges_leave_the_older_draws_alone(tmp_path):
@@ -74,7 +82,7 @@ def test_new_ranges_leave_the_older_draws_alone(tmp_path):
     for i in range(20):
         a, b = sample_trial(plain, i), sample_trial(drawn, i)
         assert _older(a) == _older(b)
-        assert b.mismatch["mass_scale"] != 1.0 and b.fes_delay_s > 0.0
+        assert b.values["mismatch.mass_scale"] != 1.0 and b.values["plant.fes_delay_s"] > 0.0
         # the noise seed is the trial's, whatever else the spec draws
         assert a.sensing_seed == b.sensing_seed
     assert len({sample_trial(drawn, i).sensing_seed for i in range(20)}) == 20
@@ -85,28 +93,34 @@ def test_ranges_are_drawn_per_trial_reproducibly_and_paired(tmp_path):
     spec = load_campaign(path)
     draws = [sample_trial(spec, i) for i in range(400)]
     assert sample_trial(load_campaign(path), 17) == draws[17]  # a fresh read, the same draws
-    mass = np.array([d.mismatch["mass_scale"] for d in draws])
-    tf = np.array([d.mismatch["T_f_scale"] for d in draws])
-    df = np.array([d.mismatch["muscles.df.tau_max_scale"] for d in draws])
+    mass = np.array([d.values["mismatch.mass_scale"] for d in draws])
+    tf = np.array([d.values["mismatch.T_f_scale"] for d in draws])
+    df = np.array([d.values["mismatch.muscles.df.tau_max_scale"] for d in draws])
     assert mass.min() >= 0.8 and mass.max() <= 1.2 and np.ptp(mass) > 0.35
     assert df.min() >= 0.5 and df.max() <= 1.5
     # log-uniform: halving and doubling are equally likely (uniform would put 1/3 below 1)
     assert 0.44 < np.mean(tf < 1.0) < 0.56
     # factors the spec does not give stay the scenario's (here: 1), and draw nothing
-    others = set(MISMATCH_KEYS) - {"mass_scale", "T_f_scale", "muscles.df.tau_max_scale"}
-    assert {d.mismatch[k] for d in draws for k in others} == {1.0}
-    delay = np.array([d.fes_delay_s for d in draws])
+    others = set(MISMATCH) - {"mismatch.mass_scale", "mismatch.T_f_scale",
+                              "mismatch.muscles.df.tau_max_scale"}
+    assert {d.values[k] for d in draws for k in others} == {1.0}
+    delay = np.array([d.values["plant.fes_delay_s"] for d in draws])
     assert delay.min() >= 0.0 and delay.max() <= 0.05 and np.ptp(delay) > 0.04
-    assert {d.dq_noise_rad_s for d in draws} == {0.01}
-    assert all(0.0 <= d.sensing_delay_s <= 0.01 for d in draws)
+    assert {d.values["sensing.dq_noise_rad_s"] for d in draws} == {0.01}
+    assert all(0.0 <= d.values["sensing.delay_s"] <= 0.01 for d in draws)
     # every variant's row of a trial carries the same draws
     rows = [setting_columns(v, draws[5], 1) for v in spec.variants]
     assert len(rows) == 2
-    for col in ("mismatch_mass_scale", "mismatch_muscles_df_tau_max_scale", "fes_delay_s",
-                "q_noise_rad", "sensing_delay_s", "sensing_seed"):
-        assert rows[0][col] == rows[1][col]
-    sensing = draws[5].sensing(full_state=False)
-    assert (sensing.q_noise_rad, sensing.seed) == (draws[5].q_noise_rad, draws[5].sensing_seed)
+    for col in ("mismatch.mass_scale", "mismatch.muscles.df.tau_max_scale", "plant.fes_delay_s",
+                "sensing.q_noise_rad", "sensing.delay_s", "sensing.seed"):
+        assert rows[0][col] == rows[1][col] == draws[5].overrides()[col]
+    for v in spec.variants:  # and every variant's scenario
+        sc = trial_scenario(spec, v, draws[5])
+        assert (sc.sensing.q_noise_rad, sc.sensing.seed) == (
+            draws[5].values["sensing.q_noise_rad"], draws[5].sensing_seed)
+        assert sc.mismatch.flat()["muscles.df.tau_max_scale"] == \
+            draws[5].values["mismatch.muscles.df.tau_max_scale"]
+        assert sc.fes_delay_s == draws[5].values["plant.fes_delay_s"]
 
 
 def test_a_scenario_mismatch_is_the_default_and_full_state_a_variant(tmp_path):
@@ -115,14 +129,20 @@ def test_a_scenario_mismatch_is_the_default_and_full_state_a_variant(tmp_path):
         "[controller]\nhorizon = 10\n[mismatch]\nlength_scale = 1.02\n[plant]\n"
         "fes_delay_s = 0.03\n")
     _with(path, "[mismatch]\nmass_scale = [0.9, 1.1]\n")
-    path.write_text(path.read_text().replace('solver = ["rti"]',
-                                             'solver = ["rti"]\nfull_state = [false, true]'))
+    path.write_text(path.read_text().replace(
+        '"controller.solver" = ["rti"]', '"controller.solver" = ["rti"]\n'
+        '"sensing.full_state" = [false, true]'))
     spec = load_campaign(path)
     s = sample_trial(spec, 1)
-    assert s.mismatch["length_scale"] == 1.02 and s.fes_delay_s == 0.03
-    assert 0.9 <= s.mismatch["mass_scale"] <= 1.1
-    assert [v.name for v in spec.variants] == ["robust/fcbf/rti", "robust/fcbf/rti/full-state"]
-    assert [setting_columns(v, s, 1)["full_state"] for v in spec.variants] == [False, True]
+    assert s.values["mismatch.length_scale"] == 1.02 and s.values["plant.fes_delay_s"] == 0.03
+    assert 0.9 <= s.values["mismatch.mass_scale"] <= 1.1
+    assert [v.name for v in spec.variants] == ["robust/fcbf/rti/device",
+                                               "robust/fcbf/rti/full-state"]
+    assert [setting_columns(v, s, 1)["sensing.full_state"] for v in spec.variants] == \
+        [False, True]
+    device, full = (trial_scenario(spec, v, s) for v in spec.variants)
+    assert (device.sensing.full_state, full.sensing.full_state) == (False, True)
+    assert device.mismatch.length_scale == full.mismatch.length_scale == 1.02
 
 
 @pytest.mark.parametrize("text, key, problem", [
@@ -153,11 +173,12 @@ def test_bad_values_name_file_and_key_and_exit_2(tmp_path, capsys, text, key, pr
 
 def test_full_state_variant_must_be_a_boolean(tmp_path):
     path = write_spec(tmp_path)
-    path.write_text(path.read_text().replace('solver = ["rti"]',
-                                             'solver = ["rti"]\nfull_state = [1]'))
-    with pytest.raises(ConfigError) as err:
+    path.write_text(path.read_text().replace('"controller.solver" = ["rti"]',
+                                             '"controller.solver" = ["rti"]\nfull_state = [1]'))
+    with pytest.raises(ConfigError) as err:  # the old short name, read as the scenario key
         load_campaign(path)
-    assert err.value.key == "variants.full_state"
+    assert err.value.key == "variants.sensing.full_state"
+    assert "true or false" in err.value.problem
 
 
 @pytest.fixture(scope="module")
@@ -172,18 +193,16 @@ def tiny(tmp_path_factory):
 def test_tiny_mismatch_campaign_runs_and_records_the_draws(tiny, tmp_path):
     done = run_campaign(tiny, tmp_path, workers=1, progress=False, log=lambda *_: None)
     assert done.ran == 2 and done.errors == 0
-    from hneuro.campaign.table import read_trials
-
     rows = read_trials(tmp_path / "trials.csv")
+    assert tuple(rows[0]) == columns(tiny)
     for r in rows:
         s = sample_trial(tiny, r["trial"])
-        assert r["status"] == "ok" and r["full_state"] is False
-        assert {k: r[c] for k, c in MISMATCH_COLUMNS.items()} == s.mismatch
-        assert r["mismatch_muscles_df_tau_max_scale"] == s.mismatch["muscles.df.tau_max_scale"]
-        assert (r["fes_delay_s"], r["q_noise_rad"], r["dq_noise_rad_s"],
-                r["sensing_delay_s"]) == (s.fes_delay_s, s.q_noise_rad, 0.01, s.sensing_delay_s)
+        assert r["status"] == "ok"
+        assert {k: r[k] for k in s.values} == s.values  # every draw, exactly
+        assert r["sensing.seed"] == s.sensing_seed and r["sensing.dq_noise_rad_s"] == 0.01
+        assert r["mismatch.muscles.df.tau_max_scale"] != 1.0 and r["plant.fes_delay_s"] > 0.0
         assert 0.2 < r["min_mu_estimated_pf"] <= 0.7 and 0.2 < r["min_mu_estimated_df"] <= 0.7
-    assert rows[0]["mismatch_mass_scale"] != rows[1]["mismatch_mass_scale"]
+    assert rows[0]["mismatch.mass_scale"] != rows[1]["mismatch.mass_scale"]
 
 
 def test_the_plant_is_the_drawn_person_and_the_reused_loop_forgets_it(tiny):
@@ -196,9 +215,11 @@ def test_the_plant_is_the_drawn_person_and_the_reused_loop_forgets_it(tiny):
     model, true = loop.subject, plant.subject
     assert loop.plant_system is plant and loop.system is not plant  # the controller kept its own
     assert true.muscles["df"].tau_max_Nm == pytest.approx(
-        model.muscles["df"].tau_max_Nm * s.mismatch["muscles.df.tau_max_scale"], rel=1e-12)
+        model.muscles["df"].tau_max_Nm * s.values["mismatch.muscles.df.tau_max_scale"],
+        rel=1e-12)
     assert true.segments["thigh"].mass_kg == pytest.approx(
-        model.segments["thigh"].mass_kg * s.mismatch["mass_scale"], rel=1e-12)
+        model.segments["thigh"].mass_kg * s.values["mismatch.mass_scale"], rel=1e-12)
+    assert loop.scenario.fes_delay_s == s.values["plant.fes_delay_s"]
     assert loop.sensor.spec.seed == s.sensing_seed
     run_trial(tiny, v, 1)  # another person, delay and noise in between
     again = run_trial(tiny, v, 0)

@@ -11,6 +11,7 @@ import pytest
 from matplotlib.image import imread
 
 from hneuro.campaign.report import (
+    MISMATCH_COLUMNS,
     effective_factors,
     mismatch_magnitude,
     mismatch_stats,
@@ -19,9 +20,8 @@ from hneuro.campaign.report import (
     variant_stats,
     write_report,
 )
-from hneuro.campaign.table import MISMATCH_COLUMNS, NAMES
 from hneuro.viz.campaign_figures import campaign_figures
-from tests.campaign.test_report import _row
+from tests.campaign.test_report import _row, names
 
 VARIANTS = ["robust/fcbf/rti", "nominal/fcbf/rti"]
 
@@ -30,8 +30,9 @@ def _mrow(trial: int, variant: str, *, length: float, mass: float, clearance: fl
           mu_df=0.7, mu_hat_df=0.7) -> dict:
     row = _row(trial, variant, clearance=clearance)
     row.update({c: 1.0 for c in MISMATCH_COLUMNS.values()})
-    row.update(mismatch_length_scale=length, mismatch_mass_scale=mass, min_mu_df=mu_df,
-               min_mu_estimated_pf=0.7, min_mu_estimated_df=mu_hat_df)
+    row.update({"mismatch.length_scale": length, "mismatch.mass_scale": mass,
+                "min_mu_df": mu_df, "min_mu_estimated_pf": 0.7,
+                "min_mu_estimated_df": mu_hat_df})
     return row
 
 
@@ -50,7 +51,7 @@ def _campaign() -> list[dict]:
 
 def test_effective_factors_multiply_the_table_wide_and_the_muscle_factor():
     row = _mrow(0, VARIANTS[0], length=1.0, mass=1.0, clearance=1e-3)
-    row.update(mismatch_tau_max_scale=0.8, mismatch_muscles_df_tau_max_scale=0.5)
+    row.update({"mismatch.tau_max_scale": 0.8, "mismatch.muscles.df.tau_max_scale": 0.5})
     f = effective_factors(row)
     assert len(f) == 5 + 16 and f["df.tau_max_scale"] == pytest.approx(0.4)
     assert f["pf.tau_max_scale"] == pytest.approx(0.8) and f["df.T_f_scale"] == 1.0
@@ -58,7 +59,7 @@ def test_effective_factors_multiply_the_table_wide_and_the_muscle_factor():
                                                             + np.log(0.4) ** 2))
     assert mismatch_magnitude(_mrow(0, VARIANTS[0], length=1.0, mass=1.0,
                                     clearance=0.0)) == 0.0
-    assert effective_factors(_row(0)) is None  # an older table: no mismatch columns
+    assert MISMATCH_COLUMNS["muscles.df.tau_max_scale"] == "mismatch.muscles.df.tau_max_scale"
 
 
 def test_bins_are_quartiles_of_the_trials_and_the_strongest_factor_is_found():
@@ -75,7 +76,7 @@ def test_bins_are_quartiles_of_the_trials_and_the_strongest_factor_is_found():
         # the longest quarter of the legs collided every time, the shortest never
         assert s_bins[-1].collided.k == 10 and s_bins[0].collided.k == 0
         assert s_bins[0].high <= s_bins[1].low + 1e-12
-    text = report_markdown(rows, VARIANTS)
+    text = report_markdown(rows)
     assert "## Model mismatch" in text and "quartile of length_scale" in text
     assert "| robust/fcbf/rti | [" in text and "10/10 = 100.0 % [69.2, 100.0]" in text
 
@@ -83,8 +84,7 @@ def test_bins_are_quartiles_of_the_trials_and_the_strongest_factor_is_found():
 def test_no_mismatch_no_section():
     rows = [_mrow(i, VARIANTS[0], length=1.0, mass=1.0, clearance=1e-3) for i in range(5)]
     assert mismatch_stats(rows, VARIANTS[:1]) is None
-    assert "Model mismatch" not in report_markdown(rows, VARIANTS[:1])
-    assert mismatch_stats([_row(i) for i in range(3)], VARIANTS[:1]) is None  # older table
+    assert "Model mismatch" not in report_markdown(rows)
 
 
 def test_a_true_mu_below_mu0_that_the_estimate_missed_is_counted():
@@ -96,23 +96,30 @@ def test_a_true_mu_below_mu0_that_the_estimate_missed_is_counted():
     s = variant_stats(v, rows)
     assert (s.left_C.k, s.estimate_missed.k, s.estimate_false_alarm.k) == (2, 1, 1)
     assert s.estimate_missed.n == 4 and s.min_mu_df_estimated == 0.697
-    assert variant_stats(v, [_row(0)]).estimate_missed.n == 0  # no estimate in older rows
+    assert variant_stats(v, [_row(0)]).estimate_missed.n == 0  # a row without an estimate
 
 
-def test_report_json_and_the_figure(tmp_path):
+def test_report_json(tmp_path):
     rows = _campaign()
-    write_report(tmp_path, rows, VARIANTS)
+    write_report(tmp_path, rows)
     data = json.loads((tmp_path / "report.json").read_text())
     assert data["mismatch"]["strongest"] == "length_scale"
     last = data["mismatch"]["by_strongest"][VARIANTS[0]][-1]["collided"]
     assert (last["k"], last["n"]) == (10, 10) and last["ci95"][0] == pytest.approx(0.6915, 1e-3)
+    assert list(data["variants"]) == VARIANTS
+    assert (tmp_path / "report.md").read_text() == report_markdown(
+        rows, title=f"Campaign {tmp_path.name}")
+
+
+def test_the_mismatch_figure(tmp_path):
+    rows = _campaign()
     paths = campaign_figures(rows, VARIANTS, tmp_path)
     assert paths[-1].name == "clearance_vs_mismatch.png"
     img = imread(paths[-1])
     assert img.shape[1] > 1000 and img[..., :3].std() > 0.05
     assert "clearance_vs_mismatch.png" not in {
         p.name for p in campaign_figures([_row(i) for i in range(3)], VARIANTS[:1], tmp_path)}
-    assert set(NAMES) >= set(rows[0])
+    assert set(names()) >= set(rows[0])
 
 
 def test_paired_comparison_counts_the_discordant_trials():
@@ -124,5 +131,5 @@ def test_paired_comparison_counts_the_discordant_trials():
     assert (p.a, p.b, p.trials, p.only_a, p.only_b) == (a, b, 5, 3, 2)
     assert p.p_value == pytest.approx(1.0)  # 3 against 2 of 5: no evidence either way
     assert p.clearance_diff_mm["median"] == pytest.approx(-2.0)
-    text = report_markdown(rows, VARIANTS)
+    text = report_markdown(rows)
     assert f"| {a} | {b} | 5 | 3 | 2 | 1 |" in text

@@ -3,6 +3,7 @@ scheduler. Each test starts its own cluster (a few seconds each)."""
 
 from __future__ import annotations
 
+import gzip
 import os
 import signal
 import subprocess
@@ -12,10 +13,12 @@ from pathlib import Path
 
 import pytest
 
+from hneuro.campaign.report import write_report
 from hneuro.campaign.runner import run_campaign
-from hneuro.campaign.spec import load_campaign, trial_keys
-from hneuro.campaign.table import read_trials
+from hneuro.campaign.spec import load_campaign, trial_keys, variant_by_name
+from hneuro.campaign.table import columns, read_trials, swept_columns
 from hneuro.campaign.trial import FAULT_ENV
+from hneuro.cli import main
 from tests.campaign.specs import assert_same_rows, write_spec
 
 TRIALS = 4  # × 2 variants
@@ -53,6 +56,41 @@ def test_two_runs_give_the_same_table(spec_file, reference, tmp_path):
     assert [(r["trial"], r["variant"]) for r in rows] == trial_keys(spec)  # campaign order
     _assert_matches(rows, reference)
     assert all(r["status"] == "ok" and r["attempts"] == 1 for r in rows)
+
+
+def test_a_format_2_table_and_hneuro_report_give_the_campaigns_report(tmp_path):
+    """2 trials × 2 variants (RTI, N = 5): trials.csv's header is the spec's columns, each
+    row's swept columns hold its variant's settings, and ``hneuro report`` makes the report
+    the campaign wrote from the table alone — from trials.csv or a committed trials.csv.gz."""
+    path = write_spec(tmp_path / "spec", trials=2, safety=("robust",))
+    (tmp_path / "spec" / "scenario.toml").write_text("[controller]\nhorizon = 5\n")
+    path.write_text(path.read_text().replace(
+        '"controller.solver" = ["rti"]', '"controller.solver" = ["rti"]\n'
+        '"controller.gamma_obstacle" = [300.0, 1500.0]'))
+    spec = load_campaign(path)
+    out = tmp_path / "round"
+    done = run_campaign(spec, out, workers=1, progress=False, log=lambda *_: None)
+    assert done.ran == 4 and done.errors == 0
+    table = out / "trials.csv"
+    assert table.read_text().splitlines()[0] == ",".join(columns(spec))
+    rows = read_trials(table)
+    assert [(r["trial"], r["variant"]) for r in rows] == trial_keys(spec)
+    assert swept_columns(list(rows[0])) == list(spec.swept)
+    variants = variant_by_name(spec)
+    for r in rows:
+        assert {k: r[k] for k in spec.swept} == variants[r["variant"]].settings()
+    assert [r["controller.gamma_obstacle"] for r in rows] == [300.0, 1500.0] * 2
+    write_report(out, rows)  # what `hneuro campaign` does when its trials are done
+    written = (out / "report.md").read_bytes()
+    assert b"gamma_obstacle=300" in written and b"## Grid" in written
+    assert main(["report", str(out), "--out", str(tmp_path / "again.md")]) == 0
+    assert (tmp_path / "again.md").read_bytes() == written
+    assert main(["report", str(out)]) == 0 and (out / "report.md").read_bytes() == written
+    committed = tmp_path / "committed" / out.name  # the same folder name: the same title
+    committed.mkdir(parents=True)
+    (committed / "trials.csv.gz").write_bytes(gzip.compress(table.read_bytes()))
+    assert main(["report", str(committed)]) == 0
+    assert (committed / "report.md").read_bytes() == written
 
 
 def test_killed_campaign_resumes_with_every_trial_once(spec_file, reference, tmp_path):
@@ -97,7 +135,9 @@ def test_failures_are_retried_once_then_recorded(tmp_path, monkeypatch):
     assert rows[1]["status"] == "error" and rows[1]["attempts"] == 2
     assert "injected fault in trial 1 (attempt 2)" in rows[1]["error"]
     assert rows[2]["status"] == "error" and "worker process died" in rows[2]["error"]
-    assert rows[2]["accel_amplitude_deg_s2"] is not None  # the draws are kept with the error
+    # the draws and the variant's settings are kept with the error
+    assert rows[2]["disturbance.accel_amplitude_deg_s2"] is not None
+    assert rows[2]["controller.safety"] == "robust" and rows[2]["sensing.seed"] is not None
     assert rows[3]["status"] == "ok" and rows[3]["attempts"] == 1
 
 

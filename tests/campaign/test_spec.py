@@ -1,28 +1,61 @@
-"""Campaign specs (validation, sampling) and single trials (purity)."""
+"""Campaign specs (validation, sampling, variants over any scenario key) and single trials
+(purity)."""
 
 from __future__ import annotations
 
 import logging
+import tomllib
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from hneuro.campaign import trial as campaign
-from hneuro.campaign.spec import load_campaign, rescaled_subject, sample_trial
-from hneuro.campaign.table import NAMES
+from hneuro.campaign.spec import (
+    load_campaign,
+    rescaled_subject,
+    sample_trial,
+    trial_scenario,
+)
+from hneuro.campaign.table import columns, swept_columns
 from hneuro.campaign.trial import run_setting, run_trial
 from hneuro.cli import main
+from hneuro.io.bundled import campaign_path
 from hneuro.io.errors import ConfigError
 from tests.campaign.specs import assert_same_rows, write_spec
+
+ROOT = Path(__file__).resolve().parents[2]
+SOLVER_LINE = '"controller.solver" = ["rti"]\n'
+
+
+def _draw(spec, key: str):
+    (d,) = [d for d in spec.draws if d.key == key]
+    return d
+
+
+def _sweep(path: Path, text: str) -> Path:
+    """``path`` with more ``[variants]`` lines after the solver's."""
+    path.write_text(path.read_text().replace(SOLVER_LINE, SOLVER_LINE + text))
+    return path
 
 
 def test_spec_reads_ranges_variants_and_relative_paths(tmp_path):
     spec = load_campaign(write_spec(tmp_path, trials=5))
     assert spec.trials == 5 and spec.seed == 3
+    assert spec.swept == ("controller.safety", "controller.fatigue_cbf", "controller.solver")
     assert [v.name for v in spec.variants] == ["robust/fcbf/rti", "nominal/fcbf/rti"]
+    assert spec.variants[1].settings() == {"controller.safety": "nominal",
+                                           "controller.fatigue_cbf": True,
+                                           "controller.solver": "rti"}
     assert spec.scenario_file == (tmp_path / "scenario.toml").resolve()
-    assert (spec.radius_m.low, spec.radius_m.high) == (0.03, 0.05)
+    radius = _draw(spec, "obstacle.radius_m")
+    assert (radius.range.low, radius.range.high, radius.log) == (0.03, 0.05, False)
+    # in the schema's order; keys the spec does not give are fixed at the scenario's value
+    assert [d.key for d in spec.draws[:3]] == ["obstacle.along_swing", "obstacle.below_path_m",
+                                               "obstacle.radius_m"]
+    mass = _draw(spec, "mismatch.mass_scale")
+    assert (mass.range.low, mass.range.high, mass.log) == (1.0, 1.0, True)
 
 
 def test_trial_draws_depend_on_seed_and_index_only(tmp_path):
@@ -30,17 +63,59 @@ def test_trial_draws_depend_on_seed_and_index_only(tmp_path):
     a, b = sample_trial(spec, 3), sample_trial(spec, 3)
     assert a == b
     draws = [sample_trial(spec, i) for i in range(50)]
-    radii = np.array([d.radius_m for d in draws])
+    radii = np.array([d.values["obstacle.radius_m"] for d in draws])
     assert np.all((radii >= 0.03) & (radii <= 0.05)) and np.ptp(radii) > 0.01
-    assert len({d.phase_rad for d in draws}) == 50
+    assert len({d.values["disturbance.phase_deg"] for d in draws}) == 50
+    assert len({d.sensing_seed for d in draws}) == 50
+
+
+def test_a_trial_scenario_is_the_specs_scenario_with_the_draws_and_the_variant(tmp_path):
+    spec = load_campaign(write_spec(tmp_path))
+    s = sample_trial(spec, 1)
+    sc = trial_scenario(spec, spec.variants[1], s)
+    assert sc.controller.horizon == 10  # from the spec's scenario file
+    assert (sc.controller.safety, sc.controller.solver) == ("nominal", "rti")
+    assert sc.obstacle.radius_m == s.values["obstacle.radius_m"]
+    assert sc.disturbance.frequency_hz == s.values["disturbance.frequency_hz"]
+    assert sc.disturbance.phase_rad == float(np.deg2rad(s.values["disturbance.phase_deg"]))
+    assert sc.sensing.seed == s.sensing_seed
+    assert trial_scenario(spec, spec.variants[0], s).controller.safety == "robust"
 
 
 @pytest.mark.parametrize("edit, key, problem", [
     (("trials = 3", "trials = 0"), "trials", "must lie in [1, 10000000]"),
     (("radius_m = [0.03, 0.05]", "radius_m = [0.05, 0.03]"), "obstacle.radius_m", "reversed"),
-    (('safety = ["robust", "nominal"]', 'safety = ["robust", "safest"]'), "variants.safety",
-     "unknown variant 'safest'"),
-    (('solver = ["rti"]', 'solver = ["acados"]'), "variants.solver", "unknown variant"),
+    (('"controller.safety" = ["robust", "nominal"]', '"controller.safety" = ["robust", "safest"]'),
+     "variants.controller.safety", "got 'safest'"),
+    ((SOLVER_LINE, '"controller.solver" = ["acados"]\n'), "variants.controller.solver",
+     "must be one of ipopt, rti"),
+    ((SOLVER_LINE, SOLVER_LINE + '"controller.gamma_obstacle" = [30.0, -1.0]\n'),
+     "variants.controller.gamma_obstacle", "must be positive, got -1"),
+    ((SOLVER_LINE, SOLVER_LINE + '"controller.gama_obstacle" = [30.0]\n'),
+     "variants.controller.gama_obstacle", "not a scenario key"),
+    ((SOLVER_LINE, SOLVER_LINE + '"controller.horizon" = []\n'), "variants.controller.horizon",
+     "non-empty list"),
+    ((SOLVER_LINE, SOLVER_LINE + '"controller.horizon" = [5, 5]\n'),
+     "variants.controller.horizon", "lists a value twice"),
+    ((SOLVER_LINE, SOLVER_LINE + '"controller.gamma_obstacle" = [300.0, 300.0000001]\n'),
+     "variants", "both named 'robust/fcbf/rti/gamma_obstacle=300'"),
+    ((SOLVER_LINE, SOLVER_LINE + '"sensing.full_state" = [1]\n'), "variants.sensing.full_state",
+     "true or false"),
+    # a cross-key rule of the scenario, broken by one combination of the variants
+    (('"controller.safety" = ["robust", "nominal"]',
+      '"controller.safety" = ["robust", "discrete"]\n"controller.enforce" = ["nodes"]'),
+     "variants.controller.safety", "substeps = 1"),
+    ((SOLVER_LINE, SOLVER_LINE + '"swing.time_limit_s" = [0.5]\n'),
+     "variants.swing.time_limit_s", "at least duration_s"),
+    ((SOLVER_LINE, SOLVER_LINE + "rti_corrections = [0, 1]\n"), "variants.rti_corrections",
+     "removed"),
+    ((SOLVER_LINE, SOLVER_LINE + '"controller.rti_corrections" = [0, 1]\n'),
+     "variants.controller.rti_corrections", "removed"),
+    # a key drawn per trial is not also a variant: its row would record the draw
+    ((SOLVER_LINE, SOLVER_LINE + '"obstacle.radius_m" = [0.04]\n'), "variants.obstacle.radius_m",
+     "also drawn per trial"),
+    ((SOLVER_LINE, SOLVER_LINE + '"sensing.seed" = [1, 2]\n'), "variants.sensing.seed",
+     "cannot be swept"),
     (("seed = 3", "seed = 3\nworkers = 2"), "workers", "unknown key"),
     (("along_swing = [0.4, 0.6]", "along_swing = [0.4, 1.6]"), "obstacle.along_swing",
      "must lie in"),
@@ -53,7 +128,9 @@ def test_trial_draws_depend_on_seed_and_index_only(tmp_path):
 ])
 def test_bad_spec_names_file_and_key_and_exits_2(tmp_path, capsys, edit, key, problem):
     path = write_spec(tmp_path)
-    path.write_text(path.read_text().replace(*edit))
+    text = path.read_text()
+    assert edit[0] in text
+    path.write_text(text.replace(*edit))
     with pytest.raises(ConfigError) as err:
         load_campaign(path)
     assert err.value.key == key and problem in err.value.problem
@@ -63,19 +140,38 @@ def test_bad_spec_names_file_and_key_and_exits_2(tmp_path, capsys, edit, key, pr
     assert not (tmp_path / "out").exists()  # nothing was started
 
 
-def test_phase_is_read_in_degrees_and_drawn_in_radians(tmp_path):
+def test_a_fixed_scenario_key_may_be_swept_and_is_then_no_draw(tmp_path):
+    """Every draw key not given in the spec is a fixed draw (it draws nothing); sweeping one
+    makes it the variant's, in one column, and leaves every other draw as it was."""
+    plain = load_campaign(write_spec(tmp_path / "plain"))
+    swept = load_campaign(_sweep(write_spec(tmp_path / "swept"),
+                                 '"sensing.q_noise_rad" = [0.0, 0.002]\n'))
+    assert "sensing.q_noise_rad" not in [d.key for d in swept.draws]
+    names = columns(swept)
+    assert names.count("sensing.q_noise_rad") == 1
+    assert swept_columns(names)[-1] == "sensing.q_noise_rad"
+    s, p = sample_trial(swept, 4), sample_trial(plain, 4)
+    assert s.values == {k: v for k, v in p.values.items() if k != "sensing.q_noise_rad"}
+    assert s.sensing_seed == p.sensing_seed
+    assert [trial_scenario(swept, v, s).sensing.q_noise_rad for v in swept.variants] == \
+        [0.0, 0.002, 0.0, 0.002]
+
+
+def test_phase_is_drawn_in_degrees_and_reaches_the_scenario_in_radians(tmp_path):
     path = write_spec(tmp_path, trials=50)
     path.write_text(path.read_text().replace("phase_deg = [0.0, 360.0]", "phase_deg = [90, 180]"))
     spec = load_campaign(path)
-    assert (spec.phase_rad.low, spec.phase_rad.high) == (np.pi / 2, np.pi)
-    phases = [sample_trial(spec, i).phase_rad for i in range(50)]
-    assert min(phases) >= np.pi / 2 and max(phases) <= np.pi and np.ptp(phases) > 1.0
+    phase = _draw(spec, "disturbance.phase_deg")
+    assert (phase.range.low, phase.range.high) == (90.0, 180.0)
+    phases = [sample_trial(spec, i).values["disturbance.phase_deg"] for i in range(50)]
+    assert min(phases) >= 90.0 and max(phases) <= 180.0 and np.ptp(phases) > 50.0
+    s = sample_trial(spec, 0)
+    rad = trial_scenario(spec, spec.variants[0], s).disturbance.phase_rad
+    assert np.pi / 2 <= rad <= np.pi and rad == float(np.deg2rad(phases[0]))
 
 
 def test_old_phase_rad_still_reads_with_one_notice_and_the_same_spec(tmp_path, caplog):
-    new = load_campaign(write_spec(tmp_path / "new"))
     old_path = write_spec(tmp_path / "old")
-    # [0, pi] rad is [0, 180] deg to the bit: the two spellings give the same spec and draws
     old_path.write_text(old_path.read_text().replace("phase_deg = [0.0, 360.0]",
                                                      "phase_rad = [0.0, 3.141592653589793]"))
     new_path = write_spec(tmp_path / "new180")
@@ -91,10 +187,60 @@ def test_old_phase_rad_still_reads_with_one_notice_and_the_same_spec(tmp_path, c
     with caplog.at_level(logging.WARNING, logger="hneuro.io"):
         new180 = load_campaign(new_path)
     assert not caplog.records  # the new spelling is quiet
+    assert _draw(old, "disturbance.phase_deg").range.high == 180.0  # converted to degrees
     assert replace(old, file=None, scenario_file=None) == replace(new180, file=None,
                                                                   scenario_file=None)
     assert sample_trial(old, 7) == sample_trial(new180, 7)
-    assert new.phase_rad.high == 2 * np.pi  # the full circle, where 6.2832 was a rounding
+
+
+def test_old_short_variant_names_read_with_a_notice_each(tmp_path, caplog):
+    dotted = load_campaign(_sweep(write_spec(tmp_path / "dotted"),
+                                  '"controller.horizon" = [5]\n'))
+    old_path = write_spec(tmp_path / "old")
+    text = old_path.read_text()
+    for short in ("safety", "fatigue_cbf", "solver"):
+        text = text.replace(f'"controller.{short}" =', f"{short} =")
+    old_path.write_text(text.replace('solver = ["rti"]\n', 'solver = ["rti"]\nhorizon = [5]\n'))
+    with caplog.at_level(logging.WARNING, logger="hneuro.io"):
+        old = load_campaign(old_path)
+    notes = [r.getMessage() for r in caplog.records if r.name == "hneuro.io"]
+    assert len(notes) == 4 and all(str(old_path) in n and "rename it" in n for n in notes)
+    assert any("variants.horizon" in n and '"controller.horizon"' in n for n in notes)
+    assert old.swept == dotted.swept and old.variants == dotted.variants
+    assert [v.name for v in old.variants] == ["robust/fcbf/rti/horizon=5",
+                                              "nominal/fcbf/rti/horizon=5"]
+
+
+def _swept_anywhere() -> set[str]:
+    """Every key a bundled or experiment spec sweeps."""
+    specs = [campaign_path(n) for n in ("default", "mismatch", "subjects")]
+    specs += sorted((ROOT / "experiments").glob("*/spec.toml"))
+    assert len(specs) > 20
+    return {k for p in specs for k in tomllib.loads(p.read_text()).get("variants", {})}
+
+
+def test_a_scenario_key_no_campaign_swept_is_a_variant_with_no_code(tmp_path):
+    """``disturbance.scale`` came with the scenario schema (and its loader) alone; nothing in
+    hneuro.campaign names it. Swept, it names the variants, has its column, reaches the
+    scenario and the swing: a four times stronger disturbance, a larger ‖ω‖∞."""
+    assert not {"disturbance.scale", "controller.q_e"} & _swept_anywhere()
+    path = _sweep(write_spec(tmp_path, trials=1, safety=("robust",)),
+                  '"disturbance.scale" = [0.0, 4.0]\n')
+    spec = load_campaign(path)
+    assert [v.name for v in spec.variants] == ["robust/fcbf/rti/scale=0",
+                                               "robust/fcbf/rti/scale=4"]
+    assert swept_columns(columns(spec)) == ["controller.safety", "controller.fatigue_cbf",
+                                            "controller.solver", "disturbance.scale"]
+    calm, strong = (run_trial(spec, v, 0) for v in spec.variants)
+    assert (calm["disturbance.scale"], strong["disturbance.scale"]) == (0.0, 4.0)
+    assert calm["status"] == strong["status"] == "ok"
+    assert calm["omega_inf"] < strong["omega_inf"]
+    assert calm["min_clearance_m"] != strong["min_clearance_m"]
+    # a weight of the OCP too: another structure, so another loop (built when run)
+    q_e = load_campaign(_sweep(write_spec(tmp_path / "q_e"), '"controller.q_e" = [1.0, 50.0]\n'))
+    s = sample_trial(q_e, 0)
+    assert [trial_scenario(q_e, v, s).controller.q_e for v in q_e.variants] == [1.0, 50.0] * 2
+    assert q_e.variants[1].name == "robust/fcbf/rti/q_e=50"
 
 
 def test_missing_subject_file_is_reported_before_any_trial(tmp_path):
@@ -120,7 +266,8 @@ def test_trial_is_pure_even_on_a_reused_controller(tmp_path):
     again = run_trial(spec, robust, 1)
     campaign._LOOPS.clear()
     fresh = run_trial(spec, robust, 1)
-    assert set(first) == set(NAMES) and first["status"] == "ok"
+    assert set(first) == set(columns(spec)) and first["status"] == "ok"
+    assert first["controller.safety"] == "robust"
     assert_same_rows(first, again, rtol=0.0)  # the same solver objects: to the bit
     assert_same_rows(first, fresh)
     # the obstacle really moved with the trial: its centre sits below the desired path
@@ -135,8 +282,10 @@ def test_a_trial_runs_on_given_draws(tmp_path):
     setting = sample_trial(spec, 1)
     sampled = run_trial(spec, v, 1)
     assert_same_rows(run_setting(spec, v, setting), sampled)
-    wider = run_setting(spec, v, replace(setting, radius_m=setting.radius_m + 0.01))
-    assert wider["obstacle_radius_m"] == pytest.approx(setting.radius_m + 0.01)
+    radius = setting.values["obstacle.radius_m"] + 0.01
+    wider = run_setting(spec, v, replace(setting, values={**setting.values,
+                                                          "obstacle.radius_m": radius}))
+    assert wider["obstacle.radius_m"] == radius
     assert wider["min_clearance_m"] < sampled["min_clearance_m"]
 
 
@@ -161,46 +310,26 @@ def test_rescaled_subjects_run_uncompiled_and_are_named(tmp_path):
 
 
 def test_grid_variants_run_their_horizon_and_gamma(tmp_path):
-    path = write_spec(tmp_path, trials=1, safety=("nominal",))
-    text = path.read_text().replace('solver = ["rti"]',
-                                    'solver = ["rti"]\nhorizon = [5, 8]\ngamma_obstacle = [300.0]')
-    path.write_text(text)
+    path = _sweep(write_spec(tmp_path, trials=1, safety=("nominal",)),
+                  '"controller.horizon" = [5, 8]\n"controller.gamma_obstacle" = [300.0]\n')
     spec = load_campaign(path)
-    assert [v.name for v in spec.variants] == ["nominal/fcbf/rti/N5/g300",
-                                               "nominal/fcbf/rti/N8/g300"]
+    assert [v.name for v in spec.variants] == ["nominal/fcbf/rti/horizon=5/gamma_obstacle=300",
+                                               "nominal/fcbf/rti/horizon=8/gamma_obstacle=300"]
     rows = [run_trial(spec, v, 0) for v in spec.variants]
-    assert [(r["horizon"], r["gamma_obstacle"]) for r in rows] == [(5, 300.0), (8, 300.0)]
+    assert [(r["controller.horizon"], r["controller.gamma_obstacle"]) for r in rows] == \
+        [(5, 300.0), (8, 300.0)]
     assert rows[0]["min_clearance_m"] != rows[1]["min_clearance_m"]  # two OCPs, not one
 
 
 def test_observer_variants_run_their_time_constant(tmp_path):
-    path = write_spec(tmp_path, trials=1, safety=("nominal",))
-    path.write_text(path.read_text().replace(
-        'solver = ["rti"]',
-        'solver = ["rti"]\nhorizon = [5]\nobserver_time_constant_s = [0.0, 0.05]'))
+    path = _sweep(write_spec(tmp_path, trials=1, safety=("nominal",)),
+                  '"controller.horizon" = [5]\n'
+                  '"controller.observer_time_constant_s" = [0.0, 0.05]\n')
     spec = load_campaign(path)
-    assert [v.name for v in spec.variants] == ["nominal/fcbf/rti/N5/observer0s",
-                                               "nominal/fcbf/rti/N5/observer0.05s"]
+    assert [v.name for v in spec.variants] == [
+        "nominal/fcbf/rti/horizon=5/observer_time_constant_s=0",
+        "nominal/fcbf/rti/horizon=5/observer_time_constant_s=0.05"]
     off, on = (run_trial(spec, v, 0) for v in spec.variants)
-    assert (off["observer_time_constant_s"], on["observer_time_constant_s"]) == (0.0, 0.05)
+    assert (off["controller.observer_time_constant_s"],
+            on["controller.observer_time_constant_s"]) == (0.0, 0.05)
     assert off["accel_bias_inf_rad_s2"] == 0.0 < on["accel_bias_inf_rad_s2"]
-
-
-def test_correction_variants_run_their_count(tmp_path):
-    path = write_spec(tmp_path, trials=1, safety=("nominal",))
-    path.write_text(path.read_text().replace(
-        'solver = ["rti"]', 'solver = ["rti"]\nhorizon = [5]\nrti_corrections = [0, 1]'))
-    spec = load_campaign(path)
-    assert [v.name for v in spec.variants] == ["nominal/fcbf/rti/N5/corr0",
-                                               "nominal/fcbf/rti/N5/corr1"]
-    loop = campaign._closed_loop(spec, sample_trial(spec, 0), "rti", 5, "nominal")
-    loop.controller.solver.correction_tol = -1.0  # every step's plan counts as misleading
-    plain, corrected = (run_trial(spec, v, 0) for v in spec.variants)
-    assert plain["corrected_steps"] == 0
-    assert corrected["corrected_steps"] == corrected["n_steps"]
-    assert plain["min_clearance_m"] != corrected["min_clearance_m"]
-    assert loop.controller.solver.corrections == 1  # the last variant's
-    loop.run(progress=False, disturbance=False)  # no variant: the scenario's (0)
-    assert loop.controller.solver.corrections == 0
-    with pytest.raises(ValueError, match="rti_corrections must be"):
-        loop.run(progress=False, rti_corrections=-1)

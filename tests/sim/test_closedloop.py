@@ -1,9 +1,11 @@
-"""Closed-loop swings, kept short (N = 10): reach, safety, bounds, files, RTI against Ipopt."""
+"""Closed-loop swings, kept short (N = 10): reach, safety, bounds, files, RTI against Ipopt,
+a loop configured with another scenario of its structure."""
 
 from __future__ import annotations
 
 import json
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,26 +13,37 @@ import pytest
 from hneuro.cli import main
 from hneuro.io.bundled import subject_path
 from hneuro.io.runfolder import TRAJECTORY_COLUMNS
-from hneuro.io.scenario import Scenario
-from hneuro.sim.closedloop import ClosedLoop
+from hneuro.io.scenario import Scenario, override
+from hneuro.sim.closedloop import ClosedLoop, structure_key
 from hneuro.solvers.qp_common import QpOutcome
 
-SCENARIO = replace(Scenario(), controller=replace(Scenario().controller, horizon=10))
+ROOT = Path(__file__).resolve().parents[2]
+IPOPT = override(Scenario(), {"controller.horizon": 10})  # the default solver
+RTI = override(IPOPT, {"controller.solver": "rti"})
+ROBUST = {"controller.safety": "robust"}
+CALM = {"controller.safety": "robust", "disturbance.enabled": False}
+TIMING = ("solve_time_s", "preparation_time_s", "feedback_time_s")
 
 
 @pytest.fixture(scope="module")
 def ipopt_loop(example_subject):
-    return ClosedLoop(example_subject, SCENARIO, solver="ipopt")
+    return ClosedLoop(example_subject, IPOPT)
 
 
 @pytest.fixture(scope="module")
 def rti_loop(example_subject):
-    return ClosedLoop(example_subject, SCENARIO, solver="rti")
+    return ClosedLoop(example_subject, RTI)
+
+
+def _swing(loop: ClosedLoop, base, settings=None, **run_kw):
+    """A swing of ``base`` with ``settings`` (dotted scenario keys) on a built loop."""
+    loop.configure(override(base, settings or {}))
+    return loop.run(progress=False, **run_kw)
 
 
 @pytest.fixture(scope="module")
 def robust_ipopt(ipopt_loop):
-    return ipopt_loop.run(safety="robust", progress=False)
+    return _swing(ipopt_loop, IPOPT, ROBUST)
 
 
 def _assert_inputs_in_bounds(result, system):
@@ -41,9 +54,9 @@ def _assert_inputs_in_bounds(result, system):
 
 
 def test_undisturbed_swing_reaches_landing_point(ipopt_loop):
-    r = ipopt_loop.run(safety="robust", disturbance=False, progress=False)
+    r = _swing(ipopt_loop, IPOPT, CALM)
     s = r.summary
-    assert s["reached_target"] and s["final_error_m"] <= 0.01
+    assert not s["disturbance"] and s["reached_target"] and s["final_error_m"] <= 0.01
     assert not s["collided"] and s["solver_failures"] <= 1
     _assert_inputs_in_bounds(r, ipopt_loop.system)
 
@@ -61,8 +74,9 @@ def test_robust_clears_obstacle_under_disturbance(ipopt_loop, robust_ipopt):
 
 
 def test_rti_keeps_ipopt_outcome_and_path(rti_loop, robust_ipopt):
-    r = rti_loop.run(safety="robust", progress=False)
+    r = _swing(rti_loop, RTI, ROBUST)
     s = r.summary
+    assert (s["solver"], s["safety"]) == ("rti", "robust")
     assert not s["collided"] and s["reached_target"] and s["solver_failures"] == 0
     n = min(len(r["x_toe"]), len(robust_ipopt["x_toe"]))
     gap = np.hypot(r["x_toe"][:n] - robust_ipopt["x_toe"][:n],
@@ -78,12 +92,12 @@ def test_rti_qp_backends_fly_the_same_swing(example_subject, rti_loop):
     """``[controller] rti_qp`` picks RTI's QP solver; HPIPM (the default) and the condensed
     ProxQP QP solve the same QPs, so their disturbed swings agree (measured: 0.002-0.05 mm)."""
     assert rti_loop.controller.solver.backend == "hpipm"
-    sc = replace(SCENARIO, controller=replace(SCENARIO.controller, rti_qp="condensed"))
-    condensed = ClosedLoop(example_subject, sc, solver="rti", system=rti_loop.system)
+    condensed = ClosedLoop(example_subject, override(RTI, {"controller.rti_qp": "condensed"}),
+                           system=rti_loop.system)
     assert condensed.controller.solver.backend == "condensed"
-    # the form named: a reused loop keeps the form of its last run (robust, above)
-    form = SCENARIO.controller.safety
-    a, b = (loop.run(safety=form, progress=False) for loop in (rti_loop, condensed))
+    # the scenario's form: a reused loop keeps the scenario it was last configured with
+    a, b = _swing(rti_loop, RTI), condensed.run(progress=False)
+    assert a.summary["safety"] == b.summary["safety"] == RTI.controller.safety
     assert a.summary["solver_failures"] == b.summary["solver_failures"] == 0
     n = min(len(a["x_toe"]), len(b["x_toe"]))
     gap = np.hypot(a["x_toe"][:n] - b["x_toe"][:n], a["z_toe"][:n] - b["z_toe"][:n])
@@ -100,8 +114,6 @@ def test_rti_qp_choices_are_the_solvers_backends():
 
 def test_injected_qp_failure_falls_back_to_previous_plan(rti_loop, monkeypatch):
     ctl = rti_loop.controller
-    # the failure of every QP solver: no second QP (rti_qp_fallback) to rescue the step
-    monkeypatch.setattr(ctl.solver, "fallback_backend", None)
     calls = {"n": 0}
 
     def fail_every_third(out: QpOutcome) -> QpOutcome:
@@ -112,7 +124,7 @@ def test_injected_qp_failure_falls_back_to_previous_plan(rti_loop, monkeypatch):
 
     ctl.solver.qp_result_hook = fail_every_third
     try:
-        r = rti_loop.run(safety="robust", disturbance=False, progress=False)
+        r = _swing(rti_loop, RTI, CALM)
     finally:
         ctl.solver.qp_result_hook = None
     s = r.summary
@@ -137,7 +149,7 @@ def test_ipopt_nan_falls_back_and_never_sends_nan(ipopt_loop, monkeypatch):
 
     poisoned.calls = 0
     monkeypatch.setattr(ctl.solver, "solve", poisoned)
-    r = ipopt_loop.run(safety="robust", disturbance=False, progress=False)
+    r = _swing(ipopt_loop, IPOPT, CALM)
     assert r.summary["solver_failures"] >= 3
     _assert_inputs_in_bounds(r, ipopt_loop.system)
 
@@ -147,9 +159,12 @@ def test_run_folder_files(tmp_path, robust_ipopt):
     summary = json.loads((out / "summary.json").read_text())
     for key in ("collided", "min_clearance_m", "reached_target", "final_error_m", "min_mu",
                 "mu0", "u_within_bounds", "solve_time_s", "n_steps", "slack_steps",
-                "solver_failures", "safety", "solver", "subject"):
+                "solver_failures", "safety", "solver", "subject", "halved_steps"):
         assert key in summary
     assert set(summary["solve_time_s"]) == {"median", "p95", "max"}
+    assert summary["halved_steps"] == 0  # Ipopt takes no halved steps, and says so
+    # the settings are what the scenario's file and overrides set, dotted
+    assert summary["settings"] == {"controller.horizon": 10, "controller.safety": "robust"}
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
     assert header == list(TRAJECTORY_COLUMNS)
     rows = (out / "trajectory.csv").read_text().splitlines()[1:]
@@ -161,10 +176,15 @@ def test_cli_run_writes_outputs(tmp_path, capsys):
     scen = tmp_path / "scenario.toml"
     scen.write_text("[controller]\nhorizon = 10\n[disturbance]\nenabled = false\n")
     code = main(["run", str(subject_path("example")), "--scenario", str(scen), "--solver", "rti",
+                 "--set", "controller.gamma_obstacle=300", "--safety", "nominal",
                  "--out", str(tmp_path / "out")])
     assert code == 0
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["solver"] == "rti" and not summary["disturbance"]
+    assert summary["safety"] == "nominal" and summary["gamma"]["obstacle"] == 300.0
+    assert summary["settings"] == {"controller.horizon": 10, "disturbance.enabled": False,
+                                   "controller.solver": "rti", "controller.safety": "nominal",
+                                   "controller.gamma_obstacle": 300}
     assert "collided=False" in capsys.readouterr().out
 
 
@@ -207,7 +227,7 @@ def _poison_plant_after(monkeypatch, t_bad: float) -> None:
 
 def test_nan_plant_stops_the_run_with_a_partial_trajectory(rti_loop, monkeypatch, tmp_path):
     _poison_plant_after(monkeypatch, 0.1)
-    r = rti_loop.run(progress=False)
+    r = _swing(rti_loop, RTI)
     s = r.summary
     assert s["status"] == "diverged"
     assert "non-finite at t = 0.10" in s["error"] and "control step 5" in s["error"]
@@ -232,7 +252,6 @@ def test_cli_run_reports_divergence_and_keeps_the_files(tmp_path, monkeypatch, c
 
 def test_a_failed_qp_restarts_rti_instead_of_cascading(rti_loop, monkeypatch):
     ctl = rti_loop.controller
-    monkeypatch.setattr(ctl.solver, "fallback_backend", None)  # as above
     state = {"step": None, "failed": False}
 
     def fail_once_at_step_3(out: QpOutcome) -> QpOutcome:
@@ -247,7 +266,7 @@ def test_a_failed_qp_restarts_rti_instead_of_cascading(rti_loop, monkeypatch):
     ctl.solver.qp_result_hook = fail_once_at_step_3
     try:
         state["step"] = 0
-        r = rti_loop.run(safety="robust", disturbance=False, progress=False, on_step=on_step)
+        r = _swing(rti_loop, RTI, CALM, on_step=on_step)
     finally:
         ctl.solver.qp_result_hook = None
     fallback = r["fallback"][:-1]
@@ -273,7 +292,7 @@ def test_a_run_of_failures_applies_the_last_plan_in_order(rti_loop, monkeypatch)
         return sol
 
     monkeypatch.setattr(ctl.solver, "solve", solve)
-    r = rti_loop.run(safety="robust", disturbance=False, progress=False)
+    r = _swing(rti_loop, RTI, CALM)
     u = np.column_stack([r[f"u_{a}"] for a in ("hm", "kf", "ke", "km", "pf", "df")])
     last_ok = plans[failing.start - 1]
     lo, hi = rti_loop.system.u_min, rti_loop.system.u_max
@@ -286,28 +305,75 @@ def test_a_run_of_failures_applies_the_last_plan_in_order(rti_loop, monkeypatch)
     assert r["fallback"][failing.start - 1] == 0 and r["fallback"][failing.start] == 1
 
 
-def _campaign_swing(name, trial, safety=None, rti_corrections=None, rti_backend=None,
-                    **solver_kw):
-    """One campaign trial's swing (plant = model), uncompiled; the loop and its result."""
-    from hneuro.campaign.spec import load_campaign, sample_trial
-    from hneuro.control.controller import path_point
-    from hneuro.io.bundled import campaign_path
-    from hneuro.io.scenario import load_scenario
-    from hneuro.io.subject import load_subject
-    from hneuro.model.obstacle import ObstacleShape
+def test_configure_refuses_another_structure_and_keeps_the_loop(rti_loop):
+    rti_loop.configure(RTI)
+    before = rti_loop.scenario
+    for settings in ({"controller.horizon": 5}, {"controller.solver": "ipopt"},
+                     {"controller.q_e": 50.0}, {"swing.duration_s": 0.8}):
+        other = override(RTI, settings)
+        assert structure_key(other) != structure_key(RTI)
+        with pytest.raises(ValueError, match="build a new ClosedLoop"):
+            rti_loop.configure(other)
+        assert rti_loop.scenario is before  # nothing of it was set
+    # the parameters of a structure are configured, nothing rebuilt
+    ctl = rti_loop.controller
+    solver = ctl.solver
+    rti_loop.configure(override(RTI, {"controller.gamma_obstacle": 300.0,
+                                      "controller.safety": "nominal", "obstacle.radius_m": 0.05}))
+    assert (ctl.gamma_obstacle, ctl.safety, rti_loop.obstacle.radius) == (300.0, "nominal", 0.05)
+    assert rti_loop.controller is ctl and ctl.solver is solver and ctl.N == 10
 
-    spec = load_campaign(campaign_path(name))
+
+def test_a_configured_loop_flies_the_swing_of_a_fresh_one(example_subject, rti_loop):
+    """Every parameter part changed at once — form, γ, obstacle, disturbance phases and scale,
+    the person, the FES delay, the sensing — after other swings on the same loop: the same
+    swing, to the bit, as a loop built for that scenario."""
+    target = override(RTI, {
+        "controller.safety": "robust-relaxed", "controller.gamma_obstacle": 300.0,
+        "controller.fatigue_cbf": False, "controller.observer_time_constant_s": 0.05,
+        "obstacle.along_swing": 0.45, "obstacle.radius_m": 0.035,
+        "disturbance.random_phase": True, "disturbance.seed": 5, "disturbance.scale": 2.0,
+        "mismatch.mass_scale": 1.1, "plant.fes_delay_s": 0.01,
+        "sensing.q_noise_rad": 1e-3, "sensing.seed": 3})
+    _swing(rti_loop, RTI, ROBUST)  # something else first
+    configured = _swing(rti_loop, target)
+    fresh = ClosedLoop(example_subject, target).run(progress=False)
+    assert configured.summary["n_steps"] == fresh.summary["n_steps"] > 10
+    for name, col in fresh.columns.items():
+        if name not in TIMING:
+            np.testing.assert_array_equal(configured[name], col, err_msg=name)
+    np.testing.assert_array_equal(configured.samples_toe, fresh.samples_toe)
+    s = configured.summary
+    assert (s["safety"], s["fatigue_cbf"], s["gamma"]["obstacle"]) == ("robust-relaxed", False,
+                                                                      300.0)
+    assert s["mismatch"]["mass_scale"] == 1.1 and s["disturbance_scale"] == 2.0
+    assert s["obstacle"]["radius_m"] == 0.035 and s["seed"] == 5
+    assert s["min_clearance_m"] == fresh.summary["min_clearance_m"]
+
+
+def _campaign_swing(name, trial, safety=None, rti_backend=None, **solver_kw):
+    """One research campaign trial's swing (``experiments/NAME/spec.toml``, its first variant
+    or that variant with another safety form), uncompiled; the loop and its result."""
+    from hneuro.campaign.spec import (
+        Variant,
+        load_campaign,
+        sample_trial,
+        trial_scenario,
+        trial_subject,
+    )
+
+    spec = load_campaign(ROOT / "experiments" / name / "spec.toml")
     setting = sample_trial(spec, trial)
-    loop = ClosedLoop(load_subject(setting.subject_file), load_scenario(spec.scenario_file),
-                      solver="rti", compiled=False, safety=safety, rti_backend=rti_backend)
+    variant = spec.variants[0]
+    if safety is not None:
+        variant = Variant(tuple((k, safety if k == "controller.safety" else v)
+                                for k, v in variant.overrides))
+    scenario = trial_scenario(spec, variant, setting)
+    assert scenario.controller.solver == "rti" and set(scenario.mismatch.flat().values()) == {1.0}
+    loop = ClosedLoop(trial_subject(setting), scenario, compiled=False, rti_backend=rti_backend)
     for attr, value in solver_kw.items():
         setattr(loop.controller.solver, attr, value)
-    centre = path_point(loop.reference, setting.along_swing, setting.below_path_m)
-    loop.set_obstacle(ObstacleShape.disc(centre, setting.radius_m))
-    return loop, loop.run(disturbance=setting.disturbance(), progress=False,
-                          rti_corrections=rti_corrections)
-
-
+    return loop, loop.run(progress=False)
 @pytest.mark.parametrize(("name", "trial", "safety"), [("forms_discrete", 969, "nominal"),
                                                        ("forms_hpipm", 72, "robust-relaxed")])
 def test_a_runaway_first_plan_is_halved_and_the_toe_stays_out(name, trial, safety):
@@ -357,19 +423,13 @@ def test_a_main_loop_step_into_a_non_finite_model_is_halved_and_the_leg_stays_sa
     _assert_inputs_in_bounds(r, loop.system)
 
 
-def test_rti_corrections_run_on_forms_uncertain_trial_32():
-    """forms_uncertain trial 32 (small subject, uncertain_person, exact model): plain RTI's plan
-    switched sides late and the toe entered the disc by 0.97 mm, while one correction iteration
-    where the plan violated its own rows kept it out (+26.8 mm) — with the observer's bias set
-    before each step's feedback. Entering the next preparation instead, the bias leaves plain
-    RTI clear by +31.2 mm, in every rounding-level replica too (scripts/replicas.py), while the
-    corrected run's side of the disc is a coin flip (2 of 8 compiled replicas collide; +8.5 mm
-    here, uncompiled), so only plain RTI's clearance is asserted. Uncompiled."""
-    clearance = {}
-    for k in (0, 1):
-        loop, r = _campaign_swing("forms_uncertain", 32, rti_corrections=k)
-        assert loop.controller.solver.corrections == k
-        _assert_inputs_in_bounds(r, loop.system)
-        clearance[k] = r.summary["min_clearance_m"]
-        assert (r.summary["corrected_steps"] > 0) == (k > 0)
-    assert clearance[0] > 0.02
+def test_plain_rti_clears_forms_uncertain_trial_32():
+    """forms_uncertain trial 32 (small subject, uncertain_person, exact model, the observer's
+    bias): plain RTI's plan once switched sides late and the toe entered the disc by 0.97 mm
+    (the observer's bias then set before each step's feedback). Entering the next preparation
+    instead, the bias leaves plain RTI clear by +31.2 mm, in every rounding-level replica too
+    (experiments/scripts/replicas.py). Uncompiled."""
+    loop, r = _campaign_swing("forms_uncertain", 32)
+    assert loop.observer.time_constant_s == 0.05 and r.summary["safety"] == "discrete"
+    _assert_inputs_in_bounds(r, loop.system)
+    assert r.summary["min_clearance_m"] > 0.02

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 
-from hneuro.sim.paper import PaperResults, results_markdown
+from hneuro.studies.paper import PaperResults, results_markdown
 from hneuro.viz.paper_figures import paper_figures
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from hneuro.cli import main
-from hneuro.sim.bench import (
+from hneuro.studies.bench import (
     COMMITTED_BENCH,
     bench_report,
     docs_speed_block,

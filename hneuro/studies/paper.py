@@ -182,9 +182,24 @@ def _line(name: str, s: dict) -> str:
             f"failures={s['solver_failures']}")
 
 
+def load_results(path: str | Path) -> PaperResults:
+    """The :class:`PaperResults` of a ``results.json`` (``run_paper``'s table of every swing),
+    for regenerating ``results.md`` from it alone."""
+    path = Path(path)
+    d = json.loads(path.read_text())
+    gamma, scale, phase = (dict(d[k]) for k in ("gamma_sweep", "disturbance_sweep",
+                                                 "phase_campaign"))
+    return PaperResults(path.parent, runs=d["runs"], gammas=tuple(gamma.pop("gamma")),
+                        scales=tuple(scale.pop("scale")), campaign_scale=phase.pop("scale"),
+                        gamma_sweep=gamma, disturbance_sweep=scale, campaign=phase,
+                        groups=d["groups"])
+
+
 def results_markdown(res: PaperResults) -> str:
     """The results table, one row per run, grouped by figure."""
     lines = ["# Paper experiment (Section V) and sweeps", "",
+             "Generated from results.json (`hneuro paper`; `hneuro report` regenerates it); do "
+             "not edit.", "",
              "One row per closed-loop swing. Clearance is the minimum over 1 ms plant samples of",
              "‖z_toe − z_c‖ − R; negative means the toe entered the obstacle disc.", ""]
     first = next(iter(res.runs.values()), None)

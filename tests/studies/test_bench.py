@@ -13,7 +13,7 @@ from hneuro.sim.closedloop import ClosedLoop
 
 def test_do_mpc_first_step_agrees_with_ipopt(example_subject):
     pytest.importorskip("do_mpc")
-    from hneuro.sim.bench import first_step_ipopt, peer_do_mpc
+    from hneuro.studies.bench import first_step_ipopt, peer_do_mpc
 
     base = Scenario()
     sc = replace(base, controller=replace(base.controller, horizon=5))

@@ -74,8 +74,8 @@ def _first_step_agreement() -> None:
     measured) and within the bench's cross-check tolerance of our Ipopt's."""
     from hneuro.io.bundled import subject_path
     from hneuro.io.subject import load_subject
-    from hneuro.sim.bench import CROSS_CHECK_TOE_MM, CROSS_CHECK_U0_TOL, first_step_ipopt
     from hneuro.solvers.rti import RtiSolver
+    from hneuro.studies.bench import CROSS_CHECK_TOE_MM, CROSS_CHECK_U0_TOL, first_step_ipopt
 
     base = Scenario()
     sc = replace(base, controller=replace(base.controller, horizon=5))

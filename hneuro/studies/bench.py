@@ -6,7 +6,7 @@ time / control step), the closed-loop outcome, and the largest toe-path gap betw
 peer is do-mpc (optional ``bench`` extra) solving the very same OCP — same casadi dynamics (the
 RK4 interval map), stage and terminal costs and sub-step barrier rows with linear soft-constraint
 penalties — on the same plant for the first steps of the swing. The second peer is acados
-(:mod:`hneuro.sim.acados_peer`; ``make bench`` installs it into ``.venv/acados``): SQP-RTI with
+(:mod:`hneuro.studies.acados_peer`; ``make bench`` installs it into ``.venv/acados``): SQP-RTI with
 HPIPM on the same OCP, full and partial condensing, the whole disturbed swing at every N like
 ours, preparation and feedback timed apart. On the first step of each N the peers' solutions
 are cross-checked against our Ipopt's (u₀ and the predicted toe path). Speed is measured here,
@@ -214,7 +214,7 @@ def peer_acados(loop: ClosedLoop, condensing: str, ref: dict, log=print) -> dict
     """acados SQP-RTI (HPIPM, ``condensing`` "full" or "partial") in our closed loop: the
     controller's solver is swapped for it for one warm-up and one measured swing, then put
     back. Returns the row's fields and the first-step cross-check against ``ref``."""
-    from hneuro.sim.acados_peer import AcadosRtiSolver
+    from hneuro.studies.acados_peer import AcadosRtiSolver
 
     ctl = loop.controller
     desc = ctl.solver.desc
@@ -281,7 +281,7 @@ def acados_rows_in_own_process(N: int, ref: dict) -> dict[str, dict]:
     with tempfile.TemporaryDirectory() as tmp:
         ref_file, out = Path(tmp) / "ref.pickle", Path(tmp) / "acados_rows.json"
         ref_file.write_bytes(pickle.dumps(ref))
-        subprocess.run([sys.executable, "-m", "hneuro.sim.bench", "--acados-rows", str(N),
+        subprocess.run([sys.executable, "-m", "hneuro.studies.bench", "--acados-rows", str(N),
                         str(ref_file), str(out)], check=True)
         rows: dict[str, dict] = json.loads(out.read_text())
     return rows
@@ -355,7 +355,7 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
     t_start = time.perf_counter()
     acados_ok = False
     if peer:
-        from hneuro.sim.acados_peer import skip_message, why_unavailable
+        from hneuro.studies.acados_peer import skip_message, why_unavailable
 
         why_not = why_unavailable()  # acados loads in its own process only
         acados_ok = not why_not
@@ -654,7 +654,7 @@ def bench_report(results: dict) -> str:
     contents: settings, machine and load, the per-step table (:func:`speed_table`), each
     row's outcome, the growth with N and the peers' cross-checks."""
     lines = ["# Speed: `hneuro bench`", "",
-             "Generated from `bench.json` by `hneuro.sim.bench.bench_report`; do not edit "
+             "Generated from `bench.json` by `hneuro.studies.bench.bench_report`; do not edit "
              "(prose goes in notes.md).", "", _settings_line(results), "",
              *machine_lines(results), "", "## Per-step time", "", speed_table(results), "",
              *_growth_lines(results), "", "## Outcome per row", "", outcome_table(results)]
@@ -709,6 +709,6 @@ def _fmt(row: dict) -> str:
 
 if __name__ == "__main__":  # the acados peer's own process: --acados-rows N REF_PICKLE OUT_JSON
     if len(sys.argv) != 5 or sys.argv[1] != "--acados-rows":
-        sys.exit("usage: python -m hneuro.sim.bench --acados-rows N REF_PICKLE OUT_JSON")
+        sys.exit("usage: python -m hneuro.studies.bench --acados-rows N REF_PICKLE OUT_JSON")
     rows = acados_rows(int(sys.argv[2]), pickle.loads(Path(sys.argv[3]).read_bytes()))
     write_text_atomic(Path(sys.argv[4]), json.dumps(rows, default=float) + "\n")
