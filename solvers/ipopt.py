@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as cs
@@ -43,6 +44,183 @@ from .result import OcpSolution, SolveStats
 from .transcription import Transcription, shift_blocks, shift_trajectory, substep_grid
 
 DEFAULT_HESSIAN = "exact"
+
+
+@dataclass(frozen=True)
+class NlpParts:
+    """The Functions the NLP graph calls: the RK4 sub-step (x, u, p, s) -> x⁺, the stage
+    residual and the path constraint (None: the OCP has none). ``compiled``: they are compiled
+    C called from an MX graph (else the description's own SX Functions, expanded into an SX
+    graph)."""
+
+    substep: cs.Function
+    stage: cs.Function
+    path: cs.Function | None
+    compiled: bool
+
+
+def nlp_parts(desc: OcpDescription, tr: Transcription, compiled: bool) -> NlpParts:
+    """The sub-step, stage residual and path constraint, compiled to C with their Jacobians
+    (cached on disk) when ``compiled`` and a compiler is there. The exact Hessian comes from
+    compiled blocks of its own (hessian.exact_hessian), never through these calls."""
+    substep, path, stage = tr.substep, desc.path_constraint, desc.stage_residual
+    ok = bool(compiled and codegen_enabled())
+    if ok:
+        substep = compile_function(tr.substep, with_jacobian=True)
+        stage = compile_function(stage.expand(), with_jacobian=True)
+        if path is not None:
+            path = compile_function(path.expand(), with_jacobian=True)
+        ok = substep is not tr.substep  # compile_function hands back the Function on failure
+    return NlpParts(substep, stage, path, ok)
+
+
+@dataclass(frozen=True)
+class NlpVariables:
+    """The NLP's symbols (casadi MX for compiled parts, else SX; Any: the stubs have no common
+    type). Decision blocks: nodes X (nx, N+1), inputs U (nu, N), slacks S (n_soft, N), lifted
+    sub-step states Z (nx, N*(n_sub-1)); parameters: the measured state x0 (nx) and the
+    per-interval P (np, N). ``w``, ``p``: the stacked vectors (module docstring); ``sizes``:
+    the lengths of w's four blocks."""
+
+    X: Any
+    U: Any
+    S: Any
+    Z: Any
+    x0: Any
+    P: Any
+    w: Any
+    p: Any
+    sizes: tuple[int, int, int, int]
+
+
+def nlp_variables(desc: OcpDescription, sym: Callable[..., Any]) -> NlpVariables:
+    """Fresh NLP symbols made by ``sym`` (cs.MX.sym or cs.SX.sym)."""
+    N, nx, nu, ns, npar, nsub = desc.N, desc.nx, desc.nu, desc.n_soft, desc.np_, desc.n_sub
+    X = sym("X", nx, N + 1)
+    U = sym("U", nu, N)
+    S = sym("S", ns, N)
+    # Lifted sub-step states Z (all but the last sub-step of each interval, interval-major):
+    # every RK4 sub-step becomes its own shooting interval with the input held over the
+    # interval's n_sub sub-steps. Path constraints and residuals then depend on local
+    # variables only, so the NLP Jacobian never differentiates through a chain of sub-steps
+    # (on the 16-state leg model that cut the constraint Jacobian ~4x).
+    nz = N * (nsub - 1)
+    Z = sym("Z", nx, nz)
+    x0 = sym("x0", nx)
+    P = sym("P", npar, N)
+    w = cs.vertcat(cs.vec(X), cs.vec(U), cs.vec(S), cs.vec(Z))
+    p = cs.vertcat(x0, cs.vec(P))
+    return NlpVariables(X, U, S, Z, x0, P, w, p, ((N + 1) * nx, N * nu, N * ns, nz * nx))
+
+
+@dataclass(frozen=True)
+class NlpConstraints:
+    """g (symbolic, ng) with its bounds lbg ≤ g ≤ ubg (ng,)."""
+
+    g: Any
+    lbg: FloatArray
+    ubg: FloatArray
+
+
+def nlp_constraints(desc: OcpDescription, tr: Transcription, parts: NlpParts,
+                    v: NlpVariables) -> NlpConstraints:
+    """g = [X_0 − x0; sub-step continuity; path rows with their slacks] (module docstring)."""
+    d, X, N, nx, nsub = desc, v.X, desc.N, desc.nx, desc.n_sub
+    grid = substep_grid(X, v.U, v.Z, v.P, nsub)
+    Yint = parts.substep.map(N * nsub)(grid.start, grid.u, grid.p, grid.s_start)
+    g = [X[:, 0] - v.x0, cs.vec(Yint - grid.end)]
+    rows = tr.rows
+    lbg = [np.zeros(nx), np.zeros(N * nsub * nx)]
+    ubg = [np.zeros(nx), np.zeros(N * nsub * nx)]
+    ns, path = d.n_soft, parts.path
+    if rows.m and path is not None:  # path rows exist only with a path constraint
+        # a sub-step's start is its previous state (the node for the first sub-step)
+        prev = (grid.start,) if d.path_uses_prev else ()
+        Csub = path.map(N * nsub)(grid.end, grid.u, grid.p, grid.s_end, *prev)  # (nc, N*n_sub)
+        C = cs.reshape(Csub, d.nc * nsub, N)  # sub-step major within each interval
+        M = rows.slack_incidence(ns)
+        G = C[rows.src.tolist(), :] + cs.mtimes(cs.DM(M), v.S) if ns else C[rows.src.tolist(), :]
+        g.append(cs.vec(G))
+        lbg.append(np.tile(rows.lo, N))
+        ubg.append(np.tile(rows.hi, N))
+    return NlpConstraints(cs.vertcat(*g), np.concatenate(lbg), np.concatenate(ubg))
+
+
+def variable_bounds(desc: OcpDescription,
+                    sizes: tuple[int, int, int, int]) -> tuple[FloatArray, FloatArray]:
+    """(lbx, ubx) of w: free nodes and lifted states, the input bounds, slacks ≥ 0."""
+    N, ns = desc.N, desc.n_soft
+    lbx = np.concatenate([np.full(sizes[0], -np.inf), np.tile(desc.u_lb, N), np.zeros(N * ns),
+                          np.full(sizes[3], -np.inf)])
+    ubx = np.concatenate([np.full(sizes[0], np.inf), np.tile(desc.u_ub, N),
+                          np.full(N * ns, np.inf), np.full(sizes[3], np.inf)])
+    return lbx, ubx
+
+
+def stacked_residuals(desc: OcpDescription, stage: cs.Function, v: NlpVariables) -> Any:
+    """R = [vec of the N stage residuals; terminal residual]: the cost is ½‖R‖² + slack cost.
+    The stage residual sees the next node as x_end (equal to F(x_k, u_k) when feasible)."""
+    N = desc.N
+    return cs.vertcat(
+        cs.vec(stage.map(N)(v.X[:, :N], v.U, v.P, v.X[:, 1:])),
+        desc.terminal_residual(v.X[:, N], v.P[:, N - 1]),
+    )
+
+
+def gauss_newton_hessian(sym: Callable[..., Any], R: Any, v: NlpVariables,
+                         ng: int) -> cs.Function:
+    """casadi's ``hess_lag`` (x, p, lam_f, lam_g) -> triu(σ J_Rᵀ J_R): the Gauss-Newton
+    Hessian of ½‖R‖² (constraint curvature ignored, the linear slack cost has none)."""
+    sigma = sym("sigma")
+    lam_g = sym("lam_g", ng)
+    J = cs.jacobian(R, v.w)
+    H = sigma * cs.mtimes(J.T, J)
+    return cs.Function("nlp_hess_l", [v.w, v.p, sigma, lam_g], [cs.triu(H)],
+                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+
+
+def ipopt_base_options(*, max_iter: int, max_cpu_time_s: float, tol: float, print_level: int,
+                       expand: bool) -> dict[str, Any]:
+    """nlpsol options both instances share (``max_cpu_time_s`` [s, CPU] per solve; ``expand``:
+    the NLP is an SX graph to expand, not MX around compiled calls)."""
+    return {
+        "ipopt.max_iter": int(max_iter),
+        "ipopt.max_cpu_time": float(max_cpu_time_s),
+        "ipopt.tol": float(tol),
+        "ipopt.print_level": int(print_level),
+        "print_time": False,
+        "show_eval_warnings": False,  # NaN at rejected trial points is Ipopt's business
+        "expand": expand,
+        "ipopt.sb": "yes",
+    }
+
+
+def cold_options(base: dict[str, Any], start_max_iter: int | None,
+                 start_max_cpu_time_s: float | None) -> dict[str, Any]:
+    """The cold instance's options. A cold solve has no plan to start from (a swing's first,
+    computed before the swing starts, as RTI's start-up iterations are); it may get more room
+    than a warm one (None: the same)."""
+    cold = dict(base)
+    if start_max_iter is not None:
+        cold["ipopt.max_iter"] = int(start_max_iter)
+    if start_max_cpu_time_s is not None:
+        cold["ipopt.max_cpu_time"] = float(start_max_cpu_time_s)
+    return cold
+
+
+def warm_options(base: dict[str, Any]) -> dict[str, Any]:
+    """The warm instance's options. Interior-point warm start: start close to the old active
+    set with a small barrier parameter μ and small pushes off the bounds."""
+    warm = dict(base)
+    warm.update(
+        {
+            "ipopt.warm_start_init_point": "yes",
+            "ipopt.warm_start_bound_push": 1e-6,
+            "ipopt.warm_start_mult_bound_push": 1e-6,
+            "ipopt.mu_init": 1e-4,
+        }
+    )
+    return warm
 
 
 class IpoptSolver:
@@ -80,116 +258,32 @@ class IpoptSolver:
         self.tr = tr = Transcription(desc)
         self.hessian = hessian
         self.warm_start = warm_start
-        N, nx, nu, ns, npar, nsub = d.N, d.nx, d.nu, d.n_soft, d.np_, d.n_sub
-        # The RK4 sub-step, the path constraint and the stage residual are compiled to C with
-        # their Jacobians (cached on disk) and called from an MX graph; the exact Hessian comes
-        # from compiled blocks of its own (hessian.exact_hessian), never through these calls.
-        substep, path, stage = tr.substep, d.path_constraint, d.stage_residual
-        self.compiled = bool(compiled and codegen_enabled())
-        if self.compiled:
-            substep = compile_function(tr.substep, with_jacobian=True)
-            stage = compile_function(stage.expand(), with_jacobian=True)
-            if path is not None:
-                path = compile_function(path.expand(), with_jacobian=True)
-            self.compiled = substep is not tr.substep
+        # The parts build the graph in the order this constructor built it when it was one
+        # body: a reordered graph could change Ipopt's iterates at rounding level.
+        parts = nlp_parts(d, tr, compiled)
+        self.compiled = parts.compiled
         # casadi's stubs have no common type for the MX and SX graphs: symbols are Any here.
         sym: Callable[..., Any] = cs.MX.sym if self.compiled else cs.SX.sym
-        X = sym("X", nx, N + 1)
-        U = sym("U", nu, N)
-        S = sym("S", ns, N)
-        # Lifted sub-step states Z (all but the last sub-step of each interval, interval-major):
-        # every RK4 sub-step becomes its own shooting interval with the input held over the
-        # interval's n_sub sub-steps. Path constraints and residuals then depend on local
-        # variables only, so the NLP Jacobian never differentiates through a chain of sub-steps
-        # (on the 16-state leg model that cut the constraint Jacobian ~4x).
-        nz = N * (nsub - 1)
-        Z = sym("Z", nx, nz)
-        x0 = sym("x0", nx)
-        P = sym("P", npar, N)
-        w = cs.vertcat(cs.vec(X), cs.vec(U), cs.vec(S), cs.vec(Z))
-        p = cs.vertcat(x0, cs.vec(P))
-        self._nw, self._np = w.numel(), p.numel()
-        self._sizes = ((N + 1) * nx, N * nu, N * ns, nz * nx)
-
-        grid = substep_grid(X, U, Z, P, nsub)
-        Yint = substep.map(N * nsub)(grid.start, grid.u, grid.p, grid.s_start)
-        g = [X[:, 0] - x0, cs.vec(Yint - grid.end)]
-        rows = tr.rows
-        lbg = [np.zeros(nx), np.zeros(N * nsub * nx)]
-        ubg = [np.zeros(nx), np.zeros(N * nsub * nx)]
-        if rows.m and path is not None:  # path rows exist only with a path constraint
-            # a sub-step's start is its previous state (the node for the first sub-step)
-            prev = (grid.start,) if d.path_uses_prev else ()
-            Csub = path.map(N * nsub)(grid.end, grid.u, grid.p, grid.s_end, *prev)  # (nc, N*n_sub)
-            C = cs.reshape(Csub, d.nc * nsub, N)  # sub-step major within each interval
-            M = rows.slack_incidence(ns)
-            G = C[rows.src.tolist(), :] + cs.mtimes(cs.DM(M), S) if ns else C[rows.src.tolist(), :]
-            g.append(cs.vec(G))
-            lbg.append(np.tile(rows.lo, N))
-            ubg.append(np.tile(rows.hi, N))
-        g = cs.vertcat(*g)
-        self._ng = g.numel()
-        self._lbg, self._ubg = np.concatenate(lbg), np.concatenate(ubg)
-        self._lbx = np.concatenate(
-            [np.full(self._sizes[0], -np.inf), np.tile(d.u_lb, N), np.zeros(N * ns),
-             np.full(nz * nx, -np.inf)]
-        )
-        self._ubx = np.concatenate(
-            [np.full(self._sizes[0], np.inf), np.tile(d.u_ub, N), np.full(N * ns, np.inf),
-             np.full(nz * nx, np.inf)]
-        )
-        # The stage residual sees the next node as x_end (equal to F(x_k, u_k) when feasible).
-        R = cs.vertcat(
-            cs.vec(stage.map(N)(X[:, :N], U, P, X[:, 1:])),
-            d.terminal_residual(X[:, N], P[:, N - 1]),
-        )
-        f = 0.5 * cs.sumsqr(R) + d.slack_cost(S) if ns else 0.5 * cs.sumsqr(R)
-        nlp = {"x": w, "p": p, "f": f, "g": g}
-
-        base: dict[str, Any] = {
-            "ipopt.max_iter": int(max_iter),
-            "ipopt.max_cpu_time": float(max_cpu_time_s),
-            "ipopt.tol": float(tol),
-            "ipopt.print_level": int(print_level),
-            "print_time": False,
-            "show_eval_warnings": False,  # NaN at rejected trial points is Ipopt's business
-            "expand": not self.compiled,
-            "ipopt.sb": "yes",
-        }
+        v = nlp_variables(d, sym)
+        self._nw, self._np = v.w.numel(), v.p.numel()
+        self._sizes = v.sizes
+        cons = nlp_constraints(d, tr, parts, v)
+        self._ng = cons.g.numel()
+        self._lbg, self._ubg = cons.lbg, cons.ubg
+        self._lbx, self._ubx = variable_bounds(d, self._sizes)
+        R = stacked_residuals(d, parts.stage, v)
+        f = 0.5 * cs.sumsqr(R) + d.slack_cost(v.S) if d.n_soft else 0.5 * cs.sumsqr(R)
+        nlp = {"x": v.w, "p": v.p, "f": f, "g": cons.g}
+        base = ipopt_base_options(max_iter=max_iter, max_cpu_time_s=max_cpu_time_s, tol=tol,
+                                  print_level=print_level, expand=not self.compiled)
         if hessian == "gauss-newton":
-            sigma = sym("sigma")
-            lam_g = sym("lam_g", self._ng)
-            J = cs.jacobian(R, w)
-            H = sigma * cs.mtimes(J.T, J)
-            base["hess_lag"] = cs.Function(
-                "nlp_hess_l",
-                [w, p, sigma, lam_g],
-                [cs.triu(H)],
-                ["x", "p", "lam_f", "lam_g"],
-                ["triu_hess_gamma_x_x"],
-            )
+            base["hess_lag"] = gauss_newton_hessian(sym, R, v, self._ng)
         else:
             base["hess_lag"] = exact_hessian(d, tr, compiled=self.compiled)
         base.update(ipopt_options or {})
-        # A cold solve has no plan to start from (a swing's first, computed before the swing
-        # starts, as RTI's start-up iterations are); it may get more room than a warm one.
-        cold = dict(base)
-        if start_max_iter is not None:
-            cold["ipopt.max_iter"] = int(start_max_iter)
-        if start_max_cpu_time_s is not None:
-            cold["ipopt.max_cpu_time"] = float(start_max_cpu_time_s)
-        self._cold = cs.nlpsol("ocp_cold", "ipopt", nlp, cold)
-        # Interior-point warm start: start close to the old active set with small mu and pushes.
-        warm = dict(base)
-        warm.update(
-            {
-                "ipopt.warm_start_init_point": "yes",
-                "ipopt.warm_start_bound_push": 1e-6,
-                "ipopt.warm_start_mult_bound_push": 1e-6,
-                "ipopt.mu_init": 1e-4,
-            }
-        )
-        self._warm = cs.nlpsol("ocp_warm", "ipopt", nlp, warm)
+        self._cold = cs.nlpsol("ocp_cold", "ipopt", nlp,
+                               cold_options(base, start_max_iter, start_max_cpu_time_s))
+        self._warm = cs.nlpsol("ocp_warm", "ipopt", nlp, warm_options(base))
         self.last_primal: FloatArray | None = None
         self.last_lam_g: FloatArray | None = None
         self.last_lam_x: FloatArray | None = None

@@ -119,84 +119,134 @@ class MpcProblem:
                            ["x_end", "X_sub"])
 
 
-def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
-                  mu_d: np.ndarray, *, relaxed: bool = False, backed: bool = False
-                  ) -> MpcProblem:
-    """Build every casadi Function of the MPC once (``relaxed``: with robust-relaxed's ω;
-    ``backed``: with the nominal rows beneath the form's, see :mod:`~hneuro.control.barriers`).
+@dataclass(frozen=True)
+class OcpSymbols:
+    """The casadi SX inputs every Function of one OCP shares (the same symbols in all of them).
+
+    ``s``: the nominal state [q, q̇, a, μ] (NS = 16) at the interval's start, or at the sub-step
+    for the path rows; ``u_all``: the decision [u (NA = 6), ω (``n_omega``)], with ``u`` the
+    actuator inputs [-] and ``omega`` robust-relaxed's decay multipliers [-] its two parts;
+    ``p``: the per-interval parameters (:data:`LAYOUT`, np = 39) and ``P`` their named slices;
+    ``s_end``: the state at the interval's end; ``s_prev``: the state one sub-step earlier
+    (the discrete form); ``frac``: normalized time inside the interval [-], in [0, 1].
     """
-    c = settings
-    L = LAYOUT
+
+    s: cs.SX
+    u_all: cs.SX
+    u: cs.SX
+    omega: cs.SX
+    p: cs.SX
+    s_end: cs.SX
+    s_prev: cs.SX
+    frac: cs.SX
+    P: dict[str, cs.SX]
+
+
+def ocp_symbols(n_omega: int) -> OcpSymbols:
+    """Fresh symbols for an OCP with ``n_omega`` decay multipliers (0, or N_BARRIERS)."""
+    # Created in this order since the first OCP: the order names the inputs of every Function
+    # and so belongs to the generated C that the codegen cache is keyed by.
     s = cs.SX.sym("s", NS)
-    n_omega = N_BARRIERS if relaxed else 0
     u_all = cs.SX.sym("u", NA + n_omega)
-    u, omega = u_all[:NA], u_all[NA:]
-    p = cs.SX.sym("p", L.size)
-    s_end = cs.SX.sym("s_end", NS)
-    s_prev = cs.SX.sym("s_prev", NS)  # the state one sub-step earlier (discrete form)
-    frac = cs.SX.sym("frac")  # normalized time inside the interval, [0, 1]
-    P = L.split(p)
-    mu_d = cs.DM(mu_d)
-    h_s = c.dt_s / c.substeps  # spacing of the constrained samples [s]
+    p = cs.SX.sym("p", LAYOUT.size)
+    return OcpSymbols(s=s, u_all=u_all, u=u_all[:NA], omega=u_all[NA:], p=p,
+                      s_end=cs.SX.sym("s_end", NS), s_prev=cs.SX.sym("s_prev", NS),
+                      frac=cs.SX.sym("frac"), P=LAYOUT.split(p))
 
-    def coords(state, zd, dzd, ad):
-        return error_coordinates(system, state, zd, dzd, ad, mu_d, c.alpha, c.k1)
 
+class CoordinateMap:
+    """The paper's error coordinates (:func:`error_coordinates`) of a state against a reference
+    sample (z_d [m], ż_d [m/s], a_d [-]), with the problem's μ_d, α [1/s] and k₁ bound."""
+
+    def __init__(self, system: Neuroprosthesis, settings: ControllerSettings, mu_d: cs.DM):
+        self.system, self.settings, self.mu_d = system, settings, mu_d
+
+    def __call__(self, state, zd, dzd, ad):
+        c = self.settings
+        return error_coordinates(self.system, state, zd, dzd, ad, self.mu_d, c.alpha, c.k1)
+
+
+def ode_function(system: Neuroprosthesis, sym: OcpSymbols) -> cs.Function:
+    """(x, u, p, s) -> ṡ: the model's ODE on the actuator inputs, plus the bias observer's
+    estimate of its q̈ error [rad/s²] (parameter ``accel_bias``). ω and s do not enter: the
+    OCP's ODE signature is the same for every structure."""
     ode = system.function("ode")
-    bias = cs.vertcat(cs.DM.zeros(NQ), P["accel_bias"], cs.DM.zeros(NS - 2 * NQ))
-    ode_fn = cs.Function("ode", [s, u_all, p, frac], [ode(s, u) + bias], ["x", "u", "p", "s"],
-                         ["xdot"])
+    bias = cs.vertcat(cs.DM.zeros(NQ), sym.P["accel_bias"], cs.DM.zeros(NS - 2 * NQ))
+    return cs.Function("ode", [sym.s, sym.u_all, sym.p, sym.frac], [ode(sym.s, sym.u) + bias],
+                       ["x", "u", "p", "s"], ["xdot"])
 
-    # Stage cost: x̄ at the interval start, ν from e_x at both ends.
-    e0 = coords(s, P["zd0"], P["dzd0"], P["ad0"])
-    e1 = coords(s_end, P["zd1"], P["dzd1"], P["ad1"])
+
+def stage_function(coords: CoordinateMap, settings: ControllerSettings,
+                   sym: OcpSymbols) -> cs.Function:
+    """(x, u, p, x_end) -> r with ½‖r‖² = l Δt: x̄ at the interval's start against the reference
+    there, ν = (e_x,k+1 − e_x,k)/Δt [1/s] from e_x at both ends, and robust-relaxed's pull of ω
+    towards 1 (empty without ω)."""
+    c, P = settings, sym.P
+    e0 = coords(sym.s, P["zd0"], P["dzd0"], P["ad0"])
+    e1 = coords(sym.s_end, P["zd1"], P["dzd1"], P["ad1"])
     nu = (e1.e_x - e0.e_x) / c.dt_s
-    w = np.sqrt(2.0 * c.dt_s)
+    w = np.sqrt(2.0 * c.dt_s)  # ½‖w·√q·x‖² = Δt q x²
     residual = cs.vertcat(w * np.sqrt(c.q_e) * e0.e, w * np.sqrt(c.q_r) * e0.r,
                           w * np.sqrt(c.q_ex) * e0.e_x, w * np.sqrt(c.q_mu) * e0.mu_tilde,
-                          w * np.sqrt(c.r_nu) * nu, w * np.sqrt(c.relaxed_weight) * (omega - 1.0))
-    stage = cs.Function("stage_residual", [s, u_all, p, s_end], [residual],
-                        ["x", "u", "p", "x_end"], ["r"])
+                          w * np.sqrt(c.r_nu) * nu,
+                          w * np.sqrt(c.relaxed_weight) * (sym.omega - 1.0))
+    return cs.Function("stage_residual", [sym.s, sym.u_all, sym.p, sym.s_end], [residual],
+                       ["x", "u", "p", "x_end"], ["r"])
 
-    # Terminal V with the reference at the end of the last interval.
-    eN = coords(s, P["zd1"], P["dzd1"], P["ad1"])
-    U = task_space_inertia_sqrt(system, s[Q], eN.J)
+
+def terminal_function(system: Neuroprosthesis, coords: CoordinateMap,
+                      sym: OcpSymbols) -> cs.Function:
+    """(x, p) -> rN with ½‖rN‖² = V, the reference taken at the end of the last interval."""
+    P = sym.P
+    eN = coords(sym.s, P["zd1"], P["dzd1"], P["ad1"])
+    U = task_space_inertia_sqrt(system, sym.s[Q], eN.J)
     # The solvers minimize ½‖residual‖², so this residual gives V itself (Section IV), not V/2.
     rN = cs.vertcat(eN.e, U @ eN.r, eN.e_x, eN.mu_tilde)
-    terminal = cs.Function("terminal_residual", [s, p], [rN], ["x", "p"], ["rN"])
+    return cs.Function("terminal_residual", [sym.s, sym.p], [rN], ["x", "p"], ["rN"])
 
-    # Path constraints at the sub-step times frac ∈ (0, 1] of the interval; the discrete form
-    # also needs every row's h and ξ one sub-step earlier. Every form pays for that evaluation,
-    # and it is not worth a structure of its own: with a 4-input path constraint for the other
-    # forms, RTI at N = 20 took 8.01 against 8.03 ms per step (robust-relaxed, HPIPM).
-    fk, J = system.leg.casadi()["fk"], system.leg.casadi()["J"]
-    fat = system.fatigue
-    radius = P["radius"]
+
+def obstacle_shape(P: dict[str, cs.SX]) -> cs.SX:
+    """The obstacle's shape matrix [[p₁₁, p₁₂], [p₁₂, p₂₂]] [-] from its three parameters."""
     p11, p12, p22 = P["shape"][0], P["shape"][1], P["shape"][2]
-    shape = cs.vertcat(cs.horzcat(p11, p12), cs.horzcat(p12, p22))
+    return cs.vertcat(cs.horzcat(p11, p12), cs.horzcat(p12, p22))
 
-    def barrier_values(state, when):
-        """[(h, ḣ, ξ)] of the three barriers at ``state``, normalized interval time ``when``."""
-        _, dzd = _hermite(P["zd0"], P["dzd0"], P["zd1"], P["dzd1"], when, c.dt_s)
-        z, dz = fk(state[Q]), J(state[Q]) @ state[V]
-        # ε is structure, not a parameter: with ε = 0 the graph is the model toe's, unchanged
-        h1, h1_dot = obstacle_barrier(z, dz, P["zc"], radius, shape, c.length_uncertainty)
-        out = [(h1, h1_dot, obstacle_robust_term(z, dzd - dz, P["zc"], shape))]
-        _, _, mu_rate = system.side_rates(state, u)
-        for m in ANKLE_MUSCLES:
-            i = MUSCLE[m]
-            mu_m, a_m = fatigue_of(state, m), activation_of(state, m)
-            h, h_dot = fatigue_barrier(mu_m, mu_rate[i], P[f"mu0_{m}"])
-            xi = fatigue_robust_term(mu_m, a_m, fat.T_f[i], fat.T_r[i], fat.mu_min[i])
-            out.append((h, h_dot, xi))
-        return out
 
-    now, before = barrier_values(s, frac), barrier_values(s_prev, frac - 1.0 / c.substeps)
+def barrier_values(system: Neuroprosthesis, settings: ControllerSettings, sym: OcpSymbols,
+                   shape: cs.SX, state, when) -> list[tuple]:
+    """[(h, ḣ, ξ)] of the three barriers at ``state`` and normalized interval time ``when``:
+    the obstacle's (h₁ [m²], ḣ₁ [m²/s], ξ₁ [m²/s]), then the pf and df fatigue's (hᵢ [-],
+    ḣᵢ [1/s], ξᵢ [1/s]). The reference's velocity ż_d at ``when`` enters ξ₁ (Hermite)."""
+    c, P = settings, sym.P
+    leg = system.leg.casadi()
+    fk, J = leg["fk"], leg["J"]
+    fat = system.fatigue
+    _, dzd = _hermite(P["zd0"], P["dzd0"], P["zd1"], P["dzd1"], when, c.dt_s)
+    z, dz = fk(state[Q]), J(state[Q]) @ state[V]
+    # ε is structure, not a parameter: with ε = 0 the graph is the model toe's, unchanged
+    h1, h1_dot = obstacle_barrier(z, dz, P["zc"], P["radius"], shape, c.length_uncertainty)
+    out = [(h1, h1_dot, obstacle_robust_term(z, dzd - dz, P["zc"], shape))]
+    _, _, mu_rate = system.side_rates(state, sym.u)
+    for m in ANKLE_MUSCLES:
+        i = MUSCLE[m]
+        mu_m, a_m = fatigue_of(state, m), activation_of(state, m)
+        h, h_dot = fatigue_barrier(mu_m, mu_rate[i], P[f"mu0_{m}"])
+        xi = fatigue_robust_term(mu_m, a_m, fat.T_f[i], fat.T_r[i], fat.mu_min[i])
+        out.append((h, h_dot, xi))
+    return out
+
+
+def barrier_rows(settings: ControllerSettings, sym: OcpSymbols, now: list[tuple],
+                 before: list[tuple], *, relaxed: bool, backed: bool) -> cs.SX:
+    """The scaled path rows g ≥ 0 of the three barriers (then, if ``backed``, their nominal
+    rows), from their values ``now`` and one sub-step ``before`` (:func:`barrier_values`)."""
+    c, P = settings, sym.P
+    radius = P["radius"]
+    h_s = c.dt_s / c.substeps  # spacing of the constrained samples [s]
     # Row scales (h₁ by 1/R², h₂, h₃ by 100), also robust-tunable's h_ref.
     h_refs = [radius**2, 1.0 / FATIGUE_ROW_SCALE, 1.0 / FATIGUE_ROW_SCALE]
     gammas = [P["gamma1"], P["gamma23"], P["gamma23"]]
 
-    def scaled(i, g):
+    def scaled(i, g):  # a row switched off (obstacle_on or fatigue_on 0) becomes 1 ≥ 0
         if i == 0:
             return P["obstacle_on"] * (g / radius**2) + (1.0 - P["obstacle_on"])
         return P["fatigue_on"] * (FATIGUE_ROW_SCALE * g) + (1.0 - P["fatigue_on"])
@@ -204,35 +254,82 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     rows, backing = [], []
     for i, ((h, h_dot, xi), (h_prev, _, xi_prev)) in enumerate(zip(now, before, strict=True)):
         g = barrier_row(h, h_dot, xi, gammas[i], P["beta"], P["rho"],
-                        omega=omega[i] if relaxed else 1.0, xi_decay=P["xi_decay"],
+                        omega=sym.omega[i] if relaxed else 1.0, xi_decay=P["xi_decay"],
                         h_ref=h_refs[i], discrete=P["discrete"], h_prev=h_prev,
                         xi_prev=xi_prev, h_s=h_s)
         rows.append(scaled(i, g))
         if backed:  # the nominal row beneath: β = 1, ρ = 0
             backing.append(scaled(i, barrier_row(h, h_dot, xi, gammas[i], 1.0, 0.0)))
-    n_rows = 2 * N_BARRIERS if backed else N_BARRIERS
-    rows = cs.vertcat(*rows, *backing)
+    return cs.vertcat(*rows, *backing)
+
+
+def path_function(system: Neuroprosthesis, settings: ControllerSettings, sym: OcpSymbols, *,
+                  relaxed: bool, backed: bool) -> cs.Function:
+    """(x, u, p, s, x_prev) -> c ≥ 0: the barrier rows at the sub-step time s = frac ∈ (0, 1].
+
+    The discrete form also needs every row's h and ξ one sub-step earlier (x_prev). Every form
+    pays for that evaluation, and it is not worth a structure of its own: with a 4-input path
+    constraint for the other forms, RTI at N = 20 took 8.01 against 8.03 ms per step
+    (robust-relaxed, HPIPM)."""
+    c = settings
+    shape = obstacle_shape(sym.P)
+    now = barrier_values(system, c, sym, shape, sym.s, sym.frac)
+    before = barrier_values(system, c, sym, shape, sym.s_prev, sym.frac - 1.0 / c.substeps)
+    rows = barrier_rows(c, sym, now, before, relaxed=relaxed, backed=backed)
     if c.enforce == "nodes":  # a sub-step row becomes 1 ≥ 0: always met, no gradient
-        rows = cs.if_else(frac >= 1.0 - 1e-9, rows, cs.DM.ones(rows.numel()))
-    path = cs.Function("path_constraint", [s, u_all, p, frac, s_prev], [rows],
-                       ["x", "u", "p", "s", "x_prev"], ["c"])
+        rows = cs.if_else(sym.frac >= 1.0 - 1e-9, rows, cs.DM.ones(rows.numel()))
+    return cs.Function("path_constraint", [sym.s, sym.u_all, sym.p, sym.frac, sym.s_prev],
+                       [rows], ["x", "u", "p", "s", "x_prev"], ["c"])
+
+
+def assemble_description(system: Neuroprosthesis, settings: ControllerSettings, *,
+                         ode: cs.Function, stage: cs.Function, terminal: cs.Function,
+                         path: cs.Function, n_omega: int, backed: bool) -> OcpDescription:
+    """The :class:`OcpDescription` of the Functions with its bounds: u ∈ [u_min, u_max] [-],
+    ω ∈ [0, OMEGA_MAX], every path row soft in [0, ∞) with an exact L1 slack."""
+    c = settings
+    n_rows = 2 * N_BARRIERS if backed else N_BARRIERS
     lc, uc = np.zeros(n_rows), np.full(n_rows, np.inf)
     weights = np.full(n_rows, c.slack_weight)
     if backed:  # the form's robust rows give way before the nominal ones
         weights[:N_BARRIERS] = c.robust_slack_weight
     u_lb = np.concatenate([system.u_min, np.zeros(n_omega)])
     u_ub = np.concatenate([system.u_max, np.full(n_omega, OMEGA_MAX)])
-
-    description = OcpDescription(
-        ode=ode_fn, dt=c.dt_s, N=c.horizon, n_sub=c.substeps, stage_residual=stage,
+    return OcpDescription(
+        ode=ode, dt=c.dt_s, N=c.horizon, n_sub=c.substeps, stage_residual=stage,
         terminal_residual=terminal, u_lb=u_lb, u_ub=u_ub, path_constraint=path,
         lc=lc, uc=uc, soft=np.ones(n_rows, bool),
         slack_weight=weights if backed else c.slack_weight,
     )
+
+
+def virtual_input_function(coords: CoordinateMap, s: cs.SX) -> cs.Function:
+    """(s, zd, dzd, ad) -> a_v (6,) [-], the paper's virtual input against one reference
+    sample (reports and the controller's guesses; not part of the OCP)."""
     zs, dzs, ads = cs.SX.sym("zd", 2), cs.SX.sym("dzd", 2), cs.SX.sym("ad", 6)
     ec = coords(s, zs, dzs, ads)
-    return MpcProblem(
-        description=description, layout=L,
-        a_v=cs.Function("a_v", [s, zs, dzs, ads], [ec.a_v], ["s", "zd", "dzd", "ad"], ["a_v"]),
-        settings=c, relaxed=relaxed, backed=backed,
-    )
+    return cs.Function("a_v", [s, zs, dzs, ads], [ec.a_v], ["s", "zd", "dzd", "ad"], ["a_v"])
+
+
+def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
+                  mu_d: np.ndarray, *, relaxed: bool = False, backed: bool = False
+                  ) -> MpcProblem:
+    """Build every casadi Function of the MPC once (``relaxed``: with robust-relaxed's ω;
+    ``backed``: with the nominal rows beneath the form's, see :mod:`~hneuro.control.barriers`).
+    ``mu_d`` (6,): the desired fatigue level of each actuator [-] (1 for the motors).
+    """
+    # The parts build their expressions in the order this function built them when it was one
+    # body: the derivative functions are compiled to C (with FMA), so a reordered or reshaped
+    # graph would change results at rounding level and miss the codegen cache.
+    n_omega = N_BARRIERS if relaxed else 0
+    sym = ocp_symbols(n_omega)
+    coords = CoordinateMap(system, settings, cs.DM(mu_d))
+    description = assemble_description(
+        system, settings, ode=ode_function(system, sym),
+        stage=stage_function(coords, settings, sym),
+        terminal=terminal_function(system, coords, sym),
+        path=path_function(system, settings, sym, relaxed=relaxed, backed=backed),
+        n_omega=n_omega, backed=backed)
+    return MpcProblem(description=description, layout=LAYOUT,
+                      a_v=virtual_input_function(coords, sym.s), settings=settings,
+                      relaxed=relaxed, backed=backed)

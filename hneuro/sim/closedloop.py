@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import functools
 import time
-from collections import OrderedDict
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -31,10 +30,10 @@ from hneuro.control.controller import MpcController, place_obstacle
 from hneuro.control.estimator import ActivationFatigueEstimator
 from hneuro.control.observer import AccelerationBiasObserver
 from hneuro.control.problem import LAYOUT
-from hneuro.control.reference import Reference, ReferenceSamples
-from hneuro.io.errors import ConfigError
-from hneuro.io.mismatch import Mismatch, mismatched_subject
-from hneuro.io.names import ANKLE_MUSCLES, FES_MUSCLES
+from hneuro.control.reference import Reference
+from hneuro.control.start import check_safe_start, toe_off_state
+from hneuro.io.mismatch import Mismatch
+from hneuro.io.names import ANKLE_MUSCLES
 from hneuro.io.scenario import (
     NO_DISTURBANCE,
     ControllerSettings,
@@ -46,6 +45,7 @@ from hneuro.io.scenario import (
 from hneuro.io.subject import Subject
 from hneuro.model.layout import MU, A, Q, fatigue_of, pack_state
 from hneuro.model.obstacle import ObstacleShape
+from hneuro.model.people import People
 from hneuro.model.plant import Plant, PlantDiverged
 from hneuro.model.system import Neuroprosthesis
 from hneuro.sim.recorder import RunResult, SwingRecorder
@@ -54,7 +54,6 @@ from hneuro.sim.theorems import OmegaMeter
 
 __all__ = ["ClosedLoop", "RunResult", "SwingStart", "run", "structure_key"]
 
-PLANT_CACHE_SIZE = 4  # plant systems kept by configure
 # The QPs' matrices are small (N·nu ≈ 120 rows), so BLAS threads only contend: with another
 # process on this 2-core machine, OpenBLAS's two threads made the RTI preparation 5× slower
 # (31 vs 6 ms per step) and a session 2.5× slower; with one thread the swing runs at the same
@@ -121,29 +120,27 @@ class ClosedLoop:
         sc = scenario or Scenario()
         self.subject = subject
         self.system = system or Neuroprosthesis(subject)
-        self._plant_base = plant_subject or subject
-        # Plant systems of other people, by their factors: a campaign worker's variants of one
-        # trial share one, and a few trials back are kept.
-        self._plants: OrderedDict[tuple, Neuroprosthesis] = OrderedDict()
+        self.people = People(self.system, plant_subject or subject)
         # Errors about the swing name the scenario file, or the subject's with the defaults.
         self.file = sc.file or subject.file
         self.reference = Reference(self.system, sc.swing, mu_d=sc.fatigue.mu_d6(), file=self.file)
         self.reference.check_feasible()
         self.scenario = sc
         self.obstacle = place_obstacle(sc, self.reference)
-        self.check_safe_start()  # before anything expensive is built
+        # before anything expensive is built
+        check_safe_start(self.system, self.reference, self.obstacle, sc, self.file)
         c = sc.controller
         self.controller = MpcController(self.system, sc, self.reference, self.obstacle,
                                         solver=c.solver, safety=c.safety,
                                         fatigue_cbf=c.fatigue_cbf, rti_backend=rti_backend,
                                         compiled=compiled)
         desc = self.controller.problem.description
-        self._fk_nodes = self.system.leg.casadi()["fk"].map(desc.N + 1)  # predicted toe paths
         # What the device estimates instead of measuring (a, μ, from the inputs it sent).
         self.estimator = ActivationFatigueEstimator(self.system, desc.n_sub)
         model = self.controller.problem.model_integrator()
         self.observer = AccelerationBiasObserver(model, LAYOUT.slices["accel_bias"], c.dt_s,
                                                  c.observer_time_constant_s)
+        self._fk_nodes = self.system.leg.casadi()["fk"].map(desc.N + 1)  # predicted toe paths
         self.omega = OmegaMeter(self.system.leg, model, desc.n_sub, c.alpha,
                                 true_leg=self.system.leg)
         self._structure = structure_key(sc)
@@ -151,44 +148,32 @@ class ClosedLoop:
 
     # ------------------------------------------------------------ configure
     def configure(self, scenario: Scenario) -> None:
-        """The scenario of the next swings, set as parameters on what is built: the safety
-        form and its gains, the fatigue ZCBFs, the observer, the obstacle, the disturbance, the
-        person (``[mismatch]``, FES delay) and what the device senses. A scenario of another
-        structure (:func:`structure_key`) needs a new loop: :class:`ValueError`."""
+        """The scenario of the next swings, set as parameters on what is built: what the
+        device senses, the safety form and its gains, the fatigue ZCBFs, the obstacle, the
+        observer and the person (``[mismatch]``; FES delay and disturbance are read per swing).
+        A scenario of another structure (:func:`structure_key`) needs a new loop:
+        :class:`ValueError`."""
         if structure_key(scenario) != self._structure:
             raise ValueError("this scenario changes what the loop was built for (horizon, Δt, "
                              "solver, weights, swing, …): build a new ClosedLoop")
         self.scenario, c = scenario, scenario.controller
         self.file = scenario.file or self.subject.file
-        self.controller.set_variant(c.safety, c.fatigue_cbf, c.gamma_obstacle, c.gamma_fatigue)
-        self.observer.set_time_constant(c.observer_time_constant_s)
-        self.plant_subject = mismatched_subject(self._plant_base, scenario.mismatch)
-        self.plant_system = self._system_of(self.plant_subject,
-                                            key=tuple(scenario.mismatch.flat().items()))
-        self.omega.true_leg = self.plant_system.leg
         # What the device measures (q, q̇, late and noisy): reset per swing.
         self.sensor = Sensor(scenario.sensing, scenario.plant_dt_s)
-        self.set_obstacle(place_obstacle(scenario, self.reference))
-
-    def _system_of(self, plant: Subject, key: tuple) -> Neuroprosthesis:
-        """The plant's system: the controller's own when the plant is its subject, else its
-        own (kept by ``key``)."""
-        if plant == self.subject:
-            return self.system
-        if key in self._plants:
-            self._plants.move_to_end(key)
-        else:
-            self._plants[key] = Neuroprosthesis(plant)
-            while len(self._plants) > PLANT_CACHE_SIZE:
-                self._plants.popitem(last=False)
-        return self._plants[key]
+        self.controller.set_variant(c.safety, c.fatigue_cbf, c.gamma_obstacle, c.gamma_fatigue)
+        self.obstacle = place_obstacle(scenario, self.reference)
+        self.controller.set_obstacle(self.obstacle)
+        check_safe_start(self.system, self.reference, self.obstacle, scenario, self.file)
+        self.observer.set_time_constant(c.observer_time_constant_s)
+        self.plant_subject, self.plant_system = self.people.of(scenario.mismatch)
+        self.omega.true_leg = self.plant_system.leg
 
     def set_obstacle(self, obstacle: ObstacleShape | None) -> None:
         """The obstacle of the next swings (a disc, an ellipse, or None: none), for a
         session's own obstacles; nothing is rebuilt."""
         self.controller.set_obstacle(obstacle)
         self.obstacle = obstacle
-        self.check_safe_start()
+        check_safe_start(self.system, self.reference, obstacle, self.scenario, self.file)
 
     def set_reference(self, reference: Reference) -> None:
         """The desired swing of the next swings (a session's risen step), checked feasible;
@@ -197,35 +182,10 @@ class ClosedLoop:
         self.reference = reference
         self.controller.set_reference(reference)
 
-    def check_safe_start(self) -> None:
-        """Refuse a swing that starts outside the safe sets: Theorems 1 and 2 keep x in C′ only
-        if it starts there, so a toe inside the disc at t₀, or μ_pf, μ_df below μ₀ at t₀, is bad
-        input (:class:`ConfigError`), not a run to report."""
-        s0 = self.initial_state(self.reference.sample([0.0]))
-        z0 = self.system.leg.fk(s0[Q])
-        h1 = float(self.obstacle.barrier(z0)[0]) if self.obstacle is not None else 0.0
-        if h1 < 0.0:
-            key = "obstacle.center_m" if self.scenario.obstacle.center_m is not None else "obstacle"
-            raise ConfigError(self.file, key,
-                              f"the toe starts inside the obstacle (h1(t0) = {h1:.3g} m² < 0, "
-                              f"{1e3 * self.obstacle.clearance(z0)[0]:+.1f} mm clearance); the "
-                              f"barrier guarantee needs a safe start")
-        mu0 = self.scenario.fatigue.mu0
-        for m in ANKLE_MUSCLES:
-            mu = float(fatigue_of(s0, m))
-            if mu < mu0[m]:
-                raise ConfigError(self.file, f"fatigue.mu_initial.{m}",
-                                  f"mu_{m}(t0) = {mu:g} lies below its floor mu0 = {mu0[m]:g}; "
-                                  f"the fatigue guarantee needs a safe start")
-
-    def initial_state(self, g: ReferenceSamples | None = None) -> np.ndarray:
-        """Toe-off: on the reference at rest, activations at the reference, μ(t₀) (``g``: the
-        reference samples whose first row is t₀; default the controller's grid)."""
-        g = self.controller.grid if g is None else g
-        lo, hi = self.system.u_min, self.system.u_max
-        m = self.scenario.fatigue.mu_initial
-        return pack_state(g.q[0], g.dq[0], np.clip(g.a[0], lo, hi),
-                          [m[g] for g in FES_MUSCLES])
+    def initial_state(self) -> np.ndarray:
+        """Toe-off on the controller's grid (:func:`~hneuro.control.start.toe_off_state`)."""
+        return toe_off_state(self.system, self.controller.grid,
+                             self.scenario.fatigue.mu_initial)
 
     # ------------------------------------------------------------ run
     def plant_disturbance(self) -> tuple[Disturbance, float]:

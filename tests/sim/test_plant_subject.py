@@ -11,18 +11,17 @@ import pytest
 
 import hneuro
 from hneuro.cli import main
-from hneuro.io.mismatch import Mismatch
 from hneuro.io.names import ACTUATORS
-from hneuro.io.scenario import Scenario, load_scenario
+from hneuro.io.scenario import Scenario, load_scenario, override
 from hneuro.model.layout import Q
 from hneuro.sim.closedloop import ClosedLoop
 
-SC = replace(Scenario(), controller=replace(Scenario().controller, horizon=5))
+SC = override(Scenario(), {"controller.horizon": 5, "controller.solver": "rti"})
 TIMING = ("solve_time_s", "preparation_time_s", "feedback_time_s")
 
 
 def _loop(subject, scenario=SC, **kw) -> ClosedLoop:
-    return ClosedLoop(subject, scenario, solver="rti", compiled=False, **kw)
+    return ClosedLoop(subject, scenario, compiled=False, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +32,7 @@ def today(example_subject):
 @pytest.fixture(scope="module")
 def longer_plant(example_subject):
     """A plant whose body segments are 10 % longer than the controller believes."""
-    loop = _loop(example_subject, replace(SC, mismatch=Mismatch(length_scale=1.1)))
+    loop = _loop(example_subject, override(SC, {"mismatch.length_scale": 1.1}))
     return loop, loop.run(progress=False)
 
 
@@ -51,7 +50,7 @@ def test_a_plant_equal_to_the_subject_is_todays_run(example_subject, today, tmp_
     same = _loop(example_subject, plant_subject=example_subject)
     assert same.plant_system is same.system  # nothing rebuilt
     path = tmp_path / "ones.toml"
-    path.write_text("[controller]\nhorizon = 5\n[mismatch]\nmass_scale = 1.0\n"
+    path.write_text("[controller]\nhorizon = 5\nsolver = \"rti\"\n[mismatch]\nmass_scale = 1.0\n"
                     "[mismatch.muscles.df]\nT_f_scale = 1.0\n")
     ones = _loop(example_subject, load_scenario(path))
     assert ones.plant_subject is example_subject
@@ -102,9 +101,10 @@ def test_the_true_toe_is_the_plants_kinematics(longer_plant, today, tmp_path):
 
 
 def test_nothing_unsafe_leaves_the_controller_with_a_strong_mismatch(example_subject):
-    strong = Mismatch(mass_scale=1.5, inertia_scale=1.5, length_scale=0.9, tau_max_scale=0.5,
-                      T_f_scale=0.2, T_act_scale=2.0, passive_scale=2.0, motor_scale=0.6)
-    loop = _loop(example_subject, replace(SC, mismatch=strong))
+    strong = {"mass_scale": 1.5, "inertia_scale": 1.5, "length_scale": 0.9,
+              "tau_max_scale": 0.5, "T_f_scale": 0.2, "T_act_scale": 2.0, "passive_scale": 2.0,
+              "motor_scale": 0.6}
+    loop = _loop(example_subject, override(SC, {f"mismatch.{k}": v for k, v in strong.items()}))
     r = loop.run(progress=False)
     U = np.column_stack([r[f"u_{n}"] for n in ACTUATORS])[:-1]
     assert len(U) >= 10 and np.all(np.isfinite(U))
@@ -116,7 +116,7 @@ def test_nothing_unsafe_leaves_the_controller_with_a_strong_mismatch(example_sub
 
 
 def test_a_plant_subject_and_a_mismatch_compose(example_subject, small_subject):
-    loop = _loop(example_subject, replace(SC, mismatch=Mismatch(mass_scale=1.15)),
+    loop = _loop(example_subject, override(SC, {"mismatch.mass_scale": 1.15}),
                  plant_subject=small_subject)
     p = loop.plant_subject
     assert p.name == "small_plant"
@@ -136,8 +136,8 @@ def test_cli_and_api_take_a_plant_subject(tmp_path, capsys, example_subject, sma
     assert s["subject"] == "example" and s["plant_subject"] == "small"
     assert (tmp_path / "out" / "plant.urdf").read_text() != \
         (tmp_path / "out" / "leg.urdf").read_text()
-    r = hneuro.run(example_subject, load_scenario(scen), solver="rti",
-                   plant_subject=small_subject, disturbance=False, progress=False)
+    r = hneuro.run(example_subject, override(load_scenario(scen), {"controller.solver": "rti"}),
+                   plant_subject=small_subject, progress=False)
     assert r.summary["plant_subject"] == "small"  # the same swing as the command line's
     assert r.summary["min_clearance_m"] == pytest.approx(s["min_clearance_m"], abs=1e-6)
 
@@ -148,15 +148,16 @@ def test_length_uncertainty_keeps_a_longer_legs_toe_out(example_subject):
     −26.8 mm); with ``[controller] length_uncertainty = 0.03`` the disc grows by ε‖z‖ per
     state and the true toe clears (+1.0 mm)."""
     from hneuro.control.controller import path_point
-    from hneuro.model.obstacle import ObstacleShape
 
     clearances = {}
     for eps in (0.0, 0.03):
-        sc = replace(SC, controller=replace(SC.controller, length_uncertainty=eps),
-                     mismatch=Mismatch(length_scale=1.03))
+        sc = override(SC, {"controller.length_uncertainty": eps, "mismatch.length_scale": 1.03,
+                           "disturbance.enabled": False, "obstacle.along_swing": 0.55,
+                           "obstacle.below_path_m": 0.0, "obstacle.radius_m": 0.04})
         loop = _loop(example_subject, sc)
-        loop.set_obstacle(ObstacleShape.disc(path_point(loop.reference, 0.55, 0.0), 0.04))
-        s = loop.run(disturbance=False, progress=False).summary
+        np.testing.assert_array_equal(loop.obstacle.center_array,
+                                      path_point(loop.reference, 0.55, 0.0))
+        s = loop.run(progress=False).summary
         assert s["length_uncertainty"] == eps
         clearances[eps] = s["min_clearance_m"]
     assert clearances[0.0] < -0.02

@@ -8,6 +8,7 @@ import pytest
 from hneuro.cli import main
 from hneuro.io.names import ACTUATORS, FES_MUSCLES
 from hneuro.io.runfolder import read_run
+from hneuro.io.scenario import Scenario, override
 from hneuro.io.session import Rise, Session, SessionObstacle
 from hneuro.io.sessionfolder import read_session
 from hneuro.model.layout import FES_INDEX
@@ -19,6 +20,7 @@ ELLIPSE = SessionObstacle(steps=(3,), shape="ellipse", along_swing=0.5, below_pa
                           semi_axes_m=(0.06, 0.025), angle_rad=0.2)
 DISC = SessionObstacle(steps=(1,), shape="disc", along_swing=0.5, below_path_m=0.02,
                        semi_axes_m=(0.04, 0.04))
+RTI = override(Scenario(), {"controller.solver": "rti"})
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +32,7 @@ def walked(example_subject, tmp_path_factory):
         session = Session(steps=3, rest_s=0.6,
                           stance_activation={"kf": 0.0, "ke": 0.1, "pf": stance, "df": stance},
                           obstacles=(DISC, ELLIPSE), rises=(Rise(2, RISE),))
-        w = Walk(example_subject, session=session, solver="rti")
+        w = Walk(example_subject, RTI, session)
         result = w.run(progress=False)
         folder = result.save(tmp_path_factory.mktemp(name))
         out[name] = (w, result, folder)
@@ -67,7 +69,7 @@ def test_a_risen_step_lands_rise_m_higher(walked, example_subject):
     level = np.array(result.runs[0].summary["landing_point_m"])
     from hneuro.sim.closedloop import ClosedLoop
 
-    alone = ClosedLoop(example_subject, solver="rti").reference.landing_point
+    alone = ClosedLoop(example_subject, RTI).reference.landing_point
     np.testing.assert_allclose(level, alone, atol=1e-12)  # step 1 lands as a swing alone
     for run in result.runs[1:]:
         np.testing.assert_allclose(run.summary["landing_point_m"], level + [0.0, RISE],

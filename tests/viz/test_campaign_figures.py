@@ -4,15 +4,17 @@ from __future__ import annotations
 
 from matplotlib.image import imread
 
-from hneuro.campaign.table import NAMES
+from hneuro.campaign.report import ACCEL_COLUMN
 from hneuro.viz.campaign_figures import campaign_figures
+from tests.campaign.test_report import names
 
 
 def _row(trial, variant, clearance, status="ok"):
-    row = dict.fromkeys(NAMES)
-    row.update(trial=trial, variant=variant, status=status, min_clearance_m=clearance,
-               accel_amplitude_deg_s2=10.0 * trial, solve_time_median_s=0.004 + 1e-4 * trial,
-               omega_inf=1e-3 * (trial + 1), thm1_bound_sq=5e-5)
+    row = dict.fromkeys(names())  # a format-2 table's columns
+    row.update({"trial": trial, "variant": variant, "status": status,
+                "min_clearance_m": clearance, ACCEL_COLUMN: 10.0 * trial,
+                "solve_time_median_s": 0.004 + 1e-4 * trial, "omega_inf": 1e-3 * (trial + 1),
+                "thm1_bound_sq": 5e-5})
     return row
 
 
