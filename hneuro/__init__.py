@@ -5,11 +5,13 @@ Quick start::
     import hneuro
     subject = hneuro.load_subject("example")         # a bundled subject, or a TOML path
     leg = hneuro.Leg.from_subject(subject)           # Pinocchio model + casadi twin
-    result = hneuro.run(subject, safety="robust")    # one disturbed closed-loop swing
+    scenario = hneuro.override(hneuro.load_scenario("paper"), {"controller.safety": "robust"})
+    result = hneuro.run(subject, scenario)           # one disturbed closed-loop swing
 
 The package is layered along the data flow, each stage importing only the ones before it:
 ``hneuro.io`` (files → dataclasses) → ``hneuro.model`` → ``hneuro.control`` → ``hneuro.sim`` →
-``hneuro.campaign``; ``hneuro.solvers`` is generic and imports nothing of the others, and
+``hneuro.campaign`` (beside it ``hneuro.studies``: the paper's experiment, the bench);
+``hneuro.solvers`` is generic and imports nothing of the others, and
 ``hneuro.viz`` reads runs. The names below are imported on first use, so reading a subject file
 never loads Pinocchio, casadi or ProxQP.
 """
@@ -26,6 +28,7 @@ _EXPORTS = {
     "SwingSpec": "hneuro.io.scenario",
     "Disturbance": "hneuro.io.scenario",
     "load_scenario": "hneuro.io.scenario",
+    "override": "hneuro.io.scenario",
     "ACTUATORS": "hneuro.model.layout",
     "STATE_NAMES": "hneuro.model.layout",
     "pack_state": "hneuro.model.layout",

@@ -31,15 +31,16 @@ GAMMAS = (30.0, 100.0, 300.0, 1000.0, 1500.0, 3000.0)
 SCALES = (1.0, 4.0)
 
 
-COLUMNS = ("subject", "form", "gamma", "scale", "min_clearance_m", "collided",
+COLUMNS = ("solver", "hessian", "subject", "form", "gamma", "scale", "min_clearance_m", "collided",
            "solver_failures", "max_consecutive_failures", "slack_steps", "reached_target",
            "solve_time_median_s")
 
 
-def report(table: Path, solver: str, hessian: str) -> str:
+def report(table: Path) -> str:
     """The report of a check's table (``cells.csv``), from the table alone."""
     with table.open() as fh:
         rows = list(csv.DictReader(fh))
+    solver, hessian = (rows[0]["solver"], rows[0]["hessian"]) if rows else ("—", "—")
     lines = [f"Solver {solver} (Hessian {hessian}); one swing per cell at the paper's phase. "
              "Generated from cells.csv by experiments/scripts/robust_forms_check.py; do not "
              "edit.", "",
@@ -86,10 +87,11 @@ def main() -> None:
                 "controller.safety": form, "controller.gamma_obstacle": gamma,
                 "disturbance.scale": scale}))
             s = loops[subj].run(progress=False).summary
-            w.writerow([subj, form, gamma, scale, repr(s["min_clearance_m"]), s["collided"],
+            w.writerow([a.solver, scenario.controller.hessian, subj, form, gamma, scale,
+                        repr(s["min_clearance_m"]), s["collided"],
                         s["solver_failures"], s["max_consecutive_failures"], s["slack_steps"],
                         s["reached_target"], repr(s["solve_time_s"]["median"])])
-    text = report(table, a.solver, scenario.controller.hessian)
+    text = report(table)
     print(text)
     (a.out / "report.md").write_text(text)
 
