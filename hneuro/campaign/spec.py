@@ -219,13 +219,24 @@ def _read_draws(root: Table, base: Scenario) -> tuple[Draw, ...]:
     return tuple(draws)
 
 
+def _dotted(table: dict, prefix: str = "") -> dict:
+    """A TOML table's leaves under dotted names: ``controller.horizon = [5]`` (a table) reads
+    as ``"controller.horizon" = [5]`` (one quoted key)."""
+    out: dict = {}
+    for k, v in table.items():
+        if isinstance(v, dict):
+            out |= _dotted(v, f"{prefix}{k}.")
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
 def _read_variants(tab: Table, base: Scenario, file: Path) -> tuple[tuple[str, ...],
                                                                    tuple[Variant, ...]]:
     """The swept keys and every combination of their values, each checked by building its
     scenario (a bad value names ``variants.<key>`` in the spec)."""
     grid: dict[str, list] = {}
-    for name in tab.names():
-        raw = tab.raw(name)
+    for name, raw in _dotted({n: tab.raw(n) for n in tab.names()}).items():
         key = name
         if name in OLD_VARIANT_KEYS:
             key = OLD_VARIANT_KEYS[name]
@@ -236,8 +247,8 @@ def _read_variants(tab: Table, base: Scenario, file: Path) -> tuple[tuple[str, .
         if removed is not None:
             raise tab.error(name, removed.problem)
         if key not in SCENARIO or "<" in key:
-            raise tab.error(name, "not a scenario key (hneuro schema scenario lists them; "
-                            "write it dotted and quoted: \"controller.gamma_obstacle\")")
+            raise tab.error(name, "unknown key: not a scenario key (hneuro schema scenario "
+                            "lists them; write it dotted: \"controller.gamma_obstacle\")")
         if key in grid:
             raise tab.error(name, f"sweeps {key} twice")
         if not isinstance(raw, list) or not raw:

@@ -557,19 +557,20 @@ SCENARIO = Schema("scenario", "Scenario file", (
     # Knobs that lost in the research (README, Safety forms), each off by default: the default
     # path is the one the product kept, so a file without them computes as before to the bit.
     Removed("controller.rti_qp_fallback",
-            "RTI's second QP solver was not real-time safe, a cold ProxQP ran 20-49 s on QPs "
-            "HPIPM had failed; a failed QP is a failed step, the previous plan's input applied"),
+            "RTI's second QP solver was not real-time safe (a cold ProxQP ran for seconds on "
+            "the QPs HPIPM had failed); a failed QP is a failed step, the previous plan's input "
+            "applied"),
     Removed("controller.rti_corrections",
             "RTI's correction iterations lost to plain RTI in the safety-forms experiments"),
     Removed("controller.observer_fade_s",
-            "the observer's bias faded along the plan collided in 2 of the mismatch "
-            "campaign's 300 people against 1 with it held; it is held over the whole horizon"),
+            "fading the observer's bias along the plan was no safer on the mismatch campaigns "
+            "(experiments/mismatch_uncertain); it is held over the whole horizon"),
     Removed("controller.discrete_robust",
             "the discrete form carries no robust margin; the forms with one are safety = "
             "robust, robust-relaxed and robust-tunable"),
     Removed("controller.discrete_lookahead_s",
-            "the discrete row on h₁ + κ ḣ₁ collided in 13 of the mismatch campaigns' 600 "
-            "people against 1 on h₁; the row is on h₁ itself"),
+            "the discrete row on h₁ + κ ḣ₁ collided more often than on h₁ on the mismatch "
+            "campaigns (experiments/mismatch_uncertain); the row is on h₁ itself"),
 ))
 
 # ================================================================================ campaign
@@ -630,7 +631,7 @@ CAMPAIGN = Schema("campaign", "Campaign file", (
     Setting("sensing.delay_s", "range", "s", "measurement delay of q and q̇",
             bounds=SCENARIO["sensing.delay_s"].bounds, note="the scenario's"),
     # Any scenario key, by its dotted name (quoted in TOML); every combination is a variant.
-    Setting("variants.<scenario key>", "values", "-",
+    Setting("variants.<scenario_key>", "values", "-",
             "values of a scenario key to run, e.g. \"controller.gamma_obstacle\" = [30, 1500]",
             note="the scenario's"),
 ), renamed=(

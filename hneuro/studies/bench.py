@@ -24,7 +24,7 @@ import sys
 import tempfile
 import time
 import warnings
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -39,6 +39,7 @@ from hneuro.io.subject import load_subject
 from hneuro.model.layout import Q
 from hneuro.model.plant import Plant
 from hneuro.sim.closedloop import ClosedLoop
+from hneuro.sim.recorder import RunResult
 from hneuro.solvers.transcription import build_row_map
 
 HORIZONS = (10, 20, 40, 80)
@@ -122,20 +123,11 @@ def _cross_check(loop: ClosedLoop, ref: dict, u0, X) -> dict:
     return out
 
 
-def peer_do_mpc(loop: ClosedLoop, n_steps: int, ref: dict | None = None) -> dict | None:
-    """The same OCP in do-mpc, closed loop on the same (undisturbed) plant for ``n_steps``."""
-    try:
-        with warnings.catch_warnings():  # do-mpc announces every optional feature it lacks
-            warnings.simplefilter("ignore")
-            import do_mpc
-    except ImportError:
-        return None
-    ctl = loop.controller
-    desc = ctl.solver.desc
-    path = desc.path_constraint
-    if path is None:  # the controller's OCP always has its barrier rows
-        raise ValueError("peer_do_mpc needs an OCP with path constraints")
-    F = ctl.solver.integrator  # the very discretization our solvers plan with
+def _do_mpc_model(do_mpc, desc, F: cs.Function):
+    """do-mpc's discrete model of our OCP: x⁺ = F(x, u) (our RK4 interval), the stage and
+    terminal costs ½‖r‖² and the solver rows, with the L1 slacks σ ≥ 0 (one per soft row)
+    as extra inputs at the linear cost w·σ. Returns (model, ub) with the rows' expression
+    "rows" ≤ ub."""
     rows = build_row_map(desc)
     ns = desc.n_soft
     model = do_mpc.model.Model("discrete", "SX")
@@ -164,6 +156,16 @@ def peer_do_mpc(loop: ClosedLoop, n_steps: int, ref: dict | None = None) -> dict
     ub = np.concatenate([-rows.lo[lo_rows], rows.hi[hi_rows]])
     model.set_expression("rows", cons)
     model.setup()
+    return model, ub
+
+
+def _do_mpc_controller(do_mpc, model, ub: np.ndarray, ctl):
+    """do-mpc's MPC on ``model`` with our horizon, step [s], input bounds (σ ≥ 0) and
+    parameters: step k's interval j takes row k + j of the controller ``ctl``'s ``P_all``
+    (one row per control step, read when do-mpc asks), the terminal cost the last
+    interval's. Its Ipopt stops at 1e-6."""
+    desc = ctl.solver.desc
+    ns = desc.n_soft
     mpc = do_mpc.controller.MPC(model)
     mpc.settings.n_horizon = desc.N
     mpc.settings.t_step = desc.dt
@@ -185,6 +187,14 @@ def peer_do_mpc(loop: ClosedLoop, n_steps: int, ref: dict | None = None) -> dict
 
     mpc.set_tvp_fun(tvp_fun)
     mpc.setup()
+    return mpc
+
+
+def _run_do_mpc(loop: ClosedLoop, mpc, n_steps: int, ref: dict | None
+                ) -> tuple[list[float], dict | None]:
+    """``n_steps`` of do-mpc's MPC on a fresh undisturbed plant from the swing's initial
+    state: the per-step times [s] and, with ``ref``, the first step's cross-check."""
+    desc = loop.controller.solver.desc
     plant = Plant(loop.system, NO_DISTURBANCE, dt_int=loop.scenario.plant_dt_s)
     plant.reset(loop.initial_state())
     mpc.x0 = plant.state
@@ -203,6 +213,27 @@ def peer_do_mpc(loop: ClosedLoop, n_steps: int, ref: dict | None = None) -> dict
             check["peer_iterations"] = int(mpc.solver_stats.get("iter_count", -1))
         plant.step(np.clip(u0[:loop.system.u_min.size], loop.system.u_min, loop.system.u_max),
                    desc.dt)
+    return times, check
+
+
+def peer_do_mpc(loop: ClosedLoop, n_steps: int, ref: dict | None = None) -> dict | None:
+    """The same OCP in do-mpc, closed loop on the same (undisturbed) plant for ``n_steps``;
+    None if do-mpc is not installed. ``ref`` (:func:`first_step_ipopt`): cross-check the
+    first step against it."""
+    try:
+        with warnings.catch_warnings():  # do-mpc announces every optional feature it lacks
+            warnings.simplefilter("ignore")
+            import do_mpc
+    except ImportError:
+        return None
+    ctl = loop.controller
+    desc = ctl.solver.desc
+    if desc.path_constraint is None:  # the controller's OCP always has its barrier rows
+        raise ValueError("peer_do_mpc needs an OCP with path constraints")
+    # ctl.solver.integrator: the very discretization our solvers plan with
+    model, ub = _do_mpc_model(do_mpc, desc, ctl.solver.integrator)
+    mpc = _do_mpc_controller(do_mpc, model, ub, ctl)
+    times, check = _run_do_mpc(loop, mpc, n_steps, ref)
     out = {"per_step": _stats_ms(times), "n_steps": n_steps,
            "do_mpc_version": getattr(do_mpc, "__version__", "?")}
     if check is not None:
@@ -339,127 +370,191 @@ def machine_info() -> dict[str, Any]:
             "git": _git_commit()}
 
 
-def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_steps: int = 10,
-              log=print) -> dict:
-    """Run the benchmark, print the rows and write ``bench.json`` and ``report.md``
-    (:func:`bench_report` of the JSON as written, so the report holds nothing the JSON does
-    not)."""
-    subject = load_subject(subject_path("example"))
-    rows: list[dict[str, Any]] = []
+@dataclass
+class OurRun:
+    """One of our rows at one horizon: the closed loop (the peers' first-step reference is
+    solved on it), its measured swing and its row of ``bench.json``."""
+
+    loop: ClosedLoop
+    result: RunResult
+    row: dict[str, Any]
+
+
+def _bench_header(horizons, peer: bool, peer_steps: int) -> dict[str, Any]:
+    """``bench.json``'s first fields: the machine with the load at the start, the settings."""
     base = Scenario().controller
-    results: dict[str, Any] = {
+    return {
         "machine": machine_info() | {"start": moment()},
         "settings": {"subject": "example", "scenario": "paper (default)", "safety": base.safety,
                      "dt_s": base.dt_s, "horizons": [int(n) for n in horizons], "peer": peer,
                      "peer_steps": peer_steps}}
-    t_start = time.perf_counter()
-    acados_ok = False
-    if peer:
-        from hneuro.studies.acados_peer import skip_message, why_unavailable
 
-        why_not = why_unavailable()  # acados loads in its own process only
-        acados_ok = not why_not
-        if not acados_ok:
-            results["peer_acados"] = {"skipped": why_not}
-            log(skip_message(why_not))
-    for N in horizons:
-        runs = {}
-        for label, solver, qp in RUNS:
-            sc = _bench_scenario(N, solver)
-            loop = ClosedLoop(subject, sc, rti_backend=qp)
-            loop.run(progress=False)  # warm-up: compiled code loaded, caches filled
-            r = loop.run(progress=False)
-            s = r.summary
-            step_t = np.asarray(r["solve_time_s"][:-1])
-            row = {"solver": solver, "N": N, "per_step": _stats_ms(step_t),
-                   "real_time_factor": float(np.median(step_t) / sc.controller.dt_s),
-                   "collided": s["collided"], "min_clearance_mm": 1e3 * s["min_clearance_m"],
-                   "reached_target": s["reached_target"], "solver_failures": s["solver_failures"],
-                   "iterations_median": s["iterations"]["median"],
-                   "feedback": _stats_ms(r["feedback_time_s"][:-1]),
-                   "preparation": _stats_ms(r["preparation_time_s"][:-1])}
-            if solver == "rti":
-                row["qp"] = loop.controller.solver.backend
-            runs[label] = (loop, r, row)
-            rows.append(row)
-            log(_fmt(row))
-        for label in ("rti", "rti-condensed"):
-            gap = _path_gap(_toe(runs[label][1]), _toe(runs["ipopt"][1]))
-            runs[label][2]["toe_path_gap_to_ipopt_mm"] = 1e3 * gap
-            speedup = runs["ipopt"][2]["per_step"]["median_ms"] / runs[label][2]["per_step"][
-                "median_ms"]
-            runs[label][2]["speedup_over_ipopt"] = speedup
-            log(f"  N={N}: {label} toe path within {1e3 * gap:.3f} mm of Ipopt's; "
-                f"{speedup:.0f}x faster per step")
-        # the peers' first-step reference: the acados peer's at every N, do-mpc's at N = 20
-        ref = first_step_ipopt(runs["ipopt"][0]) if peer and (acados_ok or N == 20) else None
-        if ref is not None and acados_ok:
-            if N > ACADOS_FULL_MAX_N:
-                log(f"  acados full condensing skipped at N = {N} (> {ACADOS_FULL_MAX_N}: "
-                    "its dense QP failed from N = 40)")
-            for cond, row in acados_rows_in_own_process(N, ref).items():
-                toe = np.asarray(row.pop("toe"))
-                row["toe_path_gap_to_ipopt_mm"] = 1e3 * _path_gap(toe, _toe(runs["ipopt"][1]))
-                row["toe_path_gap_to_rti_mm"] = 1e3 * _path_gap(toe, _toe(runs["rti"][1]))
-                row["speedup_over_ipopt"] = runs["ipopt"][2]["per_step"]["median_ms"] / row[
-                    "per_step"]["median_ms"]
-                for label, key in (("rti", "ours_rti_over_acados"),
-                                   ("rti-condensed", "ours_condensed_rti_over_acados")):
-                    row[key] = runs[label][2]["per_step"]["median_ms"] / row["per_step"][
-                        "median_ms"]
-                rows.append(row)
-                c = row["first_step_vs_ipopt"]
-                log(_fmt(row) + f" [{cond} condensing]")
-                log(f"    feedback {row['feedback']['median_ms']:.2f} ms, preparation "
-                    f"{row['preparation']['median_ms']:.2f} ms; ours (RTI) takes "
-                    f"{row['ours_rti_over_acados']:.2f}x its time per step; toe path within "
-                    f"{row['toe_path_gap_to_ipopt_mm']:.2f} mm of Ipopt's "
-                    f"({row['toe_path_gap_to_rti_mm']:.3f} mm of RTI's); first step vs Ipopt: "
-                    f"|du0| {c['u0_max_abs_diff']:.1e}, toe {c['toe_path_gap_mm']:.4f} mm "
-                    f"({'agrees' if c['agrees'] else 'DISAGREES'}); vs our GN-SQP fixed point "
-                    f"|du0| {c.get('u0_max_abs_diff_to_our_sqp', np.nan):.1e}")
-        if peer and N == 20:
-            log("  peer: do-mpc on the same OCP …")
-            res = peer_do_mpc(runs["ipopt"][0], peer_steps, ref)
-            if res is None:
-                log("  peer skipped: do-mpc not installed (pip install -e '.[bench]')")
-            else:
-                ours = 1e3 * np.median(runs["ipopt"][1]["solve_time_s"][:peer_steps])
-                res["ours_ipopt_first_steps_median_ms"] = float(ours)
-                res["ours_over_peer"] = float(ours / res["per_step"]["median_ms"])
-                rti_ms = 1e3 * np.median(runs["rti"][1]["solve_time_s"][:peer_steps])
-                res["ours_rti_over_peer"] = float(rti_ms / res["per_step"]["median_ms"])
-                results["peer_do_mpc_N20"] = res
-                log(f"  do-mpc {res['per_step']['median_ms']:.1f} ms/step; ours (Ipopt) "
-                    f"{ours:.1f} ms = {res['ours_over_peer']:.2f}x, ours (RTI) "
-                    f"{res['ours_rti_over_peer']:.4f}x")
-                c = res.get("first_step_vs_ipopt")
-                if c is not None:
-                    verdict = "agrees" if c["agrees"] else "DISAGREES"
-                    log(f"  do-mpc first step vs Ipopt: |du0| {c['u0_max_abs_diff']:.1e}, toe "
-                        f"{c['toe_path_gap_mm']:.4f} mm ({verdict}; do-mpc's Ipopt: "
-                        f"{c['peer_status']}, {c['peer_iterations']} iterations)")
-    results["rows"] = rows
-    results["growth"] = {}
-    # acados's growth entry is its full-condensing row (like our condensed RTI); the partial one
-    # is "acados-partial".
-    series = {"ipopt": ("ipopt", None), "rti": ("rti", "hpipm"),
-              "rti-condensed": ("rti", "condensed"), "acados": ("acados", "full"),
-              "acados-partial": ("acados", "partial")}
-    for name, (solver, cond) in series.items():
+
+def _acados_available(results: dict, log) -> bool:
+    """Whether the acados peer can run; if not, why goes into ``results`` and the log."""
+    from hneuro.studies.acados_peer import skip_message, why_unavailable
+
+    why_not = why_unavailable()  # acados loads in its own process only
+    if why_not:
+        results["peer_acados"] = {"skipped": why_not}
+        log(skip_message(why_not))
+    return not why_not
+
+
+def _swing_row(solver: str, N: int, dt_s: float, r: RunResult) -> dict[str, Any]:
+    """A row of ``bench.json`` from a measured swing: per-step times [ms] (the last entry,
+    the final state's, has no solve), real-time factor (median per-step time ÷ the control
+    step ``dt_s`` [s]) and the swing's outcome."""
+    s = r.summary
+    step_t = np.asarray(r["solve_time_s"][:-1])
+    return {"solver": solver, "N": N, "per_step": _stats_ms(step_t),
+            "real_time_factor": float(np.median(step_t) / dt_s),
+            "collided": s["collided"], "min_clearance_mm": 1e3 * s["min_clearance_m"],
+            "reached_target": s["reached_target"], "solver_failures": s["solver_failures"],
+            "iterations_median": s["iterations"]["median"],
+            "feedback": _stats_ms(r["feedback_time_s"][:-1]),
+            "preparation": _stats_ms(r["preparation_time_s"][:-1])}
+
+
+def _run_ours(subject, N: int, log) -> dict[str, OurRun]:
+    """Our :data:`RUNS` at horizon N, each one warm-up swing and one measured swing."""
+    runs = {}
+    for label, solver, qp in RUNS:
+        sc = _bench_scenario(N, solver)
+        loop = ClosedLoop(subject, sc, rti_backend=qp)
+        loop.run(progress=False)  # warm-up: compiled code loaded, caches filled
+        r = loop.run(progress=False)
+        row = _swing_row(solver, N, sc.controller.dt_s, r)
+        if solver == "rti":
+            row["qp"] = loop.controller.solver.backend
+        runs[label] = OurRun(loop, r, row)
+        log(_fmt(row))
+    return runs
+
+
+def _compare_rti_with_ipopt(runs: dict[str, OurRun], N: int, log) -> None:
+    """Add to both RTI rows their largest toe-path gap to Ipopt's swing [mm] and their
+    speed-up over Ipopt (ratio of the median per-step times)."""
+    ipopt = runs["ipopt"]
+    for label in ("rti", "rti-condensed"):
+        ours = runs[label]
+        gap = _path_gap(_toe(ours.result), _toe(ipopt.result))
+        ours.row["toe_path_gap_to_ipopt_mm"] = 1e3 * gap
+        speedup = ipopt.row["per_step"]["median_ms"] / ours.row["per_step"]["median_ms"]
+        ours.row["speedup_over_ipopt"] = speedup
+        log(f"  N={N}: {label} toe path within {1e3 * gap:.3f} mm of Ipopt's; "
+            f"{speedup:.0f}x faster per step")
+
+
+def _acados_bench_rows(N: int, ref: dict, runs: dict[str, OurRun], log) -> list[dict]:
+    """The acados rows at horizon N (:func:`acados_rows_in_own_process`), each with its
+    toe-path gaps to our Ipopt's and RTI's swings [mm] and the per-step time ratios."""
+    if N > ACADOS_FULL_MAX_N:
+        log(f"  acados full condensing skipped at N = {N} (> {ACADOS_FULL_MAX_N}: "
+            "its dense QP failed from N = 40)")
+    ipopt, out = runs["ipopt"], []
+    for cond, row in acados_rows_in_own_process(N, ref).items():
+        toe = np.asarray(row.pop("toe"))
+        row["toe_path_gap_to_ipopt_mm"] = 1e3 * _path_gap(toe, _toe(ipopt.result))
+        row["toe_path_gap_to_rti_mm"] = 1e3 * _path_gap(toe, _toe(runs["rti"].result))
+        row["speedup_over_ipopt"] = ipopt.row["per_step"]["median_ms"] / row[
+            "per_step"]["median_ms"]
+        for label, key in (("rti", "ours_rti_over_acados"),
+                           ("rti-condensed", "ours_condensed_rti_over_acados")):
+            row[key] = runs[label].row["per_step"]["median_ms"] / row["per_step"]["median_ms"]
+        out.append(row)
+        c = row["first_step_vs_ipopt"]
+        log(_fmt(row) + f" [{cond} condensing]")
+        log(f"    feedback {row['feedback']['median_ms']:.2f} ms, preparation "
+            f"{row['preparation']['median_ms']:.2f} ms; ours (RTI) takes "
+            f"{row['ours_rti_over_acados']:.2f}x its time per step; toe path within "
+            f"{row['toe_path_gap_to_ipopt_mm']:.2f} mm of Ipopt's "
+            f"({row['toe_path_gap_to_rti_mm']:.3f} mm of RTI's); first step vs Ipopt: "
+            f"|du0| {c['u0_max_abs_diff']:.1e}, toe {c['toe_path_gap_mm']:.4f} mm "
+            f"({'agrees' if c['agrees'] else 'DISAGREES'}); vs our GN-SQP fixed point "
+            f"|du0| {c.get('u0_max_abs_diff_to_our_sqp', np.nan):.1e}")
+    return out
+
+
+def _do_mpc_entry(runs: dict[str, OurRun], peer_steps: int, ref: dict | None,
+                  log) -> dict | None:
+    """do-mpc on the N = 20 OCP for ``peer_steps`` steps (:func:`peer_do_mpc`), with our
+    Ipopt's and RTI's median over the same first steps against its; None without do-mpc."""
+    log("  peer: do-mpc on the same OCP …")
+    res = peer_do_mpc(runs["ipopt"].loop, peer_steps, ref)
+    if res is None:
+        log("  peer skipped: do-mpc not installed (pip install -e '.[bench]')")
+        return None
+    ours = 1e3 * np.median(runs["ipopt"].result["solve_time_s"][:peer_steps])
+    res["ours_ipopt_first_steps_median_ms"] = float(ours)
+    res["ours_over_peer"] = float(ours / res["per_step"]["median_ms"])
+    rti_ms = 1e3 * np.median(runs["rti"].result["solve_time_s"][:peer_steps])
+    res["ours_rti_over_peer"] = float(rti_ms / res["per_step"]["median_ms"])
+    log(f"  do-mpc {res['per_step']['median_ms']:.1f} ms/step; ours (Ipopt) "
+        f"{ours:.1f} ms = {res['ours_over_peer']:.2f}x, ours (RTI) "
+        f"{res['ours_rti_over_peer']:.4f}x")
+    c = res.get("first_step_vs_ipopt")
+    if c is not None:
+        verdict = "agrees" if c["agrees"] else "DISAGREES"
+        log(f"  do-mpc first step vs Ipopt: |du0| {c['u0_max_abs_diff']:.1e}, toe "
+            f"{c['toe_path_gap_mm']:.4f} mm ({verdict}; do-mpc's Ipopt: "
+            f"{c['peer_status']}, {c['peer_iterations']} iterations)")
+    return res
+
+
+#: The series of the growth fit: name -> (solver, RTI QP backend or acados condensing).
+#: acados's entry is its full-condensing row (like our condensed RTI); the partial one is
+#: "acados-partial".
+GROWTH_SERIES = {"ipopt": ("ipopt", None), "rti": ("rti", "hpipm"),
+                 "rti-condensed": ("rti", "condensed"), "acados": ("acados", "full"),
+                 "acados-partial": ("acados", "partial")}
+
+
+def _growth(rows: list[dict], log) -> dict[str, dict]:
+    """Per series with at least two horizons, the least-squares fit t ≈ c·N^k of the median
+    per-step time t [ms] (on log t, log N)."""
+    growth: dict[str, dict] = {}
+    for name, (solver, cond) in GROWTH_SERIES.items():
         sel = [r for r in rows if r["solver"] == solver
                and r.get("condensing", r.get("qp")) == cond]
         Ns = np.array([r["N"] for r in sel], float)
         t = np.array([r["per_step"]["median_ms"] for r in sel])
         if len(Ns) >= 2:
             slope, icpt = np.polyfit(np.log(Ns), np.log(t), 1)
-            results["growth"][name] = {"exponent": float(slope),
-                                       "model": f"t ≈ {np.exp(icpt):.3g} ms · N^{slope:.2f}"}
+            growth[name] = {"exponent": float(slope),
+                            "model": f"t ≈ {np.exp(icpt):.3g} ms · N^{slope:.2f}"}
             if solver == "acados":
-                results["growth"][name]["condensing"] = cond
+                growth[name]["condensing"] = cond
             elif cond is not None:
-                results["growth"][name]["qp"] = cond
+                growth[name]["qp"] = cond
             log(f"  {name}: per-step time grows as N^{slope:.2f}")
+    return growth
+
+
+def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_steps: int = 10,
+              log=print) -> dict:
+    """Run the benchmark, print the rows and write ``bench.json`` and ``report.md``
+    (:func:`bench_report` of the JSON as written, so the report holds nothing the JSON does
+    not). ``peer_steps``: how many steps do-mpc runs (at N = 20)."""
+    subject = load_subject(subject_path("example"))
+    rows: list[dict[str, Any]] = []
+    results = _bench_header(horizons, peer, peer_steps)
+    t_start = time.perf_counter()
+    acados_ok = _acados_available(results, log) if peer else False
+    for N in horizons:
+        runs = _run_ours(subject, N, log)
+        rows += [run.row for run in runs.values()]
+        _compare_rti_with_ipopt(runs, N, log)
+        # the peers' first-step reference: the acados peer's at every N, do-mpc's at N = 20
+        ref = first_step_ipopt(runs["ipopt"].loop) if peer and (acados_ok or N == 20) else None
+        if ref is not None and acados_ok:
+            rows += _acados_bench_rows(N, ref, runs, log)
+        if peer and N == 20:
+            res = _do_mpc_entry(runs, peer_steps, ref, log)
+            if res is not None:
+                results["peer_do_mpc_N20"] = res
+    results["rows"] = rows
+    results["growth"] = _growth(rows, log)
     results["machine"]["end"] = moment()
     results["machine"]["wall_time_s"] = round(time.perf_counter() - t_start, 1)
     out = Path(out_dir)

@@ -210,7 +210,7 @@ def test_the_plant_is_the_drawn_person_and_the_reused_loop_forgets_it(tiny):
     campaign._LOOPS.clear()
     first = run_trial(tiny, v, 0)
     loop = next(iter(campaign._LOOPS.values()))
-    (plant,) = loop._plants.values()
+    (plant,) = loop.people._systems.values()  # the one person built so far
     s = sample_trial(tiny, 0)
     model, true = loop.subject, plant.subject
     assert loop.plant_system is plant and loop.system is not plant  # the controller kept its own
@@ -224,4 +224,4 @@ def test_the_plant_is_the_drawn_person_and_the_reused_loop_forgets_it(tiny):
     run_trial(tiny, v, 1)  # another person, delay and noise in between
     again = run_trial(tiny, v, 0)
     assert_same_rows(first, again, rtol=0.0)  # the same solver objects: to the bit
-    assert len(loop._plants) == 2
+    assert len(loop.people._systems) == 2

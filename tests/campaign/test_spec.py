@@ -224,6 +224,8 @@ def test_a_scenario_key_no_campaign_swept_is_a_variant_with_no_code(tmp_path):
     hneuro.campaign names it. Swept, it names the variants, has its column, reaches the
     scenario and the swing: a four times stronger disturbance, a larger ‖ω‖∞."""
     assert not {"disturbance.scale", "controller.q_e"} & _swept_anywhere()
+    for code in (ROOT / "hneuro" / "campaign").glob("*.py"):
+        assert "disturbance.scale" not in code.read_text() and "q_e" not in code.read_text()
     path = _sweep(write_spec(tmp_path, trials=1, safety=("robust",)),
                   '"disturbance.scale" = [0.0, 4.0]\n')
     spec = load_campaign(path)

@@ -118,6 +118,8 @@ def _valid(s: Setting, tmp_path: Path):
         return [s.bounds.lo + 1, s.bounds.lo + 3]
     if k == "numbers":
         return [0.5, 7.0]
+    if k == "values":  # any scenario key's values: gamma_obstacle's here (see SWEPT)
+        return [30.0, 100.0]
     raise AssertionError(k)  # "path": the caller writes the file it names
 
 
@@ -140,7 +142,8 @@ def _everything(schema, tmp_path: Path, keys) -> dict[str, object]:
                 _write(tmp_path / "scenario_file.toml", {"controller.horizon": 12})
             values[s.key] = target.name
         else:
-            values[s.key] = OVERRIDES.get(s.key, _valid(s, tmp_path))
+            values[s.key.replace("<scenario_key>", SWEPT)] = OVERRIDES.get(s.key,
+                                                                          _valid(s, tmp_path))
     return values
 
 
@@ -164,31 +167,17 @@ LANDS = {  # key -> (loaded object -> the value in the file's units)
     "plant.fes_delay_s": lambda sc: sc.fes_delay_s,
     "scenario": lambda c: c.scenario_file.name,
     "subjects.files": lambda c: [str(f) for f in c.subject_files],
-    "variants.safety": lambda c: sorted({v.safety for v in c.variants}),
-    "variants.fatigue_cbf": lambda c: sorted({v.fatigue_cbf for v in c.variants}),
-    "variants.solver": lambda c: sorted({v.solver for v in c.variants}),
 }
-CAMPAIGN_PHASE = "disturbance.phase_deg"
-CAMPAIGN_LANDS = {  # campaign keys whose CampaignSpec field is named otherwise
-    "plant.fes_delay_s": lambda c: c.fes_delay_s,
-    "sensing.delay_s": lambda c: c.sensing_delay_s,
-    "variants.full_state": lambda c: sorted({v.full_state for v in c.variants}),
-    "variants.horizon": lambda c: sorted({v.horizon for v in c.variants}),
-    "variants.gamma_obstacle": lambda c: sorted({v.gamma_obstacle for v in c.variants}),
-    "variants.observer_time_constant_s":
-        lambda c: sorted({v.observer_time_constant_s for v in c.variants}),
-}
+SWEPT = "controller.gamma_obstacle"  # the scenario key the campaign's [variants] sweeps here
 
 
 def _landed(schema, loaded, key):
-    if schema is CAMPAIGN and key == CAMPAIGN_PHASE:
-        r = loaded.phase_rad
-        return [float(np.rad2deg(r.low)), float(np.rad2deg(r.high))]
-    if schema is CAMPAIGN and (key in CAMPAIGN_LANDS or key.startswith("mismatch.")):
-        r = (CAMPAIGN_LANDS[key](loaded) if key in CAMPAIGN_LANDS
-             else loaded.mismatch[key.removeprefix("mismatch.")])  # by its flat key
-        return [r.low, r.high] if schema[key].kind == "range" else r
-    if key in LANDS and not (schema is CAMPAIGN and key.startswith("disturbance.")):
+    if schema is CAMPAIGN and key == f"variants.{SWEPT}":
+        return sorted({v.settings()[SWEPT] for v in loaded.variants})
+    if schema is CAMPAIGN and key in {d.key for d in loaded.draws}:  # a range over a key
+        r = next(d.range for d in loaded.draws if d.key == key)
+        return [r.low, r.high]
+    if key in LANDS and schema is not CAMPAIGN or key in ("scenario", "subjects.files"):
         return LANDS[key](loaded)
     if schema is CAMPAIGN:  # CampaignSpec fields are named like the keys; ranges are Range
         r = getattr(loaded, key.rpartition(".")[2])
@@ -225,7 +214,7 @@ def test_every_declared_key_is_accepted_and_arrives(tmp_path, schema, loader, ke
     loaded = loader(_write(tmp_path / "all.toml", values))
     assert len(values) == len(chosen) > 10
     for key, want in values.items():
-        default = schema[key].default
+        default = schema["variants.<scenario_key>" if key == f"variants.{SWEPT}" else key].default
         assert not _same(default, want) if default is not None else True, key
         got = _landed(schema, loaded, key)
         assert _same(got if not isinstance(got, tuple) else list(got), want), (key, got, want)
@@ -344,6 +333,9 @@ def _bad_values(s: Setting) -> list[tuple[object, str]]:
                                                                         "twice")]
     elif k == "paths":
         out += [([], "non-empty list"), ("a.toml", "list of paths")]
+    elif k == "values":  # checked by the swept key's own declaration (gamma_obstacle's)
+        out += [(30.0, "non-empty list of values"), ([30.0, 30.0], "twice"),
+                ([-1.0], "must be positive")]
     elif k in ("numbers", "integers"):
         out += [([], "non-empty list of numbers"), ([5, 5], "twice")]
         out.append(([2.5], "integer") if k == "integers" else ([float("nan")], "finite"))
@@ -362,8 +354,10 @@ def _cases():
                                ("campaign", CAMPAIGN, campaign_base)]:
         for s in schema.settings:
             b = model_base if s.key.startswith("model.") else base
+            # a placeholder stands for any scenario key: one of them stands for it here
+            key = s.key.replace("<scenario_key>", "controller.gamma_obstacle")
             for value, words in _bad_values(s):
-                yield pytest.param(name, b, s.key, value, words, id=f"{s.key}={value!r}")
+                yield pytest.param(name, b, key, value, words, id=f"{key}={value!r}")
 
 
 def _cli(kind: str, path: Path, out: Path) -> list[str]:
@@ -399,7 +393,10 @@ def test_schema_prints_every_concrete_key_once(capsys, name):
     assert main(["schema", name]) == 0
     keys = _schema_keys(capsys.readouterr().out)
     assert keys == [s.key for s in SCHEMAS[name].settings]
-    assert len(set(keys)) == len(keys) and not any("<" in k for k in keys)
+    # one declaration stands for any scenario key: a campaign's [variants]
+    placeholders = [k for k in keys if "<" in k]
+    assert len(set(keys)) == len(keys)
+    assert placeholders == (["variants.<scenario_key>"] if name == "campaign" else [])
 
 
 def test_schema_shows_each_muscles_own_default(capsys):
