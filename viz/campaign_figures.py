@@ -9,7 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
-from hneuro.campaign.report import effective_factors, mismatch_magnitude, mismatch_stats
+from hneuro.campaign.report import (
+    ACCEL_COLUMN,
+    effective_factors,
+    mismatch_magnitude,
+    mismatch_stats,
+)
 from hneuro.viz.plots import _figure, _save
 
 MM = 1e3
@@ -43,7 +48,7 @@ def campaign_figures(rows: list[dict], variants: list[str], out_dir: str | Path)
     a = ax[0, 0]
     for v in shown:
         ok = _ok(rows, v)
-        a.scatter([r["accel_amplitude_deg_s2"] for r in ok],
+        a.scatter([r[ACCEL_COLUMN] for r in ok],
                   [r["min_clearance_m"] * MM for r in ok], s=10, alpha=0.7, label=v)
     a.axhline(0.0, color="k", lw=0.8)
     # Linear within ±1 mm, where nearly every trial lies; logarithmic for the few whose toe

@@ -287,7 +287,7 @@ def test_node_only_enforcement_keeps_the_rows_at_the_nodes_only(example_system, 
 
 def test_the_node_only_setup_runs_with_no_margin(example_subject, tmp_path):
     """The paper's likely set-up: rows at the nodes only, no sampling margin."""
-    from hneuro.io.scenario import load_scenario
+    from hneuro.io.scenario import load_scenario, override
     from hneuro.sim.closedloop import ClosedLoop
 
     path = tmp_path / "nodes.toml"
@@ -295,7 +295,8 @@ def test_the_node_only_setup_runs_with_no_margin(example_subject, tmp_path):
                     'safety = "robust-relaxed"\n')  # the default, discrete, needs every sub-step
     sc = load_scenario(path)
     assert sc.controller.enforce == "nodes" and sc.controller.sampling_margin_m == 0.0
-    loop = ClosedLoop(example_subject, sc, solver="rti", compiled=False)
+    loop = ClosedLoop(example_subject, override(sc, {"controller.solver": "rti"}),
+                      compiled=False)
     s = loop.run(progress=False).summary
     assert s["sampling_margin_m"] == 0.0 and s["reached_target"]
     assert s["max_consecutive_failures"] <= s["solver_failures"]

@@ -3,11 +3,9 @@ the ``bench`` extra (``make bench``), not in CI's ``test`` one: there this skips
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import pytest
 
-from hneuro.io.scenario import Scenario
+from hneuro.io.scenario import Scenario, override
 from hneuro.sim.closedloop import ClosedLoop
 
 
@@ -15,9 +13,8 @@ def test_do_mpc_first_step_agrees_with_ipopt(example_subject):
     pytest.importorskip("do_mpc")
     from hneuro.studies.bench import first_step_ipopt, peer_do_mpc
 
-    base = Scenario()
-    sc = replace(base, controller=replace(base.controller, horizon=5))
-    loop = ClosedLoop(example_subject, sc, solver="ipopt")
+    sc = override(Scenario(), {"controller.horizon": 5, "controller.solver": "ipopt"})
+    loop = ClosedLoop(example_subject, sc)
     res = peer_do_mpc(loop, 1, first_step_ipopt(loop))
     assert res is not None
     check = res["first_step_vs_ipopt"]
