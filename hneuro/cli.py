@@ -54,24 +54,30 @@ def _scenario(args, *, seed: bool = True):
     and (``seed``) ``--seed``, all through :func:`hneuro.io.scenario.override`."""
     from hneuro.io.scenario import load_scenario, override
 
-    settings = {}
+    settings, flag = {}, {}  # key → value; key → the option that set it (for errors)
     for item in args.set:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
             raise ConfigError(None, "--set", f"must be KEY=VALUE, got {item!r}")
         settings[key.strip()] = _parse_value(value.strip())
-    if args.safety:
-        settings["controller.safety"] = args.safety
-    if args.solver:
-        settings["controller.solver"] = args.solver
-    if args.no_fatigue_cbf:
-        settings["controller.fatigue_cbf"] = False
-    if args.no_disturbance:
-        settings["disturbance.enabled"] = False
-    if seed and args.seed is not None:
-        settings |= {"disturbance.seed": args.seed, "disturbance.random_phase": True}
-    return override(load_scenario(args.scenario), settings, source="command line",
-                    key_prefix="--set ")
+    shorthands = [("--safety", args.safety, {"controller.safety": args.safety}),
+                  ("--solver", args.solver, {"controller.solver": args.solver}),
+                  ("--no-fatigue-cbf", args.no_fatigue_cbf, {"controller.fatigue_cbf": False}),
+                  ("--no-disturbance", args.no_disturbance, {"disturbance.enabled": False}),
+                  ("--seed", seed and args.seed is not None,
+                   {"disturbance.seed": args.seed, "disturbance.random_phase": True})]
+    for option, given, keys in shorthands:
+        if given:
+            settings |= keys
+            flag |= dict.fromkeys(keys, option)
+    scenario = load_scenario(args.scenario)
+    try:
+        return override(scenario, settings, source="command line", key_prefix="--set ")
+    except ConfigError as exc:
+        key = (exc.key or "").removeprefix("--set ")
+        if key in flag:  # name the option the user typed, not the key it sets
+            raise ConfigError(None, flag[key], exc.problem) from None
+        raise
 
 
 def _cmd_run(args) -> int:

@@ -4,8 +4,6 @@ takes away a steady model error's tracking error when it is not."""
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import casadi as cs
 import numpy as np
 import pytest
@@ -15,7 +13,7 @@ from hneuro.control.observer import BIAS_LIMIT_RAD_S2, AccelerationBiasObserver
 from hneuro.control.problem import LAYOUT
 from hneuro.control.reference import Reference
 from hneuro.io.mismatch import Mismatch
-from hneuro.io.scenario import Scenario
+from hneuro.io.scenario import Scenario, override
 from hneuro.model.layout import NA, NQ, NS, V
 from hneuro.sim.closedloop import ClosedLoop
 
@@ -76,13 +74,21 @@ def test_the_estimate_is_bounded_off_is_nothing_and_nan_teaches_nothing():
 
 
 # ---------------------------------------------------------------- in the closed loop
-SC = replace(Scenario(), controller=replace(Scenario().controller, horizon=5))
+SC = override(Scenario(), {"controller.horizon": 5, "controller.solver": "rti",
+                           "disturbance.enabled": False})
 OBSERVER_S = 0.05
 
 
 def _loop(subject, mismatch: Mismatch | None = None) -> ClosedLoop:
     mismatch = mismatch or Mismatch()
-    return ClosedLoop(subject, replace(SC, mismatch=mismatch), solver="rti", compiled=False)
+    person = override(SC, {f"mismatch.{k}": v for k, v in mismatch.flat().items()})
+    return ClosedLoop(subject, person, compiled=False)
+
+
+def _swing(loop: ClosedLoop, tau: float, on_step=None):
+    """A swing without disturbance, the observer's time constant ``tau`` [s] (0: off)."""
+    loop.configure(override(loop.scenario, {"controller.observer_time_constant_s": tau}))
+    return loop.run(progress=False, on_step=on_step)
 
 
 def _tracking_rms(result) -> float:
@@ -93,8 +99,8 @@ def _tracking_rms(result) -> float:
 
 def test_the_observer_is_nothing_when_the_plant_is_the_model(example_subject):
     loop = _loop(example_subject)
-    off = loop.run(disturbance=False, progress=False, observer_time_constant_s=0.0)
-    on = loop.run(disturbance=False, progress=False, observer_time_constant_s=OBSERVER_S)
+    off = _swing(loop, 0.0)
+    on = _swing(loop, OBSERVER_S)
     assert on.summary["observer_time_constant_s"] == OBSERVER_S
     assert off.summary["accel_bias_inf_rad_s2"] == 0.0
     # the model's RK4 against the plant's finer steps: a small fraction of a rad/s²
@@ -106,8 +112,8 @@ def test_the_observer_takes_away_a_steady_model_errors_tracking_error(example_su
     """A heavier, stiffer leg with weaker muscles: the offset the model cannot see."""
     weak = Mismatch(mass_scale=1.2, passive_scale=1.5, tau_max_scale=0.7)
     loop = _loop(example_subject, weak)
-    off = loop.run(disturbance=False, progress=False, observer_time_constant_s=0.0)
-    on = loop.run(disturbance=False, progress=False, observer_time_constant_s=OBSERVER_S)
+    off = _swing(loop, 0.0)
+    on = _swing(loop, OBSERVER_S)
     assert on.summary["accel_bias_inf_rad_s2"] > 1.0  # it saw the error
     # measured: the landing error 26 → 9 mm (the target reached), RMS tracking 17 → 11 mm
     assert on.summary["final_error_m"] < 0.5 * off.summary["final_error_m"]
@@ -122,8 +128,7 @@ def test_the_bias_enters_the_next_preparation_not_the_measured_steps_feedback(ex
     measurement. (Set before step k, it made every step redo its preparation in the feedback.)"""
     loop = _loop(example_subject, Mismatch(mass_scale=1.2, passive_scale=1.5, tau_max_scale=0.7))
     steps = []
-    result = loop.run(disturbance=False, progress=False, observer_time_constant_s=OBSERVER_S,
-                      on_step=lambda k, s, d, toe: steps.append(
+    result = _swing(loop, OBSERVER_S, on_step=lambda k, s, d, toe: steps.append(
                           (d.fallback, d.solution.stats.extra["prepared_in_advance"])))
     assert result.summary["accel_bias_inf_rad_s2"] > 1.0  # the bias changed every plan
     assert not steps[0][1]  # the first step initializes after its measurement

@@ -312,8 +312,8 @@ def test_discrete_at_the_nodes_only_is_one_clear_error(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", "example", "--safety", "discrete", "--scenario", str(path), "--solver",
                  "rti", "--out", str(out)]) == 2
-    err = capsys.readouterr().err
-    assert f"{path}: controller.enforce:" in err and "substeps = 1" in err
+    err = capsys.readouterr().err  # the option against the file: named as typed
+    assert "command line: --safety:" in err and "substeps = 1" in err
     assert len(err.strip().splitlines()) == 1 and not out.exists()
     # the same setting in the scenario itself is refused when the file is read
     path.write_text('[controller]\nenforce = "nodes"\nsafety = "discrete"\n')

@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
-from hneuro.io.scenario import Disturbance, Scenario, SensingSpec
+from hneuro.io.scenario import Scenario, SensingSpec, override
 from hneuro.model.layout import NS, Q, V
 from hneuro.sim.closedloop import ClosedLoop
 from hneuro.sim.sensing import Sensor
 
-BASE = replace(Scenario(), controller=replace(Scenario().controller, horizon=5))
+BASE = override(Scenario(), {"controller.horizon": 5, "controller.solver": "rti"})
 
 
 def _samples(t0: int, n: int) -> np.ndarray:
@@ -47,9 +45,9 @@ def test_noise_is_reproducible_from_its_seed():
 
 @pytest.fixture(scope="module")
 def loops(example_subject):
-    est = ClosedLoop(example_subject, BASE, solver="rti", compiled=False)
-    full = ClosedLoop(example_subject, replace(BASE, sensing=SensingSpec(full_state=True)),
-                      solver="rti", compiled=False)
+    est = ClosedLoop(example_subject, BASE, compiled=False)
+    full = ClosedLoop(example_subject, override(BASE, {"sensing.full_state": True}),
+                      compiled=False)
     return est, full
 
 
@@ -62,11 +60,13 @@ def test_full_state_hands_the_controller_the_true_state(loops):
 
 
 def test_the_estimate_tracks_the_truth_exactly_only_without_disturbance(loops):
-    quiet = loops[0].run(disturbance=False, progress=False)
+    loops[0].configure(override(BASE, {"disturbance.enabled": False}))
+    quiet = loops[0].run(progress=False)
     for m in ("pf", "df"):
         np.testing.assert_allclose(quiet[f"mu_hat_{m}"], quiet[f"mu_{m}"], rtol=0, atol=1e-9)
     np.testing.assert_allclose(quiet["a_hat_df"], quiet["a_df"], rtol=0, atol=1e-9)
     # the Section V disturbance acts on ȧ and μ̇ of the plant only: the estimate drifts
+    loops[0].configure(BASE)
     loud = loops[0].run(progress=False)
     assert np.max(np.abs(loud["a_hat_df"] - loud["a_df"])) > 1e-4
     assert loud.summary["full_state"] is False
@@ -76,9 +76,10 @@ def test_the_estimate_tracks_the_truth_exactly_only_without_disturbance(loops):
 
 
 def test_the_believed_toe_is_the_controllers_kinematics_of_the_measured_q(example_subject):
-    noisy = replace(BASE, sensing=SensingSpec(q_noise_rad=0.01, seed=2))
-    loop = ClosedLoop(example_subject, noisy, solver="rti", compiled=False)
-    r = loop.run(disturbance=False, progress=False)
+    noisy = override(BASE, {"sensing.q_noise_rad": 0.01, "sensing.seed": 2,
+                            "disturbance.enabled": False})
+    loop = ClosedLoop(example_subject, noisy, compiled=False)
+    r = loop.run(progress=False)
     leg = loop.system.leg
     q_true = np.column_stack([r[f"q_{j}"] for j in ("hip", "knee", "ankle")])
     true_toe = np.array([leg.fk(q) for q in q_true])
@@ -89,8 +90,8 @@ def test_the_believed_toe_is_the_controllers_kinematics_of_the_measured_q(exampl
 
 
 def test_accel_fraction_scales_with_the_swings_peak_acceleration(example_subject):
-    loop = ClosedLoop(example_subject, replace(
-        BASE, disturbance=Disturbance(accel_fraction=0.15)), solver="rti", compiled=False)
+    loop = ClosedLoop(example_subject, override(BASE, {"disturbance.accel_fraction": 0.15}),
+                      compiled=False)
     s = loop.run(progress=False).summary
     peak = np.rad2deg(loop.reference.peak_acceleration())
     assert s["accel_fraction"] == pytest.approx(0.15)

@@ -6,11 +6,12 @@ from dataclasses import replace
 
 import pytest
 
-from hneuro.io.scenario import Scenario
+from hneuro.io.scenario import Scenario, override
 from hneuro.sim.closedloop import ClosedLoop
 from hneuro.sim.theorems import TheoremInputs, theorem_check
 
-SCENARIO = replace(Scenario(), controller=replace(Scenario().controller, horizon=10))
+SCENARIO = override(Scenario(), {"controller.horizon": 10, "controller.solver": "rti",
+                                 "controller.safety": "robust"})
 
 BASE = TheoremInputs(omega_inf=0.005, alpha=10.0, gamma_obstacle=1500.0, gamma_fatigue=1500.0,
                      radius_m=0.04, mu0={"pf": 0.698, "df": 0.698},
@@ -77,13 +78,19 @@ def test_a_fatigue_dip_with_mu_estimated_is_not_a_finding():
 @pytest.fixture(scope="module")
 def loop(example_subject):
     # the paper's form: the only one whose rows are the theorems' conditions (24), (34)
-    return ClosedLoop(example_subject, SCENARIO, solver="rti", safety="robust")
+    return ClosedLoop(example_subject, SCENARIO)
+
+
+def _swing(loop, **settings):
+    """One swing of SCENARIO with ``settings`` (dotted keys, ``.`` written ``__``)."""
+    loop.configure(override(SCENARIO, {k.replace("__", "."): v for k, v in settings.items()}))
+    return loop.run(progress=False).summary
 
 
 def test_measured_omega_grows_with_the_disturbance(loop):
-    quiet = loop.run(disturbance=False, progress=False).summary
-    one = loop.run(progress=False).summary
-    two = loop.run(accel_scale=2.0, progress=False).summary
+    quiet = _swing(loop, disturbance__enabled=False)
+    one = _swing(loop)
+    two = _swing(loop, disturbance__scale=2.0)
     # without disturbance only the model's coarser integration (RK4 at 5 ms against the 1 ms
     # plant) remains: an order of magnitude below the disturbed ω (measured 5.4 %, 3.3e-4 against
     # 6.2e-3, with the terminal cost V; 4-5 % with the former V/2)
@@ -93,5 +100,5 @@ def test_measured_omega_grows_with_the_disturbance(loop):
     assert one["omega_parts_inf"]["delta"] > one["omega_parts_inf"]["epsilon"]
     assert one["theorems"]["theorem1"]["omega_inf_sq"] == pytest.approx(one["omega_inf"] ** 2)
     assert one["theorems"]["theorem1"]["enforced"]  # robust, exact
-    nominal = loop.run(safety="nominal", progress=False).summary
+    nominal = _swing(loop, controller__safety="nominal")
     assert not nominal["theorems"]["theorem1"]["enforced"]

@@ -14,8 +14,8 @@ import pytest
 
 from hneuro.io.scenario import Scenario
 from hneuro.model.layout import Q
-from hneuro.sim import acados_peer
 from hneuro.sim.closedloop import ClosedLoop
+from hneuro.studies import acados_peer
 
 
 @pytest.fixture
@@ -79,7 +79,7 @@ def _first_step_agreement() -> None:
 
     base = Scenario()
     sc = replace(base, controller=replace(base.controller, horizon=5))
-    loop = ClosedLoop(load_subject(subject_path("example")), sc, solver="ipopt")
+    loop = ClosedLoop(load_subject(subject_path("example")), sc)  # Ipopt, the default
     ctl = loop.controller
     desc = ctl.solver.desc
     ref = first_step_ipopt(loop)
