@@ -30,7 +30,7 @@ def test_a_closed_pipe_ends_quietly():
      "not a scenario key"),
     (["--set", "swing.time_limit_s=0.5"], "--set swing.time_limit_s", "at least duration_s"),
     (["--set", "controller.gamma_obstacle"], "--set", "must be KEY=VALUE"),
-    (["--safety", "discrete", "--set", 'controller.enforce="nodes"'], "--set controller.safety",
+    (["--safety", "discrete", "--set", 'controller.enforce="nodes"'], "--safety",
      "substeps = 1"),
 ])
 def test_a_bad_setting_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys, command,
