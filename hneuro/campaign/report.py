@@ -150,8 +150,8 @@ _BODY_FACTORS = ("mass_scale", "inertia_scale", "length_scale", "passive_scale",
 def effective_factors(row: dict) -> dict[str, float] | None:
     """Plant ÷ model of every quantity a mismatch changes, as :func:`mismatched_subject`
     applies them: the body and device factors, and each muscle's factor times the table-wide
-    one (``df.tau_max_scale``, …); None for a row of an older table (no mismatch columns)."""
-    if any(c not in row for c in MISMATCH_COLUMNS.values()):
+    one (``df.tau_max_scale``, …); None for a row without every factor."""
+    if any(row.get(c) is None for c in MISMATCH_COLUMNS.values()):
         return None
     out = {k: row[MISMATCH_COLUMNS[k]] for k in _BODY_FACTORS}
     for name in MUSCLE_FACTORS:
