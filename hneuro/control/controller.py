@@ -52,11 +52,11 @@ IPOPT_OPTIONS = {"ipopt.mu_strategy": "adaptive", "ipopt.mu_oracle": "probing",
 
 
 def make_solver(name: str, desc: OcpDescription, settings: ControllerSettings, *,
-                rti_backend: str | None = None, rti_init_iters: int = 10,
-                rti_restart_iters: int = 1, compiled: bool = True) -> OcpSolver:
+                rti_init_iters: int = 10, rti_restart_iters: int = 1,
+                compiled: bool = True) -> OcpSolver:
     """The solver called ``name`` (one of :data:`~hneuro.io.names.SOLVERS`) for ``desc``, set up
-    as the controller uses it (``settings``: the scenario's ``[controller]`` table).
-    ``rti_backend`` overrides the table's ``rti_qp``."""
+    as the controller uses it (``settings``: the scenario's ``[controller]`` table; RTI's QP
+    solver is its ``rti_qp``)."""
     if name == "ipopt":
         return IpoptSolver(desc, hessian=settings.hessian,
                            max_iter=settings.max_iter, max_cpu_time_s=settings.max_cpu_time_s,
@@ -68,7 +68,7 @@ def make_solver(name: str, desc: OcpDescription, settings: ControllerSettings, *
         # took at most 16 outer and ~200 inner iterations in all; a QP that does not converge
         # ran 200 outer x 1500 inner (~17 s) with ProxQP's inner cap. 40 x 50 bounds a failing
         # QP to ~0.1 s; it is then a fallback, not a stall.
-        return RtiSolver(desc, backend=rti_backend or settings.rti_qp, qp_max_iter=40,
+        return RtiSolver(desc, backend=settings.rti_qp, qp_max_iter=40,
                          qp_max_iter_in=50, compiled=compiled, init_sqp_iters=rti_init_iters,
                          restart_sqp_iters=rti_restart_iters)
     raise ValueError(f"solver must be one of {SOLVERS}, got {name!r}")
@@ -115,7 +115,7 @@ class MpcController:
     def __init__(self, system: Neuroprosthesis, scenario: Scenario, reference: Reference,
                  obstacle: ObstacleShape | None, *, solver: str = "ipopt",
                  safety: str | None = None, fatigue_cbf: bool = True,
-                 rti_backend: str | None = None, rti_init_iters: int = 10,
+                 rti_init_iters: int = 10,
                  rti_restart_iters: int = 1, problem: MpcProblem | None = None,
                  compiled: bool = True):
         if solver not in SOLVERS:
@@ -132,7 +132,7 @@ class MpcController:
             given = problem is not None and (problem.relaxed, problem.backed) == structure
             prob = problem if given else build_problem(system, c, self.mu_d, relaxed=relaxed,
                                                        backed=backed)
-            return prob, make_solver(solver, prob.description, c, rti_backend=rti_backend,
+            return prob, make_solver(solver, prob.description, c,
                                      rti_init_iters=rti_init_iters,
                                      rti_restart_iters=rti_restart_iters, compiled=compiled)
 

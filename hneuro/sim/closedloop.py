@@ -111,11 +111,11 @@ class ClosedLoop:
     same, bit for bit, as without a plant of its own.
 
     ``compiled=False`` skips the C compilation of the derivatives (right for a subject used for
-    one swing only); ``rti_backend`` overrides ``[controller] rti_qp``.
+    one swing only).
     """
 
     def __init__(self, subject: Subject, scenario: Scenario | None = None, *,
-                 system: Neuroprosthesis | None = None, rti_backend: str | None = None,
+                 system: Neuroprosthesis | None = None,
                  compiled: bool = True, plant_subject: Subject | None = None):
         sc = scenario or Scenario()
         self.subject = subject
@@ -132,7 +132,7 @@ class ClosedLoop:
         c = sc.controller
         self.controller = MpcController(self.system, sc, self.reference, self.obstacle,
                                         solver=c.solver, safety=c.safety,
-                                        fatigue_cbf=c.fatigue_cbf, rti_backend=rti_backend,
+                                        fatigue_cbf=c.fatigue_cbf,
                                         compiled=compiled)
         desc = self.controller.problem.description
         # What the device estimates instead of measuring (a, μ, from the inputs it sent).

@@ -285,8 +285,10 @@ def peer_acados(loop: ClosedLoop, condensing: str, ref: dict, log=print) -> dict
         "first_step_vs_ipopt": check, "build_s": build_s}}
 
 
-def _bench_scenario(N: int, solver: str = "ipopt") -> Scenario:
-    return override(Scenario(), {"controller.horizon": N, "controller.solver": solver})
+def _bench_scenario(N: int, solver: str = "ipopt", qp: str | None = None) -> Scenario:
+    """The paper's scenario at horizon N with ``solver`` (RTI on the QP solver ``qp``)."""
+    return override(Scenario(), {"controller.horizon": N, "controller.solver": solver,
+                                 **({"controller.rti_qp": qp} if qp else {})})
 
 
 def acados_rows(N: int, ref: dict) -> dict[str, dict]:
@@ -420,8 +422,8 @@ def _run_ours(subject, N: int, log) -> dict[str, OurRun]:
     """Our :data:`RUNS` at horizon N, each one warm-up swing and one measured swing."""
     runs = {}
     for label, solver, qp in RUNS:
-        sc = _bench_scenario(N, solver)
-        loop = ClosedLoop(subject, sc, rti_backend=qp)
+        sc = _bench_scenario(N, solver, qp)
+        loop = ClosedLoop(subject, sc)
         loop.run(progress=False)  # warm-up: compiled code loaded, caches filled
         r = loop.run(progress=False)
         row = _swing_row(solver, N, sc.controller.dt_s, r)

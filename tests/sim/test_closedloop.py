@@ -370,7 +370,9 @@ def _campaign_swing(name, trial, safety=None, rti_backend=None, **solver_kw):
                                 for k, v in variant.overrides))
     scenario = trial_scenario(spec, variant, setting)
     assert scenario.controller.solver == "rti" and set(scenario.mismatch.flat().values()) == {1.0}
-    loop = ClosedLoop(trial_subject(setting), scenario, compiled=False, rti_backend=rti_backend)
+    if rti_backend is not None:
+        scenario = override(scenario, {"controller.rti_qp": rti_backend})
+    loop = ClosedLoop(trial_subject(setting), scenario, compiled=False)
     for attr, value in solver_kw.items():
         setattr(loop.controller.solver, attr, value)
     return loop, loop.run(progress=False)
