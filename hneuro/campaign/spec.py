@@ -66,7 +66,7 @@ from hneuro.io.names import SEGMENTS
 from hneuro.io.scenario import Scenario, load_scenario, override, setting_of
 from hneuro.io.settings import CAMPAIGN, SCENARIO, Setting
 from hneuro.io.subject import Segment, Subject, load_subject
-from hneuro.io.tables import Table, notice, read_toml
+from hneuro.io.tables import Table, dotted, notice, read_toml
 
 # The variant keys before any scenario key could be swept, and the key each now is.
 OLD_VARIANT_KEYS = {
@@ -219,24 +219,12 @@ def _read_draws(root: Table, base: Scenario) -> tuple[Draw, ...]:
     return tuple(draws)
 
 
-def _dotted(table: dict, prefix: str = "") -> dict:
-    """A TOML table's leaves under dotted names: ``controller.horizon = [5]`` (a table) reads
-    as ``"controller.horizon" = [5]`` (one quoted key)."""
-    out: dict = {}
-    for k, v in table.items():
-        if isinstance(v, dict):
-            out |= _dotted(v, f"{prefix}{k}.")
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
 def _read_variants(tab: Table, base: Scenario, file: Path) -> tuple[tuple[str, ...],
                                                                    tuple[Variant, ...]]:
     """The swept keys and every combination of their values, each checked by building its
     scenario (a bad value names ``variants.<key>`` in the spec)."""
     grid: dict[str, list] = {}
-    for name, raw in _dotted({n: tab.raw(n) for n in tab.names()}).items():
+    for name, raw in dotted({n: tab.raw(n) for n in tab.names()}).items():
         key = name
         if name in OLD_VARIANT_KEYS:
             key = OLD_VARIANT_KEYS[name]

@@ -62,6 +62,18 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(path, None, f"TOML syntax error: {exc}") from None
 
 
+def dotted(table: dict, prefix: str = "") -> dict:
+    """A TOML table's leaves under dotted names (``{"controller": {"horizon": 20}}`` →
+    ``{"controller.horizon": 20}``)."""
+    out: dict = {}
+    for k, v in table.items():
+        if isinstance(v, dict):
+            out |= dotted(v, f"{prefix}{k}.")
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
 def fmt(x: float) -> str:
     """A bound or default as written: whole numbers in full (10000000, not 1e+07)."""
     return str(int(x)) if float(x).is_integer() and abs(x) < 1e15 else f"{x:g}"

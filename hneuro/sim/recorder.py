@@ -30,6 +30,7 @@ from hneuro.io.runfolder import (
     write_run,
 )
 from hneuro.io.scenario import Disturbance
+from hneuro.io.tables import dotted
 from hneuro.model.layout import MU, MUSCLE, A, Q, V
 from hneuro.model.obstacle import ObstacleShape
 from hneuro.model.plant import PlantStep
@@ -204,20 +205,8 @@ class SwingRecorder:
             accel_amplitude_deg_s2=float(np.rad2deg(dist.accel_amplitude_rad_s2)),
             accel_fraction=float(dist.accel_amplitude_rad_s2 / self.peak_qdd),
             fes_delay_s=sc.fes_delay_s, sensing_delay_s=sc.sensing.delay_s,
-            settings=dict(sorted(_flat(sc.source).items())),
+            settings=dict(sorted(dotted(sc.source).items())),
         )
-
-
-def _flat(table: dict, prefix: str = "") -> dict:
-    """A TOML table's values under dotted keys (``{"controller": {"horizon": 20}}`` →
-    ``{"controller.horizon": 20}``)."""
-    out: dict = {}
-    for k, v in table.items():
-        if isinstance(v, dict):
-            out |= _flat(v, f"{prefix}{k}.")
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
 
 
 def _trajectory_step(t: float, s: np.ndarray, z: np.ndarray, zd: np.ndarray,
