@@ -245,6 +245,46 @@ def test_a_scenario_key_no_campaign_swept_is_a_variant_with_no_code(tmp_path):
     assert q_e.variants[1].name == "robust/fcbf/rti/q_e=50"
 
 
+def test_a_key_declared_only_in_this_test_is_a_variant(tmp_path, monkeypatch):
+    """Adding a scenario key — its declaration and the settings field it fills — makes it
+    sweepable: the spec, its variants' names, the table's columns and the trial's scenario
+    follow with no campaign code touched. Without the declaration the spec is refused."""
+    import dataclasses
+
+    from hneuro.campaign import spec as spec_module
+    from hneuro.campaign import table as table_module
+    from hneuro.io import scenario as scenario_module
+    from hneuro.io import settings
+    from hneuro.io.tables import POSITIVE
+
+    path = _sweep(write_spec(tmp_path, safety=("robust",)),
+                  '"controller.test_gain" = [2.0, 3.0]\n')
+    with pytest.raises(ConfigError, match="not a scenario key"):
+        load_campaign(path)
+    new = settings.Setting("controller.test_gain", "number", "1", "a gain only this test has",
+                           1.0, POSITIVE)
+    old = settings.SCENARIO
+    schema = settings.Schema(old.name, old.title, (*old.declared, new), old.renamed,
+                             old.removed)
+    for module in (settings, scenario_module, spec_module, table_module):
+        monkeypatch.setattr(module, "SCENARIO", schema)
+    fields = dataclasses.make_dataclass(
+        "ControllerSettings", [("test_gain", float, dataclasses.field(default=1.0))],
+        bases=(scenario_module.ControllerSettings,), frozen=True)
+    monkeypatch.setattr(scenario_module, "ControllerSettings", fields)
+    spec = load_campaign(path)
+    assert [v.name for v in spec.variants] == ["robust/fcbf/rti/test_gain=2",
+                                               "robust/fcbf/rti/test_gain=3"]
+    assert "controller.test_gain" in swept_columns(columns(spec))
+    assert table_module.column_type("controller.test_gain") is float
+    setting = sample_trial(spec, 0)
+    assert [trial_scenario(spec, v, setting).controller.test_gain
+            for v in spec.variants] == [2.0, 3.0]
+    with pytest.raises(ConfigError, match="variants.controller.test_gain"):  # its bounds hold
+        load_campaign(_sweep(write_spec(tmp_path / "bad", safety=("robust",)),
+                             '"controller.test_gain" = [-1.0]\n'))
+
+
 def test_missing_subject_file_is_reported_before_any_trial(tmp_path):
     path = write_spec(tmp_path)
     path.write_text(path.read_text().replace("example.toml", "nobody.toml"))
