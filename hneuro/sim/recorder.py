@@ -4,15 +4,16 @@
 loop hands it each step's truth, belief and decision and each plant step's samples; at the end it
 turns them into a :class:`RunResult` — ``trajectory.csv``'s columns, the true toe at every plant
 sample, the predicted toe paths, and the :class:`~hneuro.io.runfolder.RunSummary` with the
-theorem checks. It only reads the loop it records (its scenario, systems, controller and
-observer), never changes it.
+theorem checks. It only reads the loop it records (a
+:class:`~hneuro.sim.closedloop.ClosedLoop`: its scenario, systems, controller, estimator,
+observer and ω meter), never changes it, and does not import it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
@@ -35,9 +36,6 @@ from hneuro.model.layout import MU, MUSCLE, A, Q, V
 from hneuro.model.obstacle import ObstacleShape
 from hneuro.model.plant import PlantStep
 from hneuro.sim.theorems import TheoremInputs, theorem_check
-
-if TYPE_CHECKING:
-    from hneuro.sim.closedloop import ClosedLoop
 
 
 @dataclass
@@ -82,7 +80,7 @@ class SwingRecorder:
     """One swing's record, filled by the step loop of ``loop`` (its plant starting at
     ``s0``), turned into a :class:`RunResult` by :meth:`result`."""
 
-    def __init__(self, loop: ClosedLoop, s0: np.ndarray, disturbance: Disturbance,
+    def __init__(self, loop: Any, s0: np.ndarray, disturbance: Disturbance,
                  peak_qdd: float):
         self.loop = loop
         self.disturbance, self.peak_qdd = disturbance, peak_qdd
