@@ -213,6 +213,11 @@ def override(scenario: Scenario, overrides: Mapping[str, Any], *,
     every cross-key rule holds. A bad value is reported against ``source`` (default: the
     scenario's file) under ``key_prefix + key``.
     """
+    # An override starts from the file's TOML: a scenario changed since by dataclasses.replace
+    # has a stale one, and its changes would silently vanish here.
+    if scenario_from_dict(scenario.source, scenario.file) != scenario:
+        raise ValueError("this scenario was changed outside override() (dataclasses.replace?): "
+                         "its TOML no longer says what it holds; build it with override()")
     data = copy.deepcopy(scenario.source)
     for key, value in overrides.items():
         if key not in SCENARIO or "<" in key:

@@ -72,3 +72,17 @@ def test_an_override_starts_from_the_file_and_leaves_it_alone(tmp_path):
     assert setting_of(o, "controller.q_e") == setting_of(Scenario(), "controller.q_e") \
         == Scenario().controller.q_e
     assert override(o, {}) == o and override(sc, {"controller.horizon": 7}) == sc
+
+
+def test_a_scenario_changed_by_dataclasses_replace_is_refused():
+    """Its TOML (where override starts) no longer says what it holds: the change would vanish."""
+    from dataclasses import replace
+
+    from hneuro.io.scenario import ObstacleSpec, Scenario, override
+
+    moved = replace(Scenario(), obstacle=ObstacleSpec(radius_m=0.05))
+    with pytest.raises(ValueError, match="changed outside override"):
+        override(moved, {"controller.gamma_obstacle": 30.0})
+    kept = override(override(Scenario(), {"obstacle.radius_m": 0.05}),
+                    {"controller.gamma_obstacle": 30.0})
+    assert kept.obstacle.radius_m == 0.05 and kept.controller.gamma_obstacle == 30.0
