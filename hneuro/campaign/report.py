@@ -5,7 +5,7 @@ behind it is printed as "—", never as a number. Rates carry exact (Clopper–P
 intervals: with 0 collisions in n trials the upper end is ≈ 3.7/n, which is what "never
 collided" can honestly claim.
 
-When the plant is another person (``mismatch_*`` columns other than 1) the report adds the
+When the plant is another person (``mismatch.*`` columns other than 1) the report adds the
 collision rate and clearance against the size of the model error, ``‖ln(plant ÷ model)‖₂``
 over the quantities the mismatch changes (:func:`mismatch_magnitude`; bins are its quartiles
 over the trials, the same for every variant since variants are paired), the rank correlation of
