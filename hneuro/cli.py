@@ -419,10 +419,41 @@ def _output_commands(sub) -> None:
     p.set_defaults(func=_cmd_plot)
 
 
+# Each command's output paths (option, attribute, a folder?): checked before any work, so a
+# swing or a campaign never runs only to find it cannot write its result.
+_OUTPUTS = {"run": ("--out", "out", True), "walk": ("--out", "out", True),
+            "paper": ("--out", "out", True), "campaign": ("--out", "out", True),
+            "bench": ("--out", "out", True), "plot": ("--out", "out", True),
+            "report": ("--out", "out", False), "view": ("--html", "html", False),
+            "urdf": ("--output", "output", False)}
+
+
+def _check_output(args) -> None:
+    """Refuse an output path that cannot be what the command writes: a folder where a file
+    already stands (or the other way round), or a path below a file."""
+    if args.command not in _OUTPUTS:
+        return
+    option, attr, folder = _OUTPUTS[args.command]
+    value = getattr(args, attr, None)
+    if value is None:
+        return
+    path = Path(value)
+    if folder and path.exists() and not path.is_dir():
+        raise ConfigError(None, option, f"{path} is a file; the output is a folder")
+    if not folder and path.is_dir():
+        raise ConfigError(None, option, f"{path} is a folder; the output is a file")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError(None, option, f"{parent} is a file, so {path} cannot be made")
+            break
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        _check_output(args)
         return int(args.func(args) or 0)
     except ConfigError as exc:
         print(f"hneuro: error: {exc}", file=sys.stderr)

@@ -43,3 +43,29 @@ def test_a_bad_setting_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys
     assert err.startswith(f"hneuro: error: command line: {key}: ")
     assert problem in err and captured.out == ""
     assert not out.exists()
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", "example", "--out", "{file}"],
+    ["walk", "example", "--out", "{file}"],
+    ["paper", "--out", "{file}"],
+    ["campaign", "default", "--out", "{file}/below"],
+    ["bench", "--out", "{file}"],
+    ["view", "{run}", "--html", "{dir}"],
+    ["report", "{dir}", "--out", "{dir}"],
+    ["urdf", "example", "-o", "{dir}"],
+])
+def test_an_output_path_of_the_wrong_kind_is_refused_before_any_work(tmp_path, capsys, argv):
+    """A folder where a file stands, a file where the output is a folder, a path below a file:
+    one line naming the option, exit 2, before anything is built or run (without the check
+    `run` would swing first and fail at the save, with another message)."""
+    existing = tmp_path / "a_file.txt"
+    existing.write_text("mine\n")
+    folder = tmp_path / "a_folder"
+    folder.mkdir()
+    args = [a.format(file=existing, dir=folder, run=tmp_path) for a in argv]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "command line: -" in err
+    assert existing.read_text() == "mine\n" and list(folder.iterdir()) == []
+    assert "is a file" in err or "is a folder" in err
