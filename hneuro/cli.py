@@ -327,7 +327,7 @@ def _file_commands(sub) -> None:
     p = sub.add_parser("urdf", help="write a subject's URDF")
     p.add_argument("subject", help=_SUBJECT_HELP)
     p.add_argument("-o", "--output", required=True, help="output URDF path")
-    p.set_defaults(func=_cmd_urdf)
+    p.set_defaults(func=_cmd_urdf, output_path=("--output", "output", False))
 
     p = sub.add_parser("info", help="print a subject's model summary")
     p.add_argument("subject", nargs="?", default="example", help=_SUBJECT_HELP)
@@ -349,7 +349,7 @@ def _loop_commands(sub) -> None:
     _loop_arguments(p, solver=None, seed_help="draw random disturbance phases from this seed")
     p.add_argument("--view", action="store_true", help="stream the run to meshcat")
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.set_defaults(func=_cmd_run)
+    p.set_defaults(func=_cmd_run, output_path=("--out", "out", True))
 
     p = sub.add_parser("walk", help="a session of many swings, fatigue carried over: "
                                     "steps.csv, session.json, a run folder per swing")
@@ -361,7 +361,7 @@ def _loop_commands(sub) -> None:
     p.add_argument("--steps", type=_positive_int, default=None,
                    help="swings to walk (default: the session's walk.steps)")
     p.add_argument("--out", type=Path, required=True, help="session folder")
-    p.set_defaults(func=_cmd_walk)
+    p.set_defaults(func=_cmd_walk, output_path=("--out", "out", True))
 
 
 
@@ -371,7 +371,7 @@ def _study_commands(sub) -> None:
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--solver", choices=SOLVERS, default="ipopt")
     p.add_argument("--quick", action="store_true", help="two points per sweep instead of six")
-    p.set_defaults(func=_cmd_paper)
+    p.set_defaults(func=_cmd_paper, output_path=("--out", "out", True))
 
     p = sub.add_parser("bench", help="per-step cost of Ipopt, RTI and the acados and do-mpc peers")
     p.add_argument("--out", type=Path, default=Path("out/bench"))
@@ -383,7 +383,7 @@ def _study_commands(sub) -> None:
     p.add_argument("--docs", type=Path, default=None, metavar="MD",
                    help="also regenerate this file's generated block from OUT/bench.json "
                    "(docs/speed.md, with --out experiments/bench)")
-    p.set_defaults(func=_cmd_bench)
+    p.set_defaults(func=_cmd_bench, output_path=("--out", "out", True))
 
     p = sub.add_parser("campaign", help="many disturbed swings on Dask: trials.csv, report.md")
     p.add_argument("spec", help="campaign TOML file, or the name of a bundled one")
@@ -394,14 +394,14 @@ def _study_commands(sub) -> None:
                    help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
     p.add_argument("--resume", action="store_true",
                    help="continue the campaign in --out, skipping its finished trials")
-    p.set_defaults(func=_cmd_campaign)
+    p.set_defaults(func=_cmd_campaign, output_path=("--out", "out", True))
 
     p = sub.add_parser("report", help="regenerate a campaign's or the paper experiment's "
                                       "report.md from its committed table alone")
     p.add_argument("folder", type=Path, help="campaign folder (trials.csv or trials.csv.gz) or "
                                              "paper folder (results.json)")
     p.add_argument("--out", type=Path, default=None, help="report file (default FOLDER/report.md)")
-    p.set_defaults(func=_cmd_report)
+    p.set_defaults(func=_cmd_report, output_path=("--out", "out", False))
 
 
 
@@ -411,30 +411,22 @@ def _output_commands(sub) -> None:
                                     "HTML file")
     p.add_argument("run_dir", type=Path)
     p.add_argument("--html", type=Path, default=None, help="write a self-contained HTML file")
-    p.set_defaults(func=_cmd_view)
+    p.set_defaults(func=_cmd_view, output_path=("--html", "html", False))
 
     p = sub.add_parser("plot", help="write a run or session folder's figures (PNG)")
     p.add_argument("run_dir", type=Path)
     p.add_argument("--out", type=Path, default=None, help="folder for the PNGs (default: run)")
-    p.set_defaults(func=_cmd_plot)
-
-
-# Each command's output paths (option, attribute, a folder?): checked before any work, so a
-# swing or a campaign never runs only to find it cannot write its result.
-_OUTPUTS = {"run": ("--out", "out", True), "walk": ("--out", "out", True),
-            "paper": ("--out", "out", True), "campaign": ("--out", "out", True),
-            "bench": ("--out", "out", True), "plot": ("--out", "out", True),
-            "report": ("--out", "out", False), "view": ("--html", "html", False),
-            "urdf": ("--output", "output", False)}
+    p.set_defaults(func=_cmd_plot, output_path=("--out", "out", True))
 
 
 def _check_output(args) -> None:
-    """Refuse an output path that cannot be what the command writes: a folder where a file
-    already stands (or the other way round), or a path below a file."""
-    if args.command not in _OUTPUTS:
+    """Refuse, before any work, an output path that cannot be what the command writes (its
+    ``output_path`` default: option, attribute, a folder?): a folder where a file already
+    stands (or the other way round), or a path below a file."""
+    if not hasattr(args, "output_path"):
         return
-    option, attr, folder = _OUTPUTS[args.command]
-    value = getattr(args, attr, None)
+    option, attr, folder = args.output_path
+    value = getattr(args, attr)
     if value is None:
         return
     path = Path(value)

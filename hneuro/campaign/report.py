@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hneuro.campaign.spec import base_subject_name
+from hneuro.campaign.spec import base_subject_name, key_value
 from hneuro.campaign.statistics import (
     DASH,
     Rate,
@@ -306,10 +306,7 @@ def grid_points(rows: list[dict]) -> dict[str, str]:
     cells = {}
     for r in rows:
         if r["variant"] not in cells:
-            cells[r["variant"]] = "/".join(f"{k.rpartition('.')[2]}={r[k]:g}"
-                                           if isinstance(r[k], float)
-                                           else f"{k.rpartition('.')[2]}={r[k]}"
-                                           for k in swept)
+            cells[r["variant"]] = "/".join(key_value(k, r[k]) for k in swept)
     return cells
 
 

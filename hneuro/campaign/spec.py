@@ -101,10 +101,6 @@ class Range:
             return self.low
         return float(np.exp(rng.uniform(np.log(self.low), np.log(self.high))))
 
-    @classmethod
-    def fixed(cls, value: float) -> Range:
-        return cls(float(value), float(value))
-
 
 @dataclass(frozen=True)
 class Draw:
@@ -119,13 +115,17 @@ class Draw:
         return self.range.draw_log(rng) if self.log else self.range.draw(rng)
 
 
-def variant_label(key: str, value: Any) -> str:
-    """How a variant's name shows ``key = value``."""
-    label = _LABELS.get(key)
-    if label is not None:
-        return label(value)
+def key_value(key: str, value: Any) -> str:
+    """``key = value`` in a name: the key's last part, a float by ``:g`` (``gamma_obstacle=30``)."""
     return f"{key.rpartition('.')[2]}={value:g}" if isinstance(value, float) else \
         f"{key.rpartition('.')[2]}={value}"
+
+
+def variant_label(key: str, value: Any) -> str:
+    """How a variant's name shows ``key = value``: the historical short forms, else
+    :func:`key_value`."""
+    label = _LABELS.get(key)
+    return label(value) if label is not None else key_value(key, value)
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ def names(*more_swept: str) -> tuple[str, ...]:
     disturbance amplitude and every mismatch factor."""
     keys = (ACCEL_COLUMN, *MISMATCH_COLUMNS.values())
     spec = SimpleNamespace(swept=(*SWEPT, *more_swept),
-                           draws=tuple(Draw(k, Range.fixed(1.0)) for k in keys))
+                           draws=tuple(Draw(k, Range(1.0, 1.0)) for k in keys))
     return columns(spec)
 
 
