@@ -63,15 +63,18 @@ def nlp_parts(desc: OcpDescription, tr: Transcription, compiled: bool) -> NlpPar
     """The sub-step, stage residual and path constraint, compiled to C with their Jacobians
     (cached on disk) when ``compiled`` and a compiler is there. The exact Hessian comes from
     compiled blocks of its own (hessian.exact_hessian), never through these calls."""
-    substep, path, stage = tr.substep, desc.path_constraint, desc.stage_residual
-    ok = bool(compiled and codegen_enabled())
-    if ok:
-        substep = compile_function(tr.substep, with_jacobian=True)
-        stage = compile_function(stage.expand(), with_jacobian=True)
-        if path is not None:
-            path = compile_function(path.expand(), with_jacobian=True)
-        ok = substep is not tr.substep  # compile_function hands back the Function on failure
-    return NlpParts(substep, stage, path, ok)
+    plain = (tr.substep, desc.stage_residual, desc.path_constraint)
+    if not (compiled and codegen_enabled()):
+        return NlpParts(*plain, False)
+    parts = (compile_function(tr.substep, with_jacobian=True),
+             compile_function(plain[1].expand(), with_jacobian=True),
+             None if plain[2] is None else compile_function(plain[2].expand(),
+                                                            with_jacobian=True))
+    # compile_function hands back its argument on failure or while it compiles in the
+    # background; the NLP is either all compiled (MX around C) or all SX, never mixed.
+    if any(c is not None and not c.is_a("External") for c in parts):
+        return NlpParts(*plain, False)
+    return NlpParts(*parts, True)
 
 
 @dataclass(frozen=True)

@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 import hneuro
 from hneuro.io.bundled import subject_path
+
+# Compile what is not cached before using it (not in the background, the default for users), so
+# a test sees the same functions whatever the cache held; commands run by tests inherit it.
+os.environ.setdefault("HNEURO_CODEGEN", "wait")
 
 
 @pytest.fixture(scope="session")

@@ -24,6 +24,7 @@ from hneuro.campaign.spec import (
 from hneuro.campaign.table import result_row
 from hneuro.io.scenario import Scenario
 from hneuro.sim.closedloop import ClosedLoop, structure_key
+from hneuro.solvers.codegen import waiting
 
 FAULT_ENV = "HNEURO_CAMPAIGN_FAULT"  # test hook, see :func:`_inject_fault`
 
@@ -39,9 +40,11 @@ def _closed_loop(setting: TrialSetting, scenario: Scenario) -> ClosedLoop:
     if not rescaled and key in _LOOPS:
         _LOOPS.move_to_end(key)
         return _LOOPS[key]
-    # A rescaled subject is used by one trial only: compiling its derivatives (~35 s) would
-    # cost far more than the interpreted swing (~1 s) saves.
-    loop = ClosedLoop(trial_subject(setting), scenario, compiled=not rescaled)
+    # The derivatives take the subject's numbers as inputs: a rescaled subject, used by one
+    # trial only, loads the same compiled objects as every other. A campaign runs long enough
+    # to pay for the one compile, and a loop built uncompiled would stay so in the cache.
+    with waiting():
+        loop = ClosedLoop(trial_subject(setting), scenario)
     if not rescaled:
         _LOOPS[key] = loop
         while len(_LOOPS) > _LOOP_CACHE_SIZE:

@@ -108,8 +108,9 @@ def path_point(reference: Reference, along_swing: float, below_path_m: float) ->
 class MpcController:
     """Robust MPC with zeroing CBFs for one subject and scenario.
 
-    ``compiled=False`` skips the C compilation of the derivative functions (≈35 s once per new
-    subject, then cached): right for a subject used for one swing only.
+    ``compiled=False`` skips the C compilation of the derivative functions. They take the
+    subject's numbers as inputs, so a machine compiles them once per model structure and
+    safety form, then every subject loads them from the cache.
     """
 
     def __init__(self, system: Neuroprosthesis, scenario: Scenario, reference: Reference,
@@ -140,7 +141,9 @@ class MpcController:
         self._built: dict[Structure, tuple[MpcProblem, OcpSolver]] = {}
         self.problem, self.solver = self._structure(self._flags(safety or c.safety).structure)
         n_steps = int(np.ceil(scenario.time_limit / self.dt)) + 1
-        self.P_all = np.zeros((n_steps + self.N, LAYOUT.size))
+        self.P_all = np.zeros((n_steps + self.N, self.problem.layout.size))
+        # The model's numbers are inputs of the compiled OCP (one compile per structure).
+        self.P_all[:, self.problem.layout.slices["subject"]] = system.numbers.values
         self.obstacle = obstacle
         self.set_reference(reference)
         self.set_variant(safety or c.safety, fatigue_cbf)

@@ -24,7 +24,7 @@ from hneuro.io.names import ANKLE_MUSCLES
 from hneuro.model import layout
 from hneuro.model.actuation import full_mu
 from hneuro.model.layout import MU, Q, V
-from hneuro.model.system import Neuroprosthesis
+from hneuro.model.system import SymbolicModel
 
 
 @dataclass
@@ -52,18 +52,17 @@ def task_space_input_map(J, b):
     return cs.solve(J @ J.T, J @ b)
 
 
-def error_coordinates(system: Neuroprosthesis, s, z_d, dz_d, a_d, mu_d, alpha: float,
+def error_coordinates(model: SymbolicModel, s, z_d, dz_d, a_d, mu_d, alpha: float,
                       k1: float) -> ErrorCoordinates:
     """Error coordinates of state ``s`` (16,) against a reference sample (casadi)."""
-    fns = system.leg.casadi()
     q, v, mu4 = s[Q], s[V], s[MU]
-    J = fns["J"](q)
-    z = fns["fk"](q)
+    J = model.J(q)
+    z = model.fk(q)
     dz = J @ v
     e = z_d - z
     de = dz_d - dz
     r = de + alpha * e
-    b = system.function("b")(q, v)
+    b = model.b(q, v)
     mu6 = full_mu(mu4)
     A = task_space_input_map(J, b) @ cs.diag(mu6)
     a_v = (mu_d / mu6) * a_d + k1 * (pinv_rows(A) @ r)
@@ -73,8 +72,8 @@ def error_coordinates(system: Neuroprosthesis, s, z_d, dz_d, a_d, mu_d, alpha: f
     return ErrorCoordinates(z, dz, e, de, r, a_v, e_x, mu_tilde, J)
 
 
-def task_space_inertia_sqrt(system: Neuroprosthesis, q, J):
+def task_space_inertia_sqrt(model: SymbolicModel, q, J):
     """U = chol(M) J† (3x2): Uᵀ U = (Jᵀ)† M J† = M_z, so rᵀ M_z r = ‖U r‖²."""
-    M = system.leg.casadi()["M"](q)
+    M = model.M(q)
     J_pinv = J.T @ cs.inv(J @ J.T)
     return cs.chol(M) @ J_pinv

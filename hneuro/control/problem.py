@@ -42,29 +42,32 @@ from hneuro.control.coordinates import error_coordinates, task_space_inertia_sqr
 from hneuro.io.names import ANKLE_MUSCLES
 from hneuro.io.scenario import ControllerSettings
 from hneuro.model.layout import MUSCLE, NA, NQ, NS, Q, V, activation_of, fatigue_of
-from hneuro.model.system import Neuroprosthesis
+from hneuro.model.system import Neuroprosthesis, SymbolicModel
 from hneuro.solvers.description import OcpDescription, rk4_step
 
 FATIGUE_ROW_SCALE = 100.0  # h₂, h₃ live on a 0.002 scale; bring their rows near unit size
 
 
 class ParamLayout:
-    """Names and slices of the per-interval parameter vector p (np = 39).
+    """Names and slices of the per-interval parameter vector p (39 + the subject's numbers).
 
     The obstacle is (zc, radius ρ, shape P = [[p₁₁, p₁₂], [p₁₂, p₂₂]] stored as (p₁₁, p₁₂,
     p₂₂)): a disc has P = I (:mod:`hneuro.model.obstacle`); ``obstacle_on`` 0 turns its row
     into 1 ≥ 0, a swing without an obstacle. ``accel_bias`` (rad/s², per joint) is added to
-    the model's q̈: the bias observer's estimate of the model error (0: the paper's model)."""
+    the model's q̈: the bias observer's estimate of the model error (0: the paper's model).
+    ``subject`` (last, ``n_subject`` long): the model subject's numbers θ
+    (:class:`~hneuro.model.numbers.SubjectNumbers`), the same on every interval: they are
+    inputs, not constants, so one compiled OCP serves every subject of a structure."""
 
     FIELDS = (("zd0", 2), ("dzd0", 2), ("ad0", 6), ("zd1", 2), ("dzd1", 2), ("ad1", 6),
               ("zc", 2), ("radius", 1), ("gamma1", 1), ("gamma23", 1), ("beta", 1),
               ("rho", 1), ("fatigue_on", 1), ("mu0_pf", 1), ("mu0_df", 1), ("xi_decay", 1),
               ("discrete", 1), ("shape", 3), ("obstacle_on", 1), ("accel_bias", NQ))
 
-    def __init__(self):
+    def __init__(self, n_subject: int = 0):
         self.slices: dict[str, slice] = {}
         i = 0
-        for name, n in self.FIELDS:
+        for name, n in (*self.FIELDS, ("subject", n_subject)):
             self.slices[name] = slice(i, i + n)
             i += n
         self.size = i
@@ -73,7 +76,7 @@ class ParamLayout:
         return {k: p[s] for k, s in self.slices.items()}
 
 
-LAYOUT = ParamLayout()
+LAYOUT = ParamLayout()  # the fields' slices; a problem's own layout adds its subject block
 
 
 def _hermite(p0, v0, p1, v1, s, dt):
@@ -126,7 +129,7 @@ class OcpSymbols:
     ``s``: the nominal state [q, q̇, a, μ] (NS = 16) at the interval's start, or at the sub-step
     for the path rows; ``u_all``: the decision [u (NA = 6), ω (``n_omega``)], with ``u`` the
     actuator inputs [-] and ``omega`` robust-relaxed's decay multipliers [-] its two parts;
-    ``p``: the per-interval parameters (:data:`LAYOUT`, np = 39) and ``P`` their named slices;
+    ``p``: the per-interval parameters (``layout``) and ``P`` their named slices;
     ``s_end``: the state at the interval's end; ``s_prev``: the state one sub-step earlier
     (the discrete form); ``frac``: normalized time inside the interval [-], in [0, 1].
     """
@@ -142,37 +145,37 @@ class OcpSymbols:
     P: dict[str, cs.SX]
 
 
-def ocp_symbols(n_omega: int) -> OcpSymbols:
-    """Fresh symbols for an OCP with ``n_omega`` decay multipliers (0, or N_BARRIERS)."""
+def ocp_symbols(n_omega: int, layout: ParamLayout) -> OcpSymbols:
+    """Fresh symbols for an OCP with ``n_omega`` decay multipliers (0, or N_BARRIERS) and the
+    parameters of ``layout``."""
     # Created in this order since the first OCP: the order names the inputs of every Function
     # and so belongs to the generated C that the codegen cache is keyed by.
     s = cs.SX.sym("s", NS)
     u_all = cs.SX.sym("u", NA + n_omega)
-    p = cs.SX.sym("p", LAYOUT.size)
+    p = cs.SX.sym("p", layout.size)
     return OcpSymbols(s=s, u_all=u_all, u=u_all[:NA], omega=u_all[NA:], p=p,
                       s_end=cs.SX.sym("s_end", NS), s_prev=cs.SX.sym("s_prev", NS),
-                      frac=cs.SX.sym("frac"), P=LAYOUT.split(p))
+                      frac=cs.SX.sym("frac"), P=layout.split(p))
 
 
 class CoordinateMap:
     """The paper's error coordinates (:func:`error_coordinates`) of a state against a reference
     sample (z_d [m], ż_d [m/s], a_d [-]), with the problem's μ_d, α [1/s] and k₁ bound."""
 
-    def __init__(self, system: Neuroprosthesis, settings: ControllerSettings, mu_d: cs.DM):
-        self.system, self.settings, self.mu_d = system, settings, mu_d
+    def __init__(self, model: SymbolicModel, settings: ControllerSettings, mu_d: cs.DM):
+        self.model, self.settings, self.mu_d = model, settings, mu_d
 
     def __call__(self, state, zd, dzd, ad):
         c = self.settings
-        return error_coordinates(self.system, state, zd, dzd, ad, self.mu_d, c.alpha, c.k1)
+        return error_coordinates(self.model, state, zd, dzd, ad, self.mu_d, c.alpha, c.k1)
 
 
-def ode_function(system: Neuroprosthesis, sym: OcpSymbols) -> cs.Function:
+def ode_function(model: SymbolicModel, sym: OcpSymbols) -> cs.Function:
     """(x, u, p, s) -> ṡ: the model's ODE on the actuator inputs, plus the bias observer's
     estimate of its q̈ error [rad/s²] (parameter ``accel_bias``). ω and s do not enter: the
     OCP's ODE signature is the same for every structure."""
-    ode = system.function("ode")
     bias = cs.vertcat(cs.DM.zeros(NQ), sym.P["accel_bias"], cs.DM.zeros(NS - 2 * NQ))
-    return cs.Function("ode", [sym.s, sym.u_all, sym.p, sym.frac], [ode(sym.s, sym.u) + bias],
+    return cs.Function("ode", [sym.s, sym.u_all, sym.p, sym.frac], [model.ode(sym.s, sym.u) + bias],
                        ["x", "u", "p", "s"], ["xdot"])
 
 
@@ -194,12 +197,12 @@ def stage_function(coords: CoordinateMap, settings: ControllerSettings,
                        ["x", "u", "p", "x_end"], ["r"])
 
 
-def terminal_function(system: Neuroprosthesis, coords: CoordinateMap,
+def terminal_function(model: SymbolicModel, coords: CoordinateMap,
                       sym: OcpSymbols) -> cs.Function:
     """(x, p) -> rN with ½‖rN‖² = V, the reference taken at the end of the last interval."""
     P = sym.P
     eN = coords(sym.s, P["zd1"], P["dzd1"], P["ad1"])
-    U = task_space_inertia_sqrt(system, sym.s[Q], eN.J)
+    U = task_space_inertia_sqrt(model, sym.s[Q], eN.J)
     # The solvers minimize ½‖residual‖², so this residual gives V itself (Section IV), not V/2.
     rN = cs.vertcat(eN.e, U @ eN.r, eN.e_x, eN.mu_tilde)
     return cs.Function("terminal_residual", [sym.s, sym.p], [rN], ["x", "p"], ["rN"])
@@ -211,21 +214,20 @@ def obstacle_shape(P: dict[str, cs.SX]) -> cs.SX:
     return cs.vertcat(cs.horzcat(p11, p12), cs.horzcat(p12, p22))
 
 
-def barrier_values(system: Neuroprosthesis, settings: ControllerSettings, sym: OcpSymbols,
+def barrier_values(model: SymbolicModel, settings: ControllerSettings, sym: OcpSymbols,
                    shape: cs.SX, state, when) -> list[tuple]:
     """[(h, ḣ, ξ)] of the three barriers at ``state`` and normalized interval time ``when``:
     the obstacle's (h₁ [m²], ḣ₁ [m²/s], ξ₁ [m²/s]), then the pf and df fatigue's (hᵢ [-],
     ḣᵢ [1/s], ξᵢ [1/s]). The reference's velocity ż_d at ``when`` enters ξ₁ (Hermite)."""
     c, P = settings, sym.P
-    leg = system.leg.casadi()
-    fk, J = leg["fk"], leg["J"]
-    fat = system.fatigue
+    fk, J = model.fk, model.J
+    fat = model.fatigue
     _, dzd = _hermite(P["zd0"], P["dzd0"], P["zd1"], P["dzd1"], when, c.dt_s)
     z, dz = fk(state[Q]), J(state[Q]) @ state[V]
     # ε is structure, not a parameter: with ε = 0 the graph is the model toe's, unchanged
     h1, h1_dot = obstacle_barrier(z, dz, P["zc"], P["radius"], shape, c.length_uncertainty)
     out = [(h1, h1_dot, obstacle_robust_term(z, dzd - dz, P["zc"], shape))]
-    _, _, mu_rate = system.side_rates(state, sym.u)
+    _, _, mu_rate = model.side_rates(state, sym.u)
     for m in ANKLE_MUSCLES:
         i = MUSCLE[m]
         mu_m, a_m = fatigue_of(state, m), activation_of(state, m)
@@ -263,7 +265,7 @@ def barrier_rows(settings: ControllerSettings, sym: OcpSymbols, now: list[tuple]
     return cs.vertcat(*rows, *backing)
 
 
-def path_function(system: Neuroprosthesis, settings: ControllerSettings, sym: OcpSymbols, *,
+def path_function(model: SymbolicModel, settings: ControllerSettings, sym: OcpSymbols, *,
                   relaxed: bool, backed: bool) -> cs.Function:
     """(x, u, p, s, x_prev) -> c ≥ 0: the barrier rows at the sub-step time s = frac ∈ (0, 1].
 
@@ -273,8 +275,8 @@ def path_function(system: Neuroprosthesis, settings: ControllerSettings, sym: Oc
     (robust-relaxed, HPIPM)."""
     c = settings
     shape = obstacle_shape(sym.P)
-    now = barrier_values(system, c, sym, shape, sym.s, sym.frac)
-    before = barrier_values(system, c, sym, shape, sym.s_prev, sym.frac - 1.0 / c.substeps)
+    now = barrier_values(model, c, sym, shape, sym.s, sym.frac)
+    before = barrier_values(model, c, sym, shape, sym.s_prev, sym.frac - 1.0 / c.substeps)
     rows = barrier_rows(c, sym, now, before, relaxed=relaxed, backed=backed)
     if c.enforce == "nodes":  # a sub-step row becomes 1 ≥ 0: always met, no gradient
         rows = cs.if_else(sym.frac >= 1.0 - 1e-9, rows, cs.DM.ones(rows.numel()))
@@ -322,14 +324,17 @@ def build_problem(system: Neuroprosthesis, settings: ControllerSettings,
     # body: the derivative functions are compiled to C (with FMA), so a reordered or reshaped
     # graph would change results at rounding level and miss the codegen cache.
     n_omega = N_BARRIERS if relaxed else 0
-    sym = ocp_symbols(n_omega)
-    coords = CoordinateMap(system, settings, cs.DM(mu_d))
+    layout = ParamLayout(system.numbers.size)
+    sym = ocp_symbols(n_omega, layout)
+    model = system.symbolic(sym.P["subject"])
+    coords = CoordinateMap(model, settings, cs.DM(mu_d))
     description = assemble_description(
-        system, settings, ode=ode_function(system, sym),
+        system, settings, ode=ode_function(model, sym),
         stage=stage_function(coords, settings, sym),
-        terminal=terminal_function(system, coords, sym),
-        path=path_function(system, settings, sym, relaxed=relaxed, backed=backed),
+        terminal=terminal_function(model, coords, sym),
+        path=path_function(model, settings, sym, relaxed=relaxed, backed=backed),
         n_omega=n_omega, backed=backed)
-    return MpcProblem(description=description, layout=LAYOUT,
-                      a_v=virtual_input_function(coords, sym.s), settings=settings,
+    own = CoordinateMap(system.symbolic(), settings, cs.DM(mu_d))  # reports: the subject's own
+    return MpcProblem(description=description, layout=layout,
+                      a_v=virtual_input_function(own, sym.s), settings=settings,
                       relaxed=relaxed, backed=backed)

@@ -46,8 +46,8 @@ def full_mu(mu4):
     return cs.vertcat(1.0, mu4[0], mu4[1], 1.0, mu4[2], mu4[3])
 
 
-def activation_time_constants(subject: Subject) -> np.ndarray:
-    """T_act [s] per actuator, ACTUATORS order."""
+def activation_time_constants(subject: Subject) -> list:
+    """T_act [s] per actuator, ACTUATORS order (numbers, or casadi values for a symbolic
+    subject: :class:`hneuro.model.system.SymbolicModel`)."""
     m, t_motor = subject.muscles, subject.exoskeleton.motor_T_act_s
-    return np.array([t_motor, m["kf"].T_act_s, m["ke"].T_act_s, t_motor, m["pf"].T_act_s,
-                     m["df"].T_act_s])
+    return [t_motor, m["kf"].T_act_s, m["ke"].T_act_s, t_motor, m["pf"].T_act_s, m["df"].T_act_s]

@@ -14,11 +14,16 @@ the matching 2x3 block of the frame's linear Jacobian in the world-aligned frame
 from __future__ import annotations
 
 import functools
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as cs
 import numpy as np
 import pinocchio as pin
+from adam.casadi.casadi_like import SpatialMath
+from adam.core import RBDAlgorithms
+from adam.model import Inertia, Inertial, Model, Pose
+from adam.model.std_factories.std_model import URDFModelFactory
 
 from hneuro.io.errors import ConfigError
 from hneuro.io.subject import Subject
@@ -158,6 +163,15 @@ class Leg:
         pot = pin.computePotentialEnergy(self.model, self.data, q)
         return float(kin + pot)
 
+    def moved_link(self, joint: int) -> str:
+        """The URDF link that joint ``joint`` (1: hip, 2: knee, 3: ankle) moves."""
+        frames = self.model.frames
+        for f in frames:
+            if (f.type == pin.FrameType.BODY and f.parentJoint == joint
+                    and frames[f.parentFrame].type == pin.FrameType.JOINT):
+                return f.name
+        return self.joint_names[joint - 1]
+
     @property
     def total_mass(self) -> float:
         """Mass of the moving segments [kg]."""
@@ -172,69 +186,139 @@ class Leg:
                  f"(forward, up); gravity {GRAVITY} m/s² along -{self._up_axis}"]
         for i, name in enumerate(self.joint_names, start=1):
             inertia = self.model.inertias[i]
-            lines.append(f"  {name:>6}: body mass {inertia.mass:7.3f} kg, COM "
-                         f"{np.array2string(inertia.lever, precision=4)} m")
+            # The body a joint moves is its child link (the thigh for the hip), with every
+            # locked link below it folded in.
+            lines.append(f"  {self.moved_link(i):>6} (moved by the {name}): mass "
+                         f"{inertia.mass:7.3f} kg, centre of mass "
+                         f"{np.array2string(inertia.lever, precision=4)} m in the joint's frame")
         return "\n".join(lines)
 
     # ------------------------------------------------------------------ symbolic (casadi)
     @functools.cached_property
-    def _casadi(self) -> dict[str, cs.Function]:
-        q = cs.SX.sym("q", 3)
-        v = cs.SX.sym("v", 3)
-        M, h, p, Jlin, Jdv = self._symbolic(q, v)
+    def _parametric(self) -> tuple[RigidBodyNumbers, dict[str, cs.Function]]:
+        q, v = cs.SX.sym("q", 3), cs.SX.sym("v", 3)
+        numbers, theta, (M, h, p, Jlin, Jdv) = _symbolic(self, q, v)
         P = cs.DM(self.plane)
+        fns = {
+            "M": cs.Function("M", [q, theta], [M], ["q", "theta"], ["M"]),
+            "h": cs.Function("h", [q, v, theta], [h], ["q", "v", "theta"], ["h"]),
+            "fk": cs.Function("fk", [q, theta], [P @ p], ["q", "theta"], ["z"]),
+            "J": cs.Function("J", [q, theta], [P @ Jlin], ["q", "theta"], ["J"]),
+            "Jdot_v": cs.Function("Jdot_v", [q, v, theta], [P @ Jdv], ["q", "v", "theta"],
+                                  ["Jdot_v"]),
+        }
+        return numbers, fns
+
+    @property
+    def numbers(self) -> RigidBodyNumbers:
+        """The rigid-body numbers of this leg's URDF (masses, centres of mass, inertias, joint
+        placements) in the order the parametric Functions take them."""
+        return self._parametric[0]
+
+    def casadi_parametric(self) -> dict[str, cs.Function]:
+        """casadi Functions ``M``, ``h``, ``fk``, ``J``, ``Jdot_v`` with the rigid-body numbers
+        θ (:attr:`numbers`) as their last input: the same graph for every leg of one structure
+        (URDF topology, joint axes and orientations), so one compiled derivative serves all."""
+        return self._parametric[1]
+
+    @functools.cached_property
+    def _casadi(self) -> dict[str, cs.Function]:
+        theta = cs.DM(self.numbers.values)
+        q, v = cs.SX.sym("q", 3), cs.SX.sym("v", 3)
+        fns = self.casadi_parametric()
         return {
-            "M": cs.Function("M", [q], [M], ["q"], ["M"]),
-            "h": cs.Function("h", [q, v], [h], ["q", "v"], ["h"]),
-            "fk": cs.Function("fk", [q], [P @ p], ["q"], ["z"]),
-            "J": cs.Function("J", [q], [P @ Jlin], ["q"], ["J"]),
-            "Jdot_v": cs.Function("Jdot_v", [q, v], [P @ Jdv], ["q", "v"], ["Jdot_v"]),
+            "M": cs.Function("M", [q], [fns["M"](q, theta)], ["q"], ["M"]),
+            "h": cs.Function("h", [q, v], [fns["h"](q, v, theta)], ["q", "v"], ["h"]),
+            "fk": cs.Function("fk", [q], [fns["fk"](q, theta)], ["q"], ["z"]),
+            "J": cs.Function("J", [q], [fns["J"](q, theta)], ["q"], ["J"]),
+            "Jdot_v": cs.Function("Jdot_v", [q, v], [fns["Jdot_v"](q, v, theta)], ["q", "v"],
+                                  ["Jdot_v"]),
         }
 
     def casadi(self) -> dict[str, cs.Function]:
         """casadi Functions ``M``, ``h``, ``fk``, ``J``, ``Jdot_v``, same signatures as the numeric
-        methods. Built once per leg."""
+        methods: the parametric ones at this leg's own numbers. Built once per leg."""
         return self._casadi
 
     @property
     def casadi_backend(self) -> str:
-        return "pinocchio.casadi" if _cpin() is not None else "adam"
-
-    def _symbolic(self, q, v):
-        cpin = _cpin()
-        if cpin is not None:  # conda builds of Pinocchio carry the casadi module
-            cmodel = cpin.Model(self.model)
-            cdata = cmodel.createData()
-            M = cpin.crba(cmodel, cdata, q)
-            M = cs.triu(M) + cs.triu(M, False).T
-            h = cpin.rnea(cmodel, cdata, q, v, cs.SX.zeros(3))
-            cpin.forwardKinematics(cmodel, cdata, q, v, cs.SX.zeros(3))
-            cpin.updateFramePlacements(cmodel, cdata)
-            p = cdata.oMf[self.frame_id].translation
-            Jlin = cpin.computeFrameJacobian(cmodel, cdata, q, self.frame_id,
-                                             pin.LOCAL_WORLD_ALIGNED)[:3, :]
-            Jdv = cpin.getFrameClassicalAcceleration(cmodel, cdata, self.frame_id,
-                                                     pin.LOCAL_WORLD_ALIGNED).linear
-            return M, h, p, Jlin, Jdv
-        from adam.casadi import KinDynComputations
-
-        kd = KinDynComputations(self.urdf, list(self.joint_names),
-                                gravity=np.concatenate([self.gravity, np.zeros(3)]))
-        # adam is floating-base only: identity base, zero base velocity, take the joint block.
-        H = cs.SX.eye(4)
-        vb = cs.SX.zeros(6)
-        M = kd.mass_matrix(H, q)[6:, 6:]
-        h = kd.bias_force(H, q, vb, v)[6:]
-        p = kd.forward_kinematics(self.endpoint_frame, H, q)[:3, 3]
-        Jlin = kd.jacobian(self.endpoint_frame, H, q)[:3, 6:]
-        Jdv = kd.jacobian_dot(self.endpoint_frame, H, q, vb, v)[:3, 6:] @ v
-        return M, h, p, Jlin, Jdv
+        return "adam"
 
 
-def _cpin():
-    try:
-        import pinocchio.casadi as cpin
-    except ImportError:
-        return None
-    return cpin
+@dataclass(frozen=True)
+class RigidBodyNumbers:
+    """The numbers of a URDF that the rigid-body Functions take as inputs: per joint its
+    origin's translation [m], per link with an inertial its mass [kg], centre of mass [m] and
+    rotational inertia about it (ixx, ixy, ixz, iyy, iyz, izz) [kg·m²]. Orientations, axes and
+    the tree are structure: they stay constants of the graph."""
 
+    names: tuple[str, ...]
+    values: np.ndarray
+
+
+class _SymbolicNumbers(URDFModelFactory):
+    """adam's URDF factory with every number :class:`RigidBodyNumbers` lists replaced by a
+    casadi symbol, so adam's algorithms build graphs in them (θ: the symbols in the order
+    adam asked for them)."""
+
+    def __init__(self, urdf_text: str):
+        self.symbols: list[cs.SX] = []
+        self.names: list[str] = []
+        self.values: list[float] = []
+        super().__init__(urdf_text, SpatialMath())
+
+    def _take(self, prefix: str, labels: tuple[str, ...], values) -> cs.SX:
+        self.names += [f"{prefix}.{label}" for label in labels]
+        self.values += [float(x) for x in values]
+        new = [cs.SX.sym(f"theta_{len(self.symbols) + k}") for k in range(len(labels))]
+        self.symbols += new
+        return cs.vertcat(*new)
+
+    @property
+    def theta(self) -> cs.SX:
+        return cs.vertcat(*self.symbols)
+
+    def build_joint(self, joint):
+        j = super().build_joint(joint)
+        xyz = self._take(f"joint.{joint.name}.origin", ("x", "y", "z"), joint.origin.xyz)
+        j.origin = Pose.build(xyz=xyz, rpy=joint.origin.rpy, math=self.math)
+        return j
+
+    def build_link(self, link):
+        lk = super().build_link(link)
+        inertial = link.inertial
+        if inertial is None:
+            return lk
+        i = inertial.inertia
+        t = self._take(f"link.{link.name}", _INERTIAL_LABELS,
+                       [inertial.mass, *inertial.origin.xyz, i.ixx, i.ixy, i.ixz, i.iyy, i.iyz,
+                        i.izz])
+        m = self.math
+        lk.inertial = Inertial(
+            mass=m.asarray(t[0]),
+            inertia=Inertia.build(ixx=t[4], ixy=t[5], ixz=t[6], iyy=t[7], iyz=t[8], izz=t[9],
+                                  math=m),
+            origin=Pose.build(xyz=t[1:4], rpy=inertial.origin.rpy, math=m))
+        return lk
+
+
+_INERTIAL_LABELS = ("mass", "com_x", "com_y", "com_z", "ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def _symbolic(leg: Leg, q, v):
+    """(numbers, θ, (M, h, toe position, its linear Jacobian, J̇ v)) of ``leg`` in θ (adam).
+
+    adam is floating-base only: identity base, zero base velocity, the joint block taken."""
+    factory = _SymbolicNumbers(leg.urdf)
+    model = Model.build(factory=factory, joints_name_list=list(leg.joint_names))
+    rbd = RBDAlgorithms(model=model, math=factory.math)
+    H, vb = cs.SX.eye(4), cs.SX.zeros(6)
+    g = cs.DM(np.concatenate([leg.gravity, np.zeros(3)]))
+    M = rbd.crba(H, q)[0].array[6:, 6:]
+    h = rbd.rnea(H, q, vb, v, g).array[6:]
+    frame = leg.endpoint_frame
+    p = rbd.forward_kinematics(frame, H, q).array[:3, 3]
+    Jlin = rbd.jacobian(frame, H, q).array[:3, 6:]
+    Jdv = rbd.jacobian_dot(frame, H, q, vb, v).array[:3, 6:] @ v
+    numbers = RigidBodyNumbers(tuple(factory.names), np.array(factory.values))
+    return numbers, factory.theta, (M, h, p, Jlin, Jdv)

@@ -74,6 +74,6 @@ def passive_torque(q, v, p: Passive):
     zero if disabled."""
     if not p.enabled:
         return cs.SX.zeros(3) if isinstance(q, cs.SX) else cs.DM.zeros(3)
-    F = -riener_passive_moment(q) + cs.diag(cs.DM(p.damping)) @ v
-    # An unscaled F stays the very same expression, so compiled derivatives keep their cache key.
-    return F if p.scale == 1.0 else p.scale * F
+    # Elementwise, not diag(damping) @ v: the damping and the scale may be casadi symbols (the
+    # subject's numbers as inputs, hneuro.model.numbers).
+    return p.scale * (-riener_passive_moment(q) + cs.vertcat(*p.damping) * v)

@@ -40,6 +40,7 @@ from hneuro.model.layout import Q
 from hneuro.model.plant import Plant
 from hneuro.sim.closedloop import ClosedLoop
 from hneuro.sim.recorder import RunResult
+from hneuro.solvers.codegen import waiting
 from hneuro.solvers.transcription import build_row_map
 
 HORIZONS = (10, 20, 40, 80)
@@ -537,7 +538,13 @@ def run_bench(out_dir: str | Path, horizons=HORIZONS, peer: bool = True, peer_st
               log=print) -> dict:
     """Run the benchmark, print the rows and write ``bench.json`` and ``report.md``
     (:func:`bench_report` of the JSON as written, so the report holds nothing the JSON does
-    not). ``peer_steps``: how many steps do-mpc runs (at N = 20)."""
+    not). ``peer_steps``: how many steps do-mpc runs (at N = 20). Measures compiled code: what
+    is not cached is compiled first."""
+    with waiting():
+        return _run_bench(out_dir, horizons, peer, peer_steps, log)
+
+
+def _run_bench(out_dir: str | Path, horizons, peer: bool, peer_steps: int, log) -> dict:
     subject = load_subject(subject_path("example"))
     rows: list[dict[str, Any]] = []
     results = _bench_header(horizons, peer, peer_steps)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 
 import casadi as cs
@@ -10,8 +11,9 @@ import pytest
 
 import hneuro
 from hneuro.control.barriers import form_flags
-from hneuro.control.problem import LAYOUT, build_problem
+from hneuro.control.problem import LAYOUT, ParamLayout, build_problem
 from hneuro.io.scenario import ControllerSettings, FatigueSpec
+from hneuro.io.subject import load_subject
 from hneuro.model.layout import pack_state
 from hneuro.solvers.description import simulate
 
@@ -24,9 +26,18 @@ def problem(example_system):
     return build_problem(example_system, SETTINGS, MU_D)
 
 
+@functools.cache
+def _example_numbers() -> np.ndarray:
+    return hneuro.Neuroprosthesis(load_subject("example")).numbers.values
+
+
 def _params(N, zc=(0.1, -0.9), radius=0.04, safety="robust", fatigue=1.0):
-    P = np.zeros((N, LAYOUT.size))
-    sl = LAYOUT.slices
+    """Parameters of N intervals for the example subject (every problem here is built on it)."""
+    numbers = _example_numbers()
+    layout = ParamLayout(len(numbers))
+    P = np.zeros((N, layout.size))
+    sl = layout.slices
+    P[:, sl["subject"]] = numbers
     P[:, sl["zc"]], P[:, sl["radius"]] = zc, radius
     P[:, sl["shape"]], P[:, sl["obstacle_on"]] = (1.0, 0.0, 1.0), 1.0  # a disc
     P[:, sl["gamma1"]], P[:, sl["gamma23"]] = 1500.0, 1500.0

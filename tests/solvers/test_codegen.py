@@ -3,10 +3,12 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import casadi as cs
 import numpy as np
+import pytest
 
 from hneuro.solvers import codegen
 
@@ -36,3 +38,33 @@ def test_a_compiled_function_is_cached_and_equals_the_interpreted_one(tmp_path, 
     np.testing.assert_allclose(compiled([0.3, -2.0]).full(), fn([0.3, -2.0]).full(), rtol=1e-15)
     codegen.compile_function(fn)  # the same source: the cached object, no second file
     assert len(list(tmp_path.glob("sq_*.so"))) == 1
+
+
+def test_in_the_background_the_function_comes_back_and_the_object_follows(tmp_path,
+                                                                          monkeypatch, capsys):
+    """Mode ``background``: the uncompiled Function at once, one line on stderr, and the shared
+    object written by a detached compile that the next call finds."""
+    monkeypatch.setenv("HNEURO_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("HNEURO_CODEGEN", "background")
+    if not codegen.codegen_enabled():
+        return
+    x = cs.SX.sym("x", 2)
+    fn = cs.Function("bg", [x], [cs.vertcat(x[0] * x[1], cs.cos(x[1]))])
+    assert codegen.compile_function(fn) is fn
+    assert "in the background" in capsys.readouterr().err
+    assert codegen.compile_function(fn) is fn  # still compiling: no second compile is started
+    deadline = time.monotonic() + 120.0
+    while not list(tmp_path.glob("bg_*.so")) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    while list(tmp_path.glob("bg_*.lock")) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert [p.suffix for p in tmp_path.iterdir()] == [".so"]  # no source, partial or lock left
+    compiled = codegen.compile_function(fn)
+    assert compiled.is_a("External")
+    np.testing.assert_allclose(compiled([0.3, -2.0]).full(), fn([0.3, -2.0]).full(), rtol=1e-15)
+
+
+def test_an_unknown_mode_is_refused(monkeypatch):
+    monkeypatch.setenv("HNEURO_CODEGEN", "sometimes")
+    with pytest.raises(ValueError, match="HNEURO_CODEGEN"):
+        codegen.codegen_mode()
