@@ -5,12 +5,19 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from hneuro.io.atomic import write_text_atomic
 from hneuro.io.errors import ConfigError
 from hneuro.io.names import SAFETY_FORMS, SOLVERS
+from hneuro.io.settings import SCENARIO
 
 
 def _cmd_urdf(args) -> int:
@@ -98,16 +105,19 @@ def _cmd_run(args) -> int:
     result = loop.run(on_step=on_step)
     out = result.save(args.out)
     s = result.summary
+    from hneuro.viz.plots import plot_run
+    from hneuro.viz.rundata import load_run
+    from hneuro.viz.summary import run_summary_text
+
+    # a few seconds of matplotlib after the swing: say so, or the command looks hung; a
+    # diverged swing gets its figures too, they show where it went wrong
+    print("writing figures and report.html …", flush=True)
+    plot_run(load_run(out), out)
+    print(run_summary_text(s, folder=out))
     if s["status"] != "ok":
         print(f"hneuro: error: {s['error']}; the partial trajectory is in {out}",
               file=sys.stderr)
         return 1
-    on = "" if s["plant_subject"] == subject.name else f" on {s['plant_subject']}"
-    print(f"{subject.name}{on} {s['safety']}/{s['solver']}: collided={s['collided']} "
-          f"min_clearance={1000 * s['min_clearance_m']:+.1f} mm reached={s['reached_target']} "
-          f"final_error={1000 * s['final_error_m']:.1f} mm min_mu_df={s['min_mu']['df']:.5f} "
-          f"solve median={1000 * s['solve_time_s']['median']:.1f} ms "
-          f"failures={s['solver_failures']} -> {out}")
     return 0
 
 
@@ -125,12 +135,14 @@ def _cmd_walk(args) -> int:
     result = w.run(seed=args.seed)
     out = result.save(args.out)
     s = result.summary
-    below = ", ".join(f"{m} at step {k}" for m, k in s.first_step_below_mu0.items()
-                      if k is not None) or "never"
-    print(f"{s.subject} {s.safety}/{s.solver}: {s.steps_walked}/{s.steps} steps, "
-          f"{s.collisions} collided, {s.reached} reached; min mu_df={s.min_mu['df']:.5f} "
-          f"(mu0 {s.mu0['df']:g}), below mu0: {below}; {s.simulated_time_s:.1f} s walked in "
-          f"{s.wall_time_s:.1f} s -> {out}")
+    from hneuro.io.sessionfolder import read_session
+    from hneuro.viz.session_figures import plot_session
+    from hneuro.viz.summary import session_summary_text
+
+    print("writing figures and report.html …", flush=True)  # seconds: not a hang
+    session = read_session(out)  # the figures and the summary read what was written
+    plot_session(session, out)
+    print(session_summary_text(session.summary, session.steps, folder=out))
     return 0 if s.steps_walked == s.steps else 1
 
 
@@ -186,17 +198,70 @@ def _cmd_report(args) -> int:
     return 0
 
 
+class _HtmlOnlyWindow:
+    """A meshcat viewer window that answers in this process, for ``hneuro view --html``.
+
+    meshcat 0.3.2 writes its static HTML only in its server, so ``replay(open_server=False)``
+    still starts one, prints its URL and stops it after the file is written. This window hands
+    each command to that server's own handler (``ZMQWebSocketBridge.handle_zmq``) on a bridge
+    that owns no socket or port: the same scene tree and the same HTML, with no server.
+    """
+
+    server_proc = None  # what viz.scene.stop_server looks for: nothing to stop
+    web_url = None
+
+    def __init__(self) -> None:
+        from types import SimpleNamespace
+
+        from meshcat.servers.tree import SceneTree
+        from meshcat.servers.zmqserver import ZMQWebSocketBridge
+
+        self._replies: list[bytes] = []
+        bridge = object.__new__(ZMQWebSocketBridge)  # its __init__ binds ports
+        bridge.tree = SceneTree()
+        bridge.websocket_pool = set()  # no browser to forward the commands to
+        bridge.zmq_socket = SimpleNamespace(send=self._replies.append)  # its answers
+        self._bridge = bridge
+
+    def send(self, command: Any) -> None:
+        import umsgpack
+
+        data = command.lower()
+        self._bridge.handle_zmq([data["type"].encode(), data["path"].encode(),
+                                 umsgpack.packb(data)])
+
+    def get_scene(self) -> str:
+        self._bridge.handle_zmq([b"get_scene"])
+        return self._replies.pop().decode("utf-8")
+
+
+@contextmanager
+def _html_only() -> Iterator[None]:
+    """Every meshcat Visualizer made inside draws into an :class:`_HtmlOnlyWindow`."""
+    import meshcat
+
+    real = meshcat.Visualizer
+    meshcat.Visualizer = lambda *a, **kw: real(*a, **{**kw, "window": _HtmlOnlyWindow()})
+    try:
+        yield
+    finally:
+        meshcat.Visualizer = real
+
+
 def _cmd_view(args) -> int:
+    from contextlib import nullcontext
+
     from hneuro.io.sessionfolder import is_session, read_session
     from hneuro.viz.rundata import load_run
     from hneuro.viz.scene import replay, replay_session
 
-    if is_session(args.run_dir):  # a session folder (hneuro walk): all its swings in turn
-        shown = replay_session(read_session(args.run_dir), html_path=args.html,
-                               open_server=args.html is None)
-    else:
-        shown = replay(load_run(args.run_dir), html_path=args.html,
-                       open_server=args.html is None)
+    with _html_only() if args.html else nullcontext():
+        if is_session(args.run_dir):  # a session folder (hneuro walk): all its swings in turn
+            shown = replay_session(read_session(args.run_dir), html_path=args.html,
+                                   open_server=args.html is None)
+        else:
+            shown = replay(load_run(args.run_dir), html_path=args.html,
+                           open_server=args.html is None)
     if args.html:
         print(f"wrote {args.html} (self-contained, opens offline)")
     else:
@@ -227,18 +292,27 @@ def _cmd_plot(args) -> int:
 
 
 def _cmd_schema(args) -> int:
-    from hneuro.io.settings import SCHEMAS, markdown_block, text_table
+    import json
 
+    from hneuro.io.settings import SCHEMAS, json_schema, markdown_block, text_table
+
+    if args.markdown:
+        raise ConfigError(None, "--markdown", "replaced by --format markdown")
     names = [args.kind] if args.kind else list(SCHEMAS)
+    if args.format == "json":  # one document, {kind: schema}, whether one kind or all
+        print(json.dumps({n: json_schema(SCHEMAS[n]) for n in names}, indent=2,
+                         ensure_ascii=False))
+        return 0
+    width = shutil.get_terminal_size((100, 24)).columns  # $COLUMNS, the terminal, else 100
     for i, name in enumerate(names):
         if i:
             print()
-        if args.markdown:  # the README's tables, marker comments included
+        if args.format == "markdown":  # the README's tables, marker comments included
             print(markdown_block(SCHEMAS[name]))
         else:
             if len(names) > 1:
                 print(f"# {SCHEMAS[name].title}")
-            print(text_table(SCHEMAS[name]))
+            print(text_table(SCHEMAS[name], width))
     return 0
 
 
@@ -275,6 +349,23 @@ def _cmd_examples(args) -> int:
 # A subject is resolved (and a bad one reported in one line) by load_subject, not by argparse.
 _SUBJECT_HELP = "subject TOML file, or the name of a bundled one (hneuro examples)"
 
+# What each solver is for, as controller.solver's declaration says (hneuro.io.settings).
+_SOLVER_USE = {"ipopt": "each step's NLP solved to convergence",
+               "rti": "one SQP iteration on HPIPM per step, real time"}
+
+
+def _solver_help(default: str | None) -> str:
+    """``--solver``'s help: the default first, then what the other is for. ``default`` None:
+    the scenario's, named from controller.solver's declared default, so a change of that
+    default changes this text too."""
+    if default is None:
+        base = SCENARIO.default("controller.solver")
+        said = f"default: the scenario's [controller] solver, {base} unless it sets one"
+    else:
+        base, said = default, f"default: {default}"
+    order = [base, *(s for s in SOLVERS if s != base)]
+    return f"the OCP solver ({said}). " + "; ".join(f"{s}: {_SOLVER_USE[s]}" for s in order)
+
 
 def _positive_int(text: str) -> int:
     try:
@@ -286,150 +377,109 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _loop_arguments(p: argparse.ArgumentParser, *, solver: str, seed_help: str) -> None:
-    """The arguments of a closed loop, shared by ``run`` and ``walk``."""
-    p.add_argument("subject", help=_SUBJECT_HELP)
-    p.add_argument("--scenario", default=None,
-                   help="scenario TOML file or bundled name: each swing's controller, "
-                        "disturbance, fatigue floors")
-    p.add_argument("--plant-subject", default=None, metavar="PERSON",
-                   help="the person the plant simulates (a subject file or bundled name; "
-                        "default SUBJECT, the controller's model); a scenario [mismatch] "
-                        "applies to it")
-    p.add_argument("--safety", choices=SAFETY_FORMS, default=None,
-                   help="safety form (default: the scenario's [controller] safety)")
-    p.add_argument("--no-fatigue-cbf", action="store_true", help="drop the fatigue ZCBFs")
-    p.add_argument("--solver", choices=SOLVERS, default=solver,
-                   help="ipopt: each step's NLP solved to convergence; rti: one SQP iteration "
-                        "on HPIPM per step, real time (default: "
-                        f"{solver or 'the scenario' + chr(39) + 's [controller] solver'})")
-    p.add_argument("--no-disturbance", action="store_true",
-                   help="switch the scenario's disturbance off")
-    p.add_argument("--seed", type=int, default=None, help=seed_help)
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="set any scenario key (hneuro schema scenario), e.g. --set "
-                        "controller.gamma_obstacle=30; repeatable")
+# ----------------------------------------------------------------------------- output paths
+def _has_files(*names: str) -> Callable[[Path], bool]:
+    return lambda folder: all((folder / n).is_file() for n in names)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="hneuro", description="Robust MPC with zeroing CBFs for a hybrid neuroprosthesis.")
-    sub = parser.add_subparsers(dest="command", required=True)
-    _file_commands(sub)
-    _loop_commands(sub)
-    _study_commands(sub)
-    _output_commands(sub)
-    return parser
+def _has_any(*names: str) -> Callable[[Path], bool]:
+    return lambda folder: any((folder / n).is_file() for n in names)
 
 
-def _file_commands(sub) -> None:
-    """The commands about files: a subject's URDF and model, the examples, the schema."""
-    p = sub.add_parser("urdf", help="write a subject's URDF")
-    p.add_argument("subject", help=_SUBJECT_HELP)
-    p.add_argument("-o", "--output", required=True, help="output URDF path")
-    p.set_defaults(func=_cmd_urdf, output_path=("--output", "output", False))
+def _is_run(folder: Path) -> bool:
+    from hneuro.io.runfolder import SUMMARY_FILE, TRAJECTORY_FILE
 
-    p = sub.add_parser("info", help="print a subject's model summary")
-    p.add_argument("subject", nargs="?", default="example", help=_SUBJECT_HELP)
-    p.set_defaults(func=_cmd_info)
-
-    p = sub.add_parser("examples", help="list the bundled subjects and campaign specs")
-    p.set_defaults(func=_cmd_examples)
-
-    p = sub.add_parser("schema", help="every configuration key: type, unit, default, range")
-    p.add_argument("kind", nargs="?", choices=("subject", "scenario", "campaign", "session"),
-                   help="one kind of file (default: all four)")
-    p.add_argument("--markdown", action="store_true", help="as the README's tables")
-    p.set_defaults(func=_cmd_schema)
+    return _has_files(SUMMARY_FILE, TRAJECTORY_FILE)(folder)
 
 
-def _loop_commands(sub) -> None:
-    """The commands that run the closed loop: one swing, a walking session."""
-    p = sub.add_parser("run", help="one closed-loop swing; writes summary.json, trajectory.csv")
-    _loop_arguments(p, solver=None, seed_help="draw random disturbance phases from this seed")
-    p.add_argument("--view", action="store_true", help="stream the run to meshcat")
-    p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.set_defaults(func=_cmd_run, output_path=("--out", "out", True))
+def _is_session(folder: Path) -> bool:
+    from hneuro.io.sessionfolder import is_session
 
-    p = sub.add_parser("walk", help="a session of many swings, fatigue carried over: "
-                                    "steps.csv, session.json, a run folder per swing")
-    _loop_arguments(p, solver="rti", seed_help="swing k draws random disturbance phases from "
-                                               "(SEED, k)")
-    p.add_argument("--session", default=None,
-                   help="session TOML file or bundled name (default: 20 steps over the "
-                        "scenario's obstacle)")
-    p.add_argument("--steps", type=_positive_int, default=None,
-                   help="swings to walk (default: the session's walk.steps)")
-    p.add_argument("--out", type=Path, required=True, help="session folder")
-    p.set_defaults(func=_cmd_walk, output_path=("--out", "out", True))
+    return is_session(folder)
 
 
-
-def _study_commands(sub) -> None:
-    """The paper's experiment, the bench, campaigns and their reports."""
-    p = sub.add_parser("paper", help="the paper's Section V experiment, figures and sweeps")
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--solver", choices=SOLVERS, default="ipopt")
-    p.add_argument("--quick", action="store_true", help="two points per sweep instead of six")
-    p.set_defaults(func=_cmd_paper, output_path=("--out", "out", True))
-
-    p = sub.add_parser("bench", help="per-step cost of Ipopt, RTI and the acados and do-mpc peers")
-    p.add_argument("--out", type=Path, default=Path("out/bench"))
-    p.add_argument("--horizons", default="10,20,40,80",  # hneuro.studies.bench.HORIZONS
-                   help="comma-separated N values")
-    p.add_argument("--no-peer", action="store_true", help="skip the peers (acados, do-mpc)")
-    p.add_argument("--report-only", action="store_true",
-                   help="run nothing: write OUT/report.md from OUT/bench.json")
-    p.add_argument("--docs", type=Path, default=None, metavar="MD",
-                   help="also regenerate this file's generated block from OUT/bench.json "
-                   "(docs/speed.md, with --out experiments/bench)")
-    p.set_defaults(func=_cmd_bench, output_path=("--out", "out", True))
-
-    p = sub.add_parser("campaign", help="many disturbed swings on Dask: trials.csv, report.md")
-    p.add_argument("spec", help="campaign TOML file, or the name of a bundled one")
-    p.add_argument("--out", type=Path, required=True, help="campaign folder")
-    p.add_argument("--workers", type=_positive_int, default=None,
-                   help="local Dask worker processes (default: one per CPU)")
-    p.add_argument("--scheduler", default=None,
-                   help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
-    p.add_argument("--resume", action="store_true",
-                   help="continue the campaign in --out, skipping its finished trials")
-    p.set_defaults(func=_cmd_campaign, output_path=("--out", "out", True))
-
-    p = sub.add_parser("report", help="regenerate a campaign's or the paper experiment's "
-                                      "report.md from its committed table alone")
-    p.add_argument("folder", type=Path, help="campaign folder (trials.csv or trials.csv.gz) or "
-                                             "paper folder (results.json)")
-    p.add_argument("--out", type=Path, default=None, help="report file (default FOLDER/report.md)")
-    p.set_defaults(func=_cmd_report, output_path=("--out", "out", False))
+def _is_figures(folder: Path) -> bool:
+    """What ``hneuro plot --out`` leaves: PNGs only, or the run or session folder the figures
+    belong beside (their default place)."""
+    entries = list(folder.iterdir())
+    return (all(p.is_file() and p.suffix == ".png" for p in entries)
+            or _is_run(folder) or _is_session(folder))
 
 
+@dataclass(frozen=True)
+class _Output:
+    """What a command writes at one path option, declared beside the option
+    (``set_defaults(output_path=...)``) and claimed by :func:`_claim_output` before any work.
 
-def _output_commands(sub) -> None:
-    """The commands that show a finished run or session."""
-    p = sub.add_parser("view", help="replay a run or session folder in meshcat, or export one "
-                                    "HTML file")
-    p.add_argument("run_dir", type=Path)
-    p.add_argument("--html", type=Path, default=None, help="write a self-contained HTML file")
-    p.set_defaults(func=_cmd_view, output_path=("--html", "html", False))
+    ``folder``: the output is a folder, else a file. A folder that is not empty is either a
+    previous output of the same command (``previous`` recognises its files; ``kind`` names it),
+    whose files matching ``clears`` are removed before the new ones are written, or anything
+    else, which is refused unless ``--force`` clears it. ``keep``: (option, attribute) of the
+    flag that continues a previous output instead (``--resume``), which then must be one;
+    ``refuse_previous``: without that flag a previous output is refused rather than cleared
+    (a campaign's trials are hours of work, continued far more often than replaced).
+    """
 
-    p = sub.add_parser("plot", help="write a run or session folder's figures (PNG)")
-    p.add_argument("run_dir", type=Path)
-    p.add_argument("--out", type=Path, default=None, help="folder for the PNGs (default: run)")
-    p.set_defaults(func=_cmd_plot, output_path=("--out", "out", True))
+    option: str
+    attr: str
+    folder: bool = False
+    kind: str = ""
+    previous: Callable[[Path], bool] | None = None
+    clears: str = "*"
+    keep: tuple[str, str] | None = None
+    refuse_previous: bool = False
 
 
-def _check_output(args) -> None:
-    """Refuse, before any work, an output path that cannot be what the command writes (its
-    ``output_path`` default: option, attribute, a folder?): a folder where a file already
-    stands (or the other way round), or a path below a file."""
-    if not hasattr(args, "output_path"):
-        return
-    option, attr, folder = args.output_path
-    value = getattr(args, attr)
-    if value is None:
-        return
-    path = Path(value)
+@dataclass
+class _Aside:
+    """Files moved out of an output folder before a command runs (to a hidden sibling folder,
+    a rename on the same disk): dropped once the command has written anything there, put back
+    if it wrote nothing (bad input found inside the command, Ctrl-C before the first file), so
+    that a typo never costs a previous result. ``left``: the names the folder kept."""
+
+    folder: Path
+    store: Path
+    left: frozenset[str]
+
+    def finish(self) -> None:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        if not {p.name for p in self.folder.iterdir()} - self.left:
+            for p in self.store.iterdir():
+                p.rename(self.folder / p.name)
+        shutil.rmtree(self.store, ignore_errors=True)
+
+
+def _listing(folder: Path, limit: int = 3) -> str:
+    names = sorted(p.name + ("/" if p.is_dir() else "") for p in folder.iterdir())
+    more = f" and {len(names) - limit} more" if len(names) > limit else ""
+    return ", ".join(names[:limit]) + more
+
+
+def _unsafe_to_clear(folder: Path) -> str:
+    """Why ``--force`` must not clear ``folder`` (empty: it may)."""
+    here, target = Path.cwd().resolve(), folder.resolve()
+    if target == here or target in here.parents:
+        return "it holds the current directory"
+    if target == Path.home().resolve():
+        return "it is the home directory"
+    if (target / ".git").exists():
+        return "it is a git work tree"
+    return ""
+
+
+def _move_aside(folder: Path, pattern: str) -> _Aside | None:
+    entries = list(folder.glob(pattern))
+    if not entries:
+        return None
+    store = Path(tempfile.mkdtemp(prefix=f".{folder.name}.hneuro-old-", dir=folder.parent))
+    for p in entries:
+        p.rename(store / p.name)
+    return _Aside(folder, store, frozenset(p.name for p in folder.iterdir()))
+
+
+def _check_path(option: str, path: Path, folder: bool) -> None:
+    """A path that cannot be what the command writes: a folder where a file stands (or the
+    other way round), or a path below a file."""
     if folder and path.exists() and not path.is_dir():
         raise ConfigError(None, option, f"{path} is a file; the output is a folder")
     if not folder and path.is_dir():
@@ -441,11 +491,224 @@ def _check_output(args) -> None:
             break
 
 
+def _claim_output(args: argparse.Namespace) -> _Aside | None:
+    """Check, before any work, the output path the command declares (its ``output_path``
+    default, an :class:`_Output`), and empty a folder that is to be replaced; the files
+    moved out are what :meth:`_Aside.finish` drops or restores."""
+    out: _Output | None = getattr(args, "output_path", None)
+    value = getattr(args, out.attr) if out is not None else None
+    if value is None:
+        return None
+    path = Path(value)
+    _check_path(out.option, path, out.folder)
+    if not out.folder:
+        return None
+    force = getattr(args, "force", False)
+    keep = out.keep is not None and getattr(args, out.keep[1])
+    if keep and force:
+        raise ConfigError(None, "--force", f"clears the folder that {out.keep[0]} would "
+                                           "continue; give one, not both")
+    if not path.is_dir() or not any(path.iterdir()):
+        return None
+    previous = out.previous is not None and out.previous(path)
+    if keep:
+        if not previous:
+            raise ConfigError(None, out.option, f"{path} is not a {out.kind} ({_listing(path)}); "
+                                                f"{out.keep[0]} continues one")
+        return None
+    if force:
+        why = _unsafe_to_clear(path)
+        if why:
+            raise ConfigError(None, "--force", f"will not clear {path}: {why}")
+        return _move_aside(path, "*")
+    if not previous:
+        raise ConfigError(None, out.option, f"{path} is not empty and not a {out.kind} "
+                          f"({_listing(path)}); choose another folder, or give --force to "
+                          "clear it")
+    if out.refuse_previous:
+        raise ConfigError(None, out.option, f"{path} is a {out.kind} already "
+                          f"({_listing(path)}); give {out.keep[0]} to continue it, or --force "
+                          "to clear it and start again")
+    return _move_aside(path, out.clears)
+
+
+def _out_folder(p: argparse.ArgumentParser, output: _Output, help: str, **kw: Any) -> None:
+    """The option of a command's output folder and ``--force``, its declaration beside them."""
+    p.add_argument(output.option, type=Path, metavar="FOLDER", help=help, **kw)
+    if output.refuse_previous:
+        unless = (f"a previous {output.kind} is refused ({output.keep[0]} continues it), and so "
+                  "is any other non-empty folder")
+    else:
+        unless = (f"a previous {output.kind} is replaced and any other non-empty folder "
+                  "refused")
+    p.add_argument("--force", action="store_true",
+                   help=f"clear {output.option} first, whatever it holds; without it {unless}")
+    p.set_defaults(output_path=output)
+
+
+# ----------------------------------------------------------------------------- the parser
+def _loop_arguments(p: argparse.ArgumentParser, *, solver: str | None, seed_help: str) -> None:
+    """The arguments of a closed loop, shared by ``run`` and ``walk``."""
+    p.add_argument("subject", metavar="SUBJECT", help=_SUBJECT_HELP)
+    p.add_argument("--scenario", default=None, metavar="SCENARIO",
+                   help="scenario TOML file or bundled name: each swing's controller, "
+                        "disturbance, fatigue floors (default: the paper's Section V)")
+    p.add_argument("--plant-subject", default=None, metavar="PERSON",
+                   help="the person the plant simulates (a subject file or bundled name; "
+                        "default SUBJECT, the controller's model); a scenario [mismatch] "
+                        "applies to it")
+    p.add_argument("--safety", choices=SAFETY_FORMS, default=None,
+                   help="safety form (default: the scenario's [controller] safety)")
+    p.add_argument("--no-fatigue-cbf", action="store_true",
+                   help="drop the fatigue ZCBFs (μ_pf, μ_df ≥ μ₀) from the MPC")
+    p.add_argument("--solver", choices=SOLVERS, default=solver, help=_solver_help(solver))
+    p.add_argument("--no-disturbance", action="store_true",
+                   help="switch the scenario's disturbance off")
+    p.add_argument("--seed", type=int, default=None, metavar="SEED", help=seed_help)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="set any scenario key (hneuro schema scenario), e.g. --set "
+                        "controller.gamma_obstacle=30; repeatable")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="hneuro", description="Robust MPC with zeroing CBFs for a hybrid neuroprosthesis.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                help="what to do; hneuro COMMAND -h lists its options")
+    _file_commands(sub)
+    _loop_commands(sub)
+    _study_commands(sub)
+    _output_commands(sub)
+    return parser
+
+
+def _file_commands(sub) -> None:
+    """The commands about files: a subject's URDF and model, the examples, the schema."""
+    p = sub.add_parser("urdf", help="write a subject's URDF")
+    p.add_argument("subject", metavar="SUBJECT", help=_SUBJECT_HELP)
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="output URDF path")
+    p.set_defaults(func=_cmd_urdf, output_path=_Output("--output", "output"))
+
+    p = sub.add_parser("info", help="print a subject's model summary")
+    p.add_argument("subject", nargs="?", default="example", metavar="SUBJECT",
+                   help=_SUBJECT_HELP + " (default: example)")
+    p.set_defaults(func=_cmd_info)
+
+    p = sub.add_parser("examples", help="list the bundled subjects and campaign specs")
+    p.set_defaults(func=_cmd_examples)
+
+    p = sub.add_parser("schema", help="every configuration key: type, unit, default, range")
+    p.add_argument("kind", nargs="?", choices=("subject", "scenario", "campaign", "session"),
+                   help="one kind of file (default: all four)")
+    p.add_argument("--format", choices=("text", "markdown", "json"), default="text",
+                   help="text: a table wrapped to the terminal (default); markdown: the "
+                        "README's tables, marker comments included; json: every key with its "
+                        "type, unit, default, bounds or choices and description, as "
+                        "{kind: schema}")
+    # the old flag, so a script that still gives it learns its new spelling in one line
+    p.add_argument("--markdown", action="store_true", help=argparse.SUPPRESS)
+    p.set_defaults(func=_cmd_schema)
+
+
+def _loop_commands(sub) -> None:
+    """The commands that run the closed loop: one swing, a walking session."""
+    p = sub.add_parser("run", help="one closed-loop swing; writes summary.json, trajectory.csv")
+    _loop_arguments(p, solver=None, seed_help="draw random disturbance phases from this seed")
+    p.add_argument("--view", action="store_true", help="stream the run to meshcat")
+    _out_folder(p, _Output("--out", "out", folder=True, kind="run folder", previous=_is_run),
+                help="run folder (summary.json, trajectory.csv, ...)", required=True)
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("walk", help="a session of many swings, fatigue carried over: "
+                                    "steps.csv, session.json, a run folder per swing")
+    _loop_arguments(p, solver="rti", seed_help="swing k draws random disturbance phases from "
+                                               "(SEED, k)")
+    p.add_argument("--session", default=None, metavar="SESSION",
+                   help="session TOML file or bundled name (default: 20 steps over the "
+                        "scenario's obstacle)")
+    p.add_argument("--steps", type=_positive_int, default=None, metavar="N",
+                   help="swings to walk (default: the session's walk.steps)")
+    _out_folder(p, _Output("--out", "out", folder=True, kind="session folder",
+                           previous=_is_session),
+                help="session folder (session.json, steps.csv, steps/NNN/)", required=True)
+    p.set_defaults(func=_cmd_walk)
+
+
+def _study_commands(sub) -> None:
+    """The paper's experiment, the bench, campaigns and their reports."""
+    p = sub.add_parser("paper", help="the paper's Section V experiment, figures and sweeps")
+    _out_folder(p, _Output("--out", "out", folder=True, kind="paper folder",
+                           previous=_has_files("results.json")),
+                help="paper folder (results.json, results.md, figures)", required=True)
+    p.add_argument("--solver", choices=SOLVERS, default="ipopt", help=_solver_help("ipopt"))
+    p.add_argument("--quick", action="store_true", help="two points per sweep instead of six")
+    p.set_defaults(func=_cmd_paper)
+
+    p = sub.add_parser("bench", help="per-step cost of Ipopt, RTI and the acados and do-mpc peers")
+    _out_folder(p, _Output("--out", "out", folder=True, kind="bench folder",
+                           previous=_has_files("bench.json"),
+                           keep=("--report-only", "report_only")),
+                help="bench folder (bench.json, report.md; default: out/bench)",
+                default=Path("out/bench"))
+    p.add_argument("--horizons", default="10,20,40,80",  # hneuro.studies.bench.HORIZONS
+                   metavar="N,N,...", help="comma-separated horizons N to time")
+    p.add_argument("--no-peer", action="store_true", help="skip the peers (acados, do-mpc)")
+    p.add_argument("--report-only", action="store_true",
+                   help="run nothing: write report.md in --out from its bench.json")
+    p.add_argument("--docs", type=Path, default=None, metavar="MD",
+                   help="also regenerate this file's generated block from --out's bench.json "
+                   "(docs/speed.md, with --out experiments/bench)")
+    p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("campaign", help="many disturbed swings on Dask: trials.csv, report.md")
+    p.add_argument("spec", metavar="SPEC", help="campaign TOML file, or the name of a bundled one")
+    _out_folder(p, _Output("--out", "out", folder=True, kind="campaign folder",
+                           previous=_has_any("trials.csv", "campaign.json"),
+                           keep=("--resume", "resume"), refuse_previous=True),
+                help="campaign folder (trials.csv, report.md, figures)", required=True)
+    p.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+                   help="local Dask worker processes (default: one per CPU)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the campaign in --out, skipping its finished trials")
+    p.set_defaults(func=_cmd_campaign)
+
+    p = sub.add_parser("report", help="regenerate a campaign's or the paper experiment's "
+                                      "report.md from its committed table alone")
+    p.add_argument("folder", type=Path, metavar="FOLDER",
+                   help="campaign folder (trials.csv or trials.csv.gz) or paper folder "
+                        "(results.json)")
+    p.add_argument("--out", type=Path, default=None, metavar="FILE",
+                   help="report file (default FOLDER/report.md)")
+    p.set_defaults(func=_cmd_report, output_path=_Output("--out", "out"))
+
+
+def _output_commands(sub) -> None:
+    """The commands that show a finished run or session."""
+    p = sub.add_parser("view", help="replay a run or session folder in meshcat, or export one "
+                                    "HTML file")
+    p.add_argument("run_dir", type=Path, metavar="RUN",
+                   help="run folder (hneuro run) or session folder (hneuro walk)")
+    p.add_argument("--html", type=Path, default=None, metavar="FILE",
+                   help="write a self-contained HTML file instead of serving the replay")
+    p.set_defaults(func=_cmd_view, output_path=_Output("--html", "html"))
+
+    p = sub.add_parser("plot", help="write a run or session folder's figures (PNG)")
+    p.add_argument("run_dir", type=Path, metavar="RUN",
+                   help="run folder (hneuro run) or session folder (hneuro walk)")
+    _out_folder(p, _Output("--out", "out", folder=True, kind="folder of figures",
+                           previous=_is_figures, clears="*.png"),
+                help="folder for the PNGs (default: RUN itself)", default=None)
+    p.set_defaults(func=_cmd_plot)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    aside = None
     try:
-        _check_output(args)
+        aside = _claim_output(args)
         return int(args.func(args) or 0)
     except ConfigError as exc:
         print(f"hneuro: error: {exc}", file=sys.stderr)
@@ -460,6 +723,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("hneuro: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if aside is not None:
+            aside.finish()
 
 
 if __name__ == "__main__":

@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+import argparse
 import os
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 
-from hneuro.cli import main
+from hneuro.cli import build_parser, main
+from hneuro.io.bundled import bundled_path
+from hneuro.io.errors import ConfigError
+from hneuro.io.names import SOLVERS
+from hneuro.io.settings import SCENARIO
 
 
 def test_a_closed_pipe_ends_quietly():
@@ -69,3 +76,280 @@ def test_an_output_path_of_the_wrong_kind_is_refused_before_any_work(tmp_path, c
     assert len(err.strip().splitlines()) == 1 and "command line: -" in err
     assert existing.read_text() == "mine\n" and list(folder.iterdir()) == []
     assert "is a file" in err or "is a folder" in err
+
+
+# ----------------------------------------------------------------------------- helpers
+def _one_error_line(capsys) -> str:
+    """The single stderr line of a refused command (and nothing on stdout)."""
+    captured = capsys.readouterr()
+    err = captured.err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith("hneuro: error: ") and captured.out == "", captured
+    return err.strip()
+
+
+class _Ran(Exception):
+    """Raised by a stand-in for the work a command does: reaching it means the work began."""
+
+
+def _nothing_runs(monkeypatch) -> None:
+    """Every command's work raises :class:`_Ran` if it is reached (the closed loop, a walk,
+    the paper, the bench, a campaign, the figures)."""
+    def boom(*args, **kwargs):
+        raise _Ran
+
+    for target in ("hneuro.sim.closedloop.ClosedLoop", "hneuro.sim.walk.Walk",
+                   "hneuro.studies.paper.run_paper", "hneuro.studies.bench.run_bench",
+                   "hneuro.campaign.runner.run_campaign", "hneuro.viz.plots.plot_run"):
+        monkeypatch.setattr(target, boom)
+
+
+def _folder_with(path, *names: str):
+    path.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        (path / name).write_text(f"old {name}\n")
+    return path
+
+
+def _contents(path) -> dict[str, str]:
+    return {p.name: p.read_text() for p in sorted(path.iterdir())}
+
+
+# ----------------------------------------------------------------------------- output folders
+OUT_COMMANDS = [
+    ["run", "example", "--out", "{out}"],
+    ["walk", "example", "--out", "{out}"],
+    ["paper", "--quick", "--out", "{out}"],
+    ["bench", "--out", "{out}"],
+    ["campaign", "default", "--out", "{out}"],
+    ["plot", "{out}/..", "--out", "{out}"],
+]
+
+
+@pytest.mark.parametrize("argv", OUT_COMMANDS, ids=lambda a: a[0])
+def test_a_folder_of_other_files_is_refused_unless_force(tmp_path, capsys, monkeypatch, argv):
+    """Someone's notes in --out: one line naming the option, what is there and --force; the
+    folder untouched and nothing run."""
+    _nothing_runs(monkeypatch)
+    out = _folder_with(tmp_path / "out", "notes.txt", "draft.md")
+    assert main([a.format(out=out) for a in argv]) == 2
+    err = _one_error_line(capsys)
+    assert err.startswith(f"hneuro: error: command line: --out: {out} is not empty and not a ")
+    assert "draft.md, notes.txt" in err and "--force" in err
+    assert _contents(out) == {"draft.md": "old draft.md\n", "notes.txt": "old notes.txt\n"}
+
+
+@pytest.mark.parametrize("argv", OUT_COMMANDS, ids=lambda a: a[0])
+def test_force_clears_the_folder_before_the_work_starts(tmp_path, monkeypatch, argv):
+    seen = []
+
+    def work(*args, **kwargs):
+        seen.append(sorted(p.name for p in out.iterdir()))
+        (out / "new.txt").write_text("new\n")  # the command wrote its output
+        raise _Ran
+
+    for target in ("hneuro.sim.closedloop.ClosedLoop", "hneuro.sim.walk.Walk",
+                   "hneuro.studies.paper.run_paper", "hneuro.studies.bench.run_bench",
+                   "hneuro.campaign.runner.run_campaign", "hneuro.viz.plots.plot_run"):
+        monkeypatch.setattr(target, work)
+    out = _folder_with(tmp_path / "out", "notes.txt", "old.png")
+    if argv[0] == "plot":  # plot reads its run folder before it draws
+        monkeypatch.setattr("hneuro.viz.rundata.load_run", lambda folder: None)
+    with pytest.raises(_Ran):
+        main([a.format(out=out) for a in argv] + ["--force"])
+    assert seen == [[]]
+    assert _contents(out) == {"new.txt": "new\n"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no copy of the old files left
+
+
+def test_a_previous_run_folder_is_emptied_and_restored_if_nothing_was_written(tmp_path, capsys,
+                                                                             monkeypatch):
+    """A previous run folder is replaced without --force, its old files (a plot's PNG
+    included) gone before the loop starts; if the command then writes nothing (here the loop
+    refuses), the old files come back: a failed start never costs the previous result."""
+    seen = []
+    out = _folder_with(tmp_path / "run", "summary.json", "trajectory.csv", "toe_path.png")
+
+    def loop(*args, **kwargs):
+        seen.append(sorted(p.name for p in out.iterdir()))
+        raise ConfigError(None, "--set", "refused by the test")
+
+    monkeypatch.setattr("hneuro.sim.closedloop.ClosedLoop", loop)
+    assert main(["run", "example", "--out", str(out)]) == 2
+    assert seen == [[]]
+    assert "refused by the test" in _one_error_line(capsys)
+    assert set(_contents(out)) == {"summary.json", "trajectory.csv", "toe_path.png"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_a_previous_bench_is_replaced_and_report_only_keeps_it(tmp_path, monkeypatch, capsys):
+    out = _folder_with(tmp_path / "bench", "bench.json", "report.md", "stale.png")
+
+    def run_bench(folder, **kwargs):
+        (folder / "bench.json").write_text("{}\n")
+
+    monkeypatch.setattr("hneuro.studies.bench.run_bench", run_bench)
+    assert main(["bench", "--out", str(out)]) == 0
+    assert _contents(out) == {"bench.json": "{}\n"}  # no stale report or figure beside it
+
+    monkeypatch.setattr("hneuro.studies.bench.bench_report", lambda data: "report\n")
+    (out / "keep.png").write_text("mine\n")
+    assert main(["bench", "--out", str(out), "--report-only"]) == 0
+    assert _contents(out) == {"bench.json": "{}\n", "keep.png": "mine\n",
+                              "report.md": "report\n"}
+    capsys.readouterr()
+    assert main(["bench", "--out", str(out), "--report-only", "--force"]) == 2
+    assert "--force" in _one_error_line(capsys)
+
+
+def test_a_previous_campaign_needs_resume_or_force(tmp_path, capsys, monkeypatch):
+    _nothing_runs(monkeypatch)
+    out = _folder_with(tmp_path / "c", "trials.csv", "campaign.json", "report.md")
+    assert main(["campaign", "default", "--out", str(out)]) == 2
+    err = _one_error_line(capsys)
+    assert err.startswith(f"hneuro: error: command line: --out: {out} is a campaign folder")
+    assert "--resume to continue it" in err and "--force to clear it" in err
+    assert set(_contents(out)) == {"trials.csv", "campaign.json", "report.md"}
+
+    assert main(["campaign", "default", "--out", str(out), "--resume", "--force"]) == 2
+    assert "--force" in _one_error_line(capsys)
+    with pytest.raises(_Ran):  # --resume continues the folder as it is
+        main(["campaign", "default", "--out", str(out), "--resume"])
+    assert set(_contents(out)) == {"trials.csv", "campaign.json", "report.md"}
+
+    other = _folder_with(tmp_path / "notes", "notes.txt")
+    assert main(["campaign", "default", "--out", str(other), "--resume"]) == 2
+    assert "is not a campaign folder" in _one_error_line(capsys)
+
+
+def test_force_never_clears_the_current_directory(tmp_path, capsys, monkeypatch):
+    _nothing_runs(monkeypatch)
+    here = _folder_with(tmp_path / "work", "notes.txt")
+    monkeypatch.chdir(here)
+    for out in (".", ".."):
+        assert main(["run", "example", "--out", out, "--force"]) == 2
+        assert "will not clear" in _one_error_line(capsys)
+    assert _contents(here) == {"notes.txt": "old notes.txt\n"}
+
+
+def test_plot_replaces_its_old_pngs_but_not_the_run_beside_them(tmp_path, monkeypatch):
+    out = _folder_with(tmp_path / "run", "summary.json", "trajectory.csv", "old.png")
+
+    def plot_run(run, folder):
+        (Path(folder) / "toe_path.png").write_text("new\n")
+        return [Path(folder) / "toe_path.png"]
+
+    monkeypatch.setattr("hneuro.viz.rundata.load_run", lambda folder: None)
+    monkeypatch.setattr("hneuro.viz.plots.plot_run", plot_run)
+    assert main(["plot", str(tmp_path / "elsewhere"), "--out", str(out)]) == 0
+    assert set(_contents(out)) == {"summary.json", "trajectory.csv", "toe_path.png"}
+
+
+# ----------------------------------------------------------------------------- wrong kinds
+@pytest.mark.parametrize("argv, kind, expected", [
+    (["run", "example", "--scenario", "{subject}", "--out", "{out}"], "subject", "scenario"),
+    (["run", "{scenario}", "--out", "{out}"], "scenario", "subject"),
+    (["run", "example", "--plant-subject", "{session}", "--out", "{out}"], "session",
+     "subject"),
+    (["walk", "example", "--session", "{campaign}", "--out", "{out}"], "campaign", "session"),
+    (["walk", "example", "--scenario", "{session}", "--out", "{out}"], "session", "scenario"),
+    (["campaign", "{subject}", "--out", "{out}"], "subject", "campaign"),
+    (["info", "{scenario}"], "scenario", "subject"),
+])
+def test_a_file_of_the_wrong_kind_says_what_it_is(tmp_path, capsys, monkeypatch, argv, kind,
+                                                  expected):
+    _nothing_runs(monkeypatch)
+    files = {k: bundled_path(k, n) for k, n in [("subject", "example"), ("scenario", "paper"),
+                                                ("campaign", "default"),
+                                                ("session", "fatigue")]}
+    out = tmp_path / "out"
+    assert main([a.format(out=out, **files) for a in argv]) == 2
+    assert _one_error_line(capsys) == (
+        f"hneuro: error: {files[kind]} is a {kind} file, not a {expected} (see `hneuro schema "
+        f"{kind}`)")
+    assert not out.exists()
+
+
+def test_a_bad_scenario_is_refused_before_a_controller_is_built(tmp_path, capsys, monkeypatch):
+    """The loop is never constructed, and the refusal is quick (no model compiled)."""
+    _nothing_runs(monkeypatch)
+    bad = tmp_path / "s.toml"
+    bad.write_text("[controller]\nhorizon = 1\n")
+    start = time.perf_counter()
+    assert main(["run", "example", "--scenario", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert time.perf_counter() - start < 5.0
+    assert f"{bad}: controller.horizon: " in _one_error_line(capsys)
+
+
+# ----------------------------------------------------------------------------- view --html
+def test_view_html_writes_the_file_and_starts_no_server(tmp_path, capsys, monkeypatch,
+                                                        example_system):
+    import meshcat
+    import meshcat.visualizer
+
+    from tests.viz.conftest import write_synthetic_run
+
+    def no_server(*args, **kwargs):
+        raise AssertionError("hneuro view --html started a meshcat server")
+
+    monkeypatch.setattr(meshcat.visualizer, "start_zmq_server_as_subprocess", no_server)
+    real = meshcat.Visualizer
+    run = write_synthetic_run(tmp_path / "run", example_system)
+    html = tmp_path / "replay.html"
+    assert main(["view", str(run), "--html", str(html)]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == f"wrote {html} (self-contained, opens offline)\n"
+    assert "http" not in captured.out + captured.err
+    text = html.read_text()
+    assert "<script" in text and "MeshCat.Viewer" in text and "data:application" in text
+    assert meshcat.Visualizer is real  # the stand-in window was for that one call
+
+
+# ----------------------------------------------------------------------------- help texts
+def _options():
+    """(command, action) for every argument of every subcommand."""
+    parser = build_parser()
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    for name, p in sub.choices.items():
+        for action in p._actions:
+            if action.help is not argparse.SUPPRESS:
+                yield name, action
+
+
+def test_every_option_of_every_command_has_help():
+    missing = [(name, a.option_strings or a.dest) for name, a in _options()
+               if not (a.help or "").strip()]
+    assert missing == []
+    parser = build_parser()
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    assert all(c.help for c in sub._choices_actions)  # each command's one line in `hneuro -h`
+
+
+def test_every_value_says_what_goes_there():
+    """A value's placeholder is chosen (FOLDER, FILE, N, PERSON, …) or its choices are listed,
+    never argparse's upper-cased option name (OUT, HTML, WORKERS)."""
+    vague = [(name, a.option_strings or a.dest) for name, a in _options()
+             if a.nargs != 0 and a.metavar is None and a.choices is None]
+    assert vague == []
+    metavars = {(name, a.dest): a.metavar for name, a in _options()}
+    assert metavars[("run", "plant_subject")] == "PERSON"
+    assert metavars[("run", "out")] == metavars[("campaign", "out")] == "FOLDER"
+    assert metavars[("view", "html")] == "FILE"
+
+
+def test_solver_help_names_the_scenario_default_and_what_the_other_is_for():
+    helps = {(name, a.dest): a.help for name, a in _options()}
+    default = SCENARIO.default("controller.solver")
+    (other,) = [s for s in SOLVERS if s != default]
+    text = helps[("run", "solver")]
+    assert f"the scenario's [controller] solver, {default} unless it sets one" in text
+    assert text.index(f"{default}: ") < text.index(f"{other}: ")  # the default's use first
+    assert helps[("walk", "solver")].startswith("the OCP solver (default: rti)")
+    for name in ("run", "walk", "paper"):
+        assert all(f"{s}: " in helps[(name, "solver")] for s in SOLVERS)
+
+
+def test_every_folder_command_has_force():
+    with_out = {name for name, a in _options() if a.metavar == "FOLDER" and a.option_strings}
+    with_force = {name for name, a in _options() if "--force" in a.option_strings}
+    assert with_out == with_force == {"run", "walk", "paper", "bench", "campaign", "plot"}

@@ -39,3 +39,32 @@ def rgb_hex(rgb) -> int:
     """0-1 RGB triple as the 0xRRGGBB integer meshcat materials take."""
     r, g, b = (int(round(255 * float(np.clip(c, 0, 1)))) for c in rgb[:3])
     return (r << 16) | (g << 8) | b
+
+
+# One look per actuator, the same in every figure. Any two that can share an axis differ in
+# colour and in dash, and carry different markers placed at interleaved samples: pf and df
+# often hold the same μ (both start at μ(t₀)) and would otherwise hide one another.
+ACTUATOR_STYLE: dict[str, dict] = {
+    "hm": {"color": "tab:purple", "ls": "-", "marker": "D"},
+    "km": {"color": "tab:brown", "ls": "--", "marker": "v"},
+    "kf": {"color": "tab:green", "ls": "-", "marker": "^"},
+    "ke": {"color": "tab:olive", "ls": "--", "marker": "x"},
+    "pf": {"color": "tab:blue", "ls": "-", "marker": "o"},
+    "df": {"color": "tab:orange", "ls": "--", "marker": "s"},
+}
+# the second of each pair that shares an axis puts its markers half-way between the first's
+_MARKER_PHASE = {"hm": 0.0, "km": 0.5, "kf": 0.0, "ke": 0.5, "pf": 0.0, "df": 0.5}
+COMMAND_RGB = "0.2"  # what the controller sent (dark grey steps), beside the actuator's response
+FLOOR_RGB = "tab:red"  # the fatigue floor μ₀: the line not to cross
+
+
+def line_style(name: str, n_points: int, *, markers: int = 8) -> dict:
+    """Matplotlib keyword arguments of actuator ``name``'s line over ``n_points`` samples:
+    colour, dash and about ``markers`` markers (hollow on dashed lines), the two of a pair
+    interleaved so coinciding lines show both kinds of marker side by side."""
+    style = dict(ACTUATOR_STYLE[name])
+    every = max(2, n_points // markers)
+    style["markevery"] = (int(round(_MARKER_PHASE[name] * every)), every)
+    style["ms"] = 5
+    style["markerfacecolor"] = "none" if style["ls"] != "-" else style["color"]
+    return style

@@ -62,6 +62,7 @@ import numpy as np
 
 from hneuro.io.bundled import resolve_campaign, resolve_scenario, resolve_subject
 from hneuro.io.errors import ConfigError
+from hneuro.io.kinds import check_kind
 from hneuro.io.names import SEGMENTS
 from hneuro.io.scenario import Scenario, load_scenario, override, setting_of
 from hneuro.io.settings import CAMPAIGN, SCENARIO, Setting
@@ -260,7 +261,9 @@ def load_campaign(path: str | Path) -> CampaignSpec:
     """Read and validate a campaign file; every subject and scenario it names is loaded once
     here, so a broken one is reported before any trial runs."""
     path = resolve_campaign(path)
-    root = Table(read_toml(path), path, schema=CAMPAIGN)
+    data = read_toml(path)
+    check_kind(data, path, "campaign")
+    root = Table(data, path, schema=CAMPAIGN)
     trials = root.get("trials")
     seed = root.get("seed")
     scenario_file = None

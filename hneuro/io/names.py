@@ -19,3 +19,37 @@ AXES = ("x", "y", "z", "-x", "-y", "-z")
 SAFETY_FORMS = ("robust", "nominal", "euclidean", "robust-relaxed", "robust-tunable", "discrete")
 PAPER_FORMS = SAFETY_FORMS[:3]
 SOLVERS = ("ipopt", "rti")
+
+# What a clinician reads, for every code above: figures, printed summaries and reports say these
+# words, never the codes (which stay the keys of files and columns). One table, so a figure and
+# the summary beside it cannot name the same actuator differently.
+CLINICAL_LABELS: dict[str, str] = {
+    # actuators (ACTUATORS)
+    "hm": "hip motor",
+    "kf": "knee flexors (FES)",
+    "ke": "knee extensors (FES)",
+    "km": "knee motor",
+    "pf": "plantarflexors (FES)",
+    "df": "dorsiflexors (FES)",
+    # joints (JOINTS)
+    "hip": "hip",
+    "knee": "knee",
+    "ankle": "ankle",
+    # safety forms (SAFETY_FORMS)
+    "robust": "robust ZCBF",
+    "nominal": "nominal ZCBF",
+    "euclidean": "distance constraint (no ZCBF)",
+    "robust-relaxed": "robust ZCBF, optimal-decay relaxed",
+    "robust-tunable": "robust ZCBF, tunable margin",
+    "discrete": "discrete-time CBF",
+    # solvers (SOLVERS)
+    "ipopt": "Ipopt",
+    "rti": "real-time SQP (RTI)",
+}
+
+
+def clinical_label(code: str) -> str:
+    """The words for ``code`` (:data:`CLINICAL_LABELS`); a code the table lacks (a newer
+    option read from an old folder's neighbour) is shown as it is rather than failing a
+    figure."""
+    return CLINICAL_LABELS.get(code, code)

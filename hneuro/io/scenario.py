@@ -27,6 +27,7 @@ import numpy as np
 
 from hneuro.io.bundled import resolve_scenario
 from hneuro.io.errors import ConfigError
+from hneuro.io.kinds import check_kind
 from hneuro.io.mismatch import Mismatch, read_mismatch
 from hneuro.io.names import ACTUATORS, ANKLE_MUSCLES, FES_MUSCLES
 from hneuro.io.settings import SCENARIO
@@ -199,7 +200,9 @@ def load_scenario(path: str | Path | None) -> Scenario:
     if path is None:
         return Scenario()
     path = resolve_scenario(path)
-    return scenario_from_dict(read_toml(path), path)
+    data = read_toml(path)
+    check_kind(data, path, "scenario")
+    return scenario_from_dict(data, path)
 
 
 def override(scenario: Scenario, overrides: Mapping[str, Any], *,

@@ -32,6 +32,7 @@ from pathlib import Path
 
 from hneuro.io.bundled import resolve_session
 from hneuro.io.errors import ConfigError
+from hneuro.io.kinds import check_kind
 from hneuro.io.names import FES_MUSCLES
 from hneuro.io.settings import SESSION
 from hneuro.io.tables import Table, read_toml
@@ -98,7 +99,9 @@ def load_session(path: str | Path, *, steps: int | None = None) -> Session:
     against the file's ``walk.steps``; ``steps`` (the command line's ``--steps``) then says how
     many swings to walk: fewer walks the first of them, more walks on past the tables."""
     path = resolve_session(path)
-    root = Table(read_toml(path), path, schema=SESSION)
+    data = read_toml(path)
+    check_kind(data, path, "session")
+    root = Table(data, path, schema=SESSION)
     walk = root.sub("walk")
     n = walk.get("steps")
     rest = walk.get("rest_s")

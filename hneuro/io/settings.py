@@ -21,6 +21,7 @@ never imports Pinocchio, casadi or ProxQP.
 
 from __future__ import annotations
 
+import textwrap
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
@@ -685,18 +686,137 @@ def _rows(schema: Schema) -> list[tuple[str, ...]]:
             for s in schema.settings]
 
 
-def text_table(schema: Schema) -> str:
-    """``hneuro schema``: a header, one aligned line per concrete key, then the old spellings
-    and the removed keys (lines starting with ``#``)."""
-    rows = [COLUMNS, *_rows(schema)]
-    widths = [max(len(r[i]) for r in rows) for i in range(len(COLUMNS) - 1)]
-    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=False)) + "  " + r[-1]
-             for r in rows]
-    for r in schema.renamed:
-        lines.append(f"# old spelling {r.old.key} ({r.old.unit}): read as {r.new} ({r.how})")
-    for g in schema.removed:
-        lines.append(f"# removed {g.key}: {g.replaced_by}")
-    return "\n".join(line.rstrip() for line in lines)
+# The columns a narrow terminal may wrap, and their share of what is left beside the key, type
+# and unit (short tokens, never wrapped): the meaning is the longest text and gets twice the room.
+_WRAP_WEIGHT = {3: 1.0, 4: 1.0, 5: 2.0}
+_GAP = "  "
+
+
+def _wrap_widths(natural: list[int], least: list[int], width: int) -> list[int] | None:
+    """Column widths within ``width``, or None if even each column's longest word does not fit:
+    the unwrapped columns keep theirs; each wrappable one starts at its longest word and the
+    room left is shared by :data:`_WRAP_WEIGHT`, none getting more than its longest cell
+    needs."""
+    fixed = sum(natural[i] for i in range(len(natural)) if i not in _WRAP_WEIGHT)
+    widths = [natural[i] if i not in _WRAP_WEIGHT else least[i] for i in range(len(natural))]
+    room = width - fixed - len(_GAP) * (len(natural) - 1) - sum(least[i] for i in _WRAP_WEIGHT)
+    if room < 0:
+        return None
+    while room > 0:
+        wanting = [i for i in _WRAP_WEIGHT if widths[i] < natural[i]]
+        if not wanting:
+            break
+        total = sum(_WRAP_WEIGHT[i] for i in wanting)
+        given = 0
+        for i in wanting:  # at least one character each round, so the loop ends
+            add = min(natural[i] - widths[i], max(1, int(room * _WRAP_WEIGHT[i] / total)),
+                      room - given)
+            widths[i] += add
+            given += add
+        room -= given
+    return widths
+
+
+def _wrap(text: str, width: int, indent: str = "") -> list[str]:
+    """``text`` in lines of at most ``width`` characters, never splitting a word (a dotted key,
+    a range such as ``[0.001, 0.2]`` broken at its hyphen or inside would misread)."""
+    return textwrap.wrap(text, width, initial_indent=indent, subsequent_indent=indent,
+                         break_long_words=False, break_on_hyphens=False) or [""]
+
+
+def _table_lines(rows: list[tuple[str, ...]], widths: list[int], wrap: bool) -> list[str]:
+    lines = []
+    for r in rows:
+        cells = [_wrap(c, w) if wrap and i in _WRAP_WEIGHT else [c]
+                 for i, (c, w) in enumerate(zip(r, widths, strict=True))]
+        for k in range(max(len(c) for c in cells)):
+            parts = [(c[k] if k < len(c) else "").ljust(w)
+                     for c, w in zip(cells, widths, strict=True)]
+            lines.append(_GAP.join(parts).rstrip())
+    return lines
+
+
+def _record_lines(rows: list[tuple[str, ...]], width: int) -> list[str]:
+    """The keys one below another, for a terminal too narrow for the table: ``key  type
+    unit``, then the default and range and the meaning indented beneath."""
+    lines = []
+    for key, kind, unit, default, allowed, meaning in rows:
+        lines += _wrap(_GAP.join((key, kind, unit)), width)
+        lines += _wrap(f"default {default}" + (f"; range {allowed}" if allowed else ""), width,
+                       "    ")
+        lines += _wrap(meaning, width, "    ")
+    return lines
+
+
+def text_table(schema: Schema, width: int | None = None) -> str:
+    """``hneuro schema``: a header, one aligned row per concrete key, then the old spellings and
+    the removed keys (lines starting with ``#``).
+
+    ``width`` (a terminal's columns) wraps the default, range and meaning cells onto more lines
+    of the same row, or, where even that does not fit, lists the keys one below another; no line
+    is then longer than ``width`` unless one word on it (a dotted key) is. None keeps each row
+    on one line."""
+    rows = _rows(schema)
+    natural = [max(len(r[i]) for r in (COLUMNS, *rows)) for i in range(len(COLUMNS))]
+    least = [max(len(w) for r in (COLUMNS, *rows) for w in [*r[i].split(), ""])
+             for i in range(len(COLUMNS))]
+    widths = natural if width is None else _wrap_widths(natural, least, width)
+    if widths is None:
+        lines = _record_lines(rows, width)
+    else:
+        lines = _table_lines([COLUMNS, *rows], widths, wrap=width is not None)
+    notes = [f"# old spelling {r.old.key} ({r.old.unit}): read as {r.new} ({r.how})"
+             for r in schema.renamed]
+    notes += [f"# removed {g.key}: {g.replaced_by}" for g in schema.removed]
+    for note in notes:
+        lines += [note] if width is None else _wrap_note(note, width)
+    return "\n".join(lines)
+
+
+def _wrap_note(note: str, width: int) -> list[str]:
+    """A ``#`` line wrapped with ``#   `` before each continuation, so every line still reads
+    as a comment."""
+    return textwrap.wrap(note, width, subsequent_indent="#   ", break_long_words=False,
+                         break_on_hyphens=False)
+
+
+def _json_value(value: Any) -> Any:
+    """A default as JSON holds it: tuples as lists, everything else as it is."""
+    if isinstance(value, tuple | list):
+        return [_json_value(v) for v in value]
+    return value
+
+
+def _json_bounds(bounds: Bounds | None) -> dict[str, Any] | None:
+    if bounds is None:
+        return None
+    return {"min": bounds.lo, "max": bounds.hi, "min_open": bounds.open_lo,
+            "max_open": bounds.open_hi}
+
+
+def _json_setting(s: Setting) -> dict[str, Any]:
+    return {
+        "key": s.key, "type": KINDS[s.kind], "length": s.length, "unit": s.unit,
+        "default": _json_value(s.default), "default_text": s.default_text,
+        "required": s.required, "bounds": _json_bounds(s.bounds),
+        "choices": _json_value(s.choices) if s.choices else None, "range_text": s.range_text,
+        "rule": s.rule or None, "description": s.meaning,
+    }
+
+
+def json_schema(schema: Schema) -> dict[str, Any]:
+    """``hneuro schema --format json``: every concrete key of ``schema`` with its type, unit,
+    default (the value, and as the table writes it), bounds or choices and description, then
+    the old spellings and the removed keys. SI units as the file writes them (``_deg`` keys
+    in degrees); ``bounds`` is None for an unbounded key, an end None for an open side."""
+    return {
+        "kind": schema.name,
+        "title": schema.title,
+        "keys": [_json_setting(s) for s in schema.settings],
+        "old_spellings": [{**_json_setting(r.old), "read_as": r.new, "how": r.how}
+                          for r in schema.renamed],
+        "removed": [{"key": g.key, "replaced_by": g.replaced_by} for g in schema.removed],
+    }
 
 
 def markdown_table(schema: Schema) -> str:

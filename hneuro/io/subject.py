@@ -16,9 +16,10 @@ from typing import Any
 
 from hneuro.io import anthropometry as anth
 from hneuro.io.bundled import resolve_subject
+from hneuro.io.kinds import check_kind
 from hneuro.io.names import FES_MUSCLES, SEGMENTS
 from hneuro.io.settings import SUBJECT
-from hneuro.io.tables import Table, read_toml
+from hneuro.io.tables import Table, notice, read_toml
 
 _EXO, _PAS, _MODEL = (SUBJECT.defaults(t) for t in ("exoskeleton", "passive", "model"))
 
@@ -167,11 +168,35 @@ def _read_muscle(tab: Table) -> MuscleParams:
     return m
 
 
+# Winter's length fractions are adult means, and a person's segments depart from them by a few
+# per cent (the bundled small subject's long thigh is 1.05 ×): a quarter short or a third long
+# is a slip, not anatomy (centimetres for metres, the whole leg as the thigh, another file's
+# height). The band is symmetric in the ratio (0.75 = 1 / (4/3)), wide enough that no real
+# person trips it.
+LENGTH_FIT = (0.75, 4 / 3)
+
+
+def _check_length_fits_height(tab: Table, path: Path, seg: str, length: float,
+                              expected: float, height: float) -> None:
+    """One notice line if a given segment length is far from what the height predicts; the
+    file still loads (a model of an unusual leg may be meant), but a slip is caught early."""
+    ratio = length / expected
+    if LENGTH_FIT[0] <= ratio <= LENGTH_FIT[1]:
+        return
+    frac = anth.WINTER[seg][1]
+    notice(path, tab.key("length_m"),
+           f"{length:g} m is {ratio:.2f} × the {expected:.3f} m expected from height_m = "
+           f"{height:g} (Winter: {frac:g} × height); outside {LENGTH_FIT[0]:g}-"
+           f"{LENGTH_FIT[1]:.2f} ×, check the length and the height")
+
+
 def load_subject(path: str | Path) -> Subject:
     """Read and validate a subject file; raise :class:`ConfigError` on any problem."""
     path = resolve_subject(path)  # a TOML path, or a bundled name such as "example"
     path = Path(path)
-    root = Table(read_toml(path), path, schema=SUBJECT)
+    data = read_toml(path)
+    check_kind(data, path, "subject")
+    root = Table(data, path, schema=SUBJECT)
 
     subj = root.sub("subject")
     has_model = root.has("model")
@@ -191,6 +216,8 @@ def load_subject(path: str | Path) -> Subject:
         tab.done()
         if not has_model:  # Winter's fractions of height and mass where the file gives none
             d_len, d_mass = anth.segment_defaults(seg, height, mass)
+            if length is not None:
+                _check_length_fits_height(tab, path, seg, length, d_len, height)
             segments[seg] = Segment(d_len if length is None else length,
                                     d_mass if seg_mass is None else seg_mass)
     seg_tab.done()

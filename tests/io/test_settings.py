@@ -4,6 +4,7 @@ every other key is refused, every bad value is one line naming file and key (exi
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import subprocess
@@ -26,6 +27,7 @@ from hneuro.io.settings import (
     Removed,
     Schema,
     Setting,
+    json_schema,
     markdown_block,
     markdown_table,
     text_table,
@@ -382,6 +384,13 @@ def test_bad_value_is_one_line_with_file_and_key_and_exit_2(tmp_path, capsys, ki
 
 
 # ----------------------------------------------------------------------------- hneuro schema
+@pytest.fixture
+def wide(monkeypatch):
+    """A terminal wide enough for every table on one line per key (the tests below parse
+    rows by splitting lines)."""
+    monkeypatch.setenv("COLUMNS", "1000")
+
+
 def _schema_keys(text: str) -> list[str]:
     lines = [ln for ln in text.splitlines() if ln and not ln.startswith("#")]
     assert lines[0].split() == ["key", "type", "unit", "default", "range", "meaning"]
@@ -389,7 +398,7 @@ def _schema_keys(text: str) -> list[str]:
 
 
 @pytest.mark.parametrize("name", list(SCHEMAS))
-def test_schema_prints_every_concrete_key_once(capsys, name):
+def test_schema_prints_every_concrete_key_once(capsys, wide, name):
     assert main(["schema", name]) == 0
     keys = _schema_keys(capsys.readouterr().out)
     assert keys == [s.key for s in SCHEMAS[name].settings]
@@ -399,7 +408,7 @@ def test_schema_prints_every_concrete_key_once(capsys, name):
     assert placeholders == (["variants.<scenario_key>"] if name == "campaign" else [])
 
 
-def test_schema_shows_each_muscles_own_default(capsys):
+def test_schema_shows_each_muscles_own_default(capsys, wide):
     main(["schema", "subject"])
     rows = {ln.split()[0]: ln.split() for ln in capsys.readouterr().out.splitlines() if ln}
     for g, m in DEFAULT_MUSCLES.items():
@@ -422,9 +431,70 @@ def test_readme_tables_are_the_generated_ones(capsys):
         m = re.search(rf"<!-- schema:{name} -->.*?<!-- /schema:{name} -->", text, re.S)
         assert m, f"README.md has no <!-- schema:{name} --> block"
         assert m.group(0) == markdown_block(schema), (
-            f"README.md's {name} table is stale: paste `hneuro schema {name} --markdown`")
-    assert main(["schema", "--markdown"]) == 0
+            f"README.md's {name} table is stale: paste `hneuro schema {name} --format "
+            "markdown`")
+    assert main(["schema", "--format", "markdown"]) == 0
     assert capsys.readouterr().out.count("<!-- schema:") == 4
+
+
+@pytest.mark.parametrize("columns", [40, 60, 80, 100, 150])
+def test_schema_fits_the_terminal(capsys, monkeypatch, columns):
+    """No line is wider than the terminal unless it is one word (a dotted key longer than the
+    terminal); every key still starts a line, and nothing of a row is lost in the wrapping."""
+    monkeypatch.setenv("COLUMNS", str(columns))
+    for name, schema in SCHEMAS.items():
+        assert main(["schema", name]) == 0
+        lines = capsys.readouterr().out.splitlines()
+        too_wide = [ln for ln in lines if len(ln) > columns and len(ln.lstrip("# ").split()) > 1]
+        assert too_wide == [], (name, columns, too_wide[:2])
+        starts = {ln.split()[0] for ln in lines if ln and not ln[0].isspace()}
+        assert {s.key for s in schema.settings} <= starts
+        words = " ".join(lines).split()
+        for s in schema.settings:  # every word of its meaning is printed, in order
+            it = iter(words)
+            assert all(w in it for w in s.meaning.split()), (name, s.key)
+
+
+def test_a_wide_terminal_gets_one_line_per_key(capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "1000")
+    assert main(["schema", "scenario"]) == 0
+    assert capsys.readouterr().out.rstrip("\n") == text_table(SCENARIO)
+    monkeypatch.setenv("COLUMNS", "100")  # the scenario's key column alone is 35 wide
+    assert main(["schema", "scenario"]) == 0
+    assert len(capsys.readouterr().out.splitlines()) > len(text_table(SCENARIO).splitlines())
+
+
+def test_schema_json_is_every_key_machine_readable(capsys):
+    assert main(["schema", "--format", "json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert list(doc) == list(SCHEMAS)
+    for name, schema in SCHEMAS.items():
+        assert doc[name] == json_schema(schema)
+        rows = {r["key"]: r for r in doc[name]["keys"]}
+        assert list(rows) == [s.key for s in schema.settings]
+        for s in schema.settings:
+            r = rows[s.key]
+            assert set(r) >= {"type", "unit", "default", "bounds", "choices", "description"}
+            assert r["unit"] == s.unit and r["description"] == s.meaning
+            if s.bounds is not None:
+                assert (r["bounds"]["min"], r["bounds"]["max"]) == (s.bounds.lo, s.bounds.hi)
+    gamma = {r["key"]: r for r in doc["scenario"]["keys"]}["controller.gamma_obstacle"]
+    assert gamma["default"] == 1500.0 and gamma["bounds"]["min"] == 0 and gamma["bounds"][
+        "min_open"] is True
+    solver = {r["key"]: r for r in doc["scenario"]["keys"]}["controller.solver"]
+    assert solver["choices"] == ["ipopt", "rti"] and solver["default"] in solver["choices"]
+    kf = {r["key"]: r for r in doc["subject"]["keys"]}["muscles.kf.T_f_s"]
+    assert kf["default"] == DEFAULT_MUSCLES["kf"].T_f_s  # a per-muscle default, resolved
+    assert [g["key"] for g in doc["scenario"]["removed"]] == [g.key for g in SCENARIO.removed]
+    assert main(["schema", "session", "--format", "json"]) == 0
+    assert list(json.loads(capsys.readouterr().out)) == ["session"]
+
+
+def test_the_markdown_flag_says_what_replaced_it(capsys):
+    assert main(["schema", "--markdown"]) == 2
+    captured = capsys.readouterr()
+    assert captured.err == ("hneuro: error: command line: --markdown: replaced by --format "
+                            "markdown\n") and captured.out == ""
 
 
 def test_old_spellings_reach_the_cli_user_as_one_line_each(tmp_path):

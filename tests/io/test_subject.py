@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import subprocess
 import sys
 
@@ -9,7 +10,8 @@ import pytest
 
 import hneuro
 from hneuro.cli import main
-from hneuro.io.bundled import HUMAN_LEFT_LEG, example_robot_data_urdf, subject_path
+from hneuro.io.anthropometry import WINTER
+from hneuro.io.bundled import HUMAN_LEFT_LEG, bundled, example_robot_data_urdf, subject_path
 
 GOOD = """
 [subject]
@@ -114,3 +116,57 @@ def test_unwritable_output_is_a_clean_error(tmp_path, capsys):
     code = main(["urdf", str(subject_path("example")), "-o", str(blocker / "leg.urdf")])
     err = capsys.readouterr().err
     assert code == 2 and str(blocker) in err and "Traceback" not in err
+
+
+# ----------------------------------------------------------------------------- lengths vs height
+@pytest.fixture
+def notes(caplog, monkeypatch):
+    """The notice lines (hneuro.io.tables.notice) of the test, none swallowed by the
+    once-per-process memory of an earlier test."""
+    from hneuro.io import tables
+
+    monkeypatch.setattr(tables, "_NOTICED", set())
+    caplog.set_level(logging.WARNING, logger="hneuro.io")
+    return lambda: [r.getMessage() for r in caplog.records if r.name == "hneuro.io"]
+
+
+@pytest.mark.parametrize("segment, length, ratio", [
+    ("thigh", 0.9, 2.16),  # the whole leg as the thigh
+    ("shank", 0.3, 0.72),  # just below the band: 0.75 x 0.418 m = 0.314 m
+    ("foot", 26.0, 100.62),  # centimetres
+])
+def test_a_length_that_does_not_fit_the_height_is_one_notice(tmp_path, notes, segment, length,
+                                                              ratio):
+    path = _write(tmp_path, GOOD + f"[segments.{segment}]\nlength_m = {length}\n")
+    subject = hneuro.load_subject(path)
+    assert subject.segments[segment].length_m == length  # a notice, not a refusal
+    expected = WINTER[segment][1] * 1.7
+    assert notes() == [f"hneuro: note: {path}: segments.{segment}.length_m: {length:g} m is "
+                       f"{ratio:.2f} × the {expected:.3f} m expected from height_m = 1.7 "
+                       f"(Winter: {WINTER[segment][1]:g} × height); outside 0.75-1.33 ×, "
+                       "check the length and the height"]
+
+
+@pytest.mark.parametrize("length", [0.75 * 0.245 * 1.7 + 1e-9, 0.4, 4 / 3 * 0.245 * 1.7 - 1e-9])
+def test_a_length_within_the_band_is_quiet(tmp_path, notes, length):
+    hneuro.load_subject(_write(tmp_path, GOOD + f"[segments.thigh]\nlength_m = {length!r}\n"))
+    assert notes() == []
+
+
+def test_no_bundled_subject_gets_a_notice(notes):
+    subjects = [b for b in bundled() if b.kind == "subject"]
+    assert {b.name for b in subjects} >= {"example", "small", "fatigue_prone"}
+    for b in subjects:
+        hneuro.load_subject(b.path)
+    assert notes() == []
+
+
+def test_the_notice_reaches_the_cli_user_as_one_line(tmp_path):
+    path = _write(tmp_path, GOOD + "[segments.thigh]\nlength_m = 0.9\n")
+    proc = subprocess.run([sys.executable, "-m", "hneuro.cli", "info", str(path)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0
+    assert proc.stderr.splitlines() == [
+        f"hneuro: note: {path}: segments.thigh.length_m: 0.9 m is 2.16 × the 0.416 m expected "
+        "from height_m = 1.7 (Winter: 0.245 × height); outside 0.75-1.33 ×, check the length "
+        "and the height"]

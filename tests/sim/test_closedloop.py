@@ -185,7 +185,7 @@ def test_cli_run_writes_outputs(tmp_path, capsys):
     assert summary["settings"] == {"controller.horizon": 10, "disturbance.enabled": False,
                                    "controller.solver": "rti", "controller.safety": "nominal",
                                    "controller.gamma_obstacle": 300}
-    assert "collided=False" in capsys.readouterr().out
+    assert "Obstacle: cleared by" in capsys.readouterr().out
 
 
 def test_out_of_range_solver_output_never_leaves_the_controller(rti_loop, monkeypatch):

@@ -131,7 +131,8 @@ def test_cli_and_api_take_a_plant_subject(tmp_path, capsys, example_subject, sma
     scen.write_text("[controller]\nhorizon = 5\n[disturbance]\nenabled = false\n")
     code = main(["run", "example", "--plant-subject", "small", "--scenario", str(scen),
                  "--solver", "rti", "--out", str(tmp_path / "out")])
-    assert code == 0 and "example on small discrete/rti" in capsys.readouterr().out
+    assert code == 0
+    assert "Swing of example, simulated on small's leg" in capsys.readouterr().out
     s = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert s["subject"] == "example" and s["plant_subject"] == "small"
     assert (tmp_path / "out" / "plant.urdf").read_text() != \

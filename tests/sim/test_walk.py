@@ -116,7 +116,7 @@ def test_hneuro_walk_writes_a_session_folder(tmp_path, capsys):
     out = tmp_path / "walk"
     assert main(["walk", "example", "--session", str(session), "--steps", "2",
                  "--no-disturbance", "--out", str(out)]) == 0
-    assert "2/2 steps" in capsys.readouterr().out
+    assert "Swings: 2 of 2 walked" in capsys.readouterr().out
     folder = read_session(out)
     assert len(folder.steps["step"]) == 2 and all(d.is_dir() for d in folder.step_dirs)
     assert np.isnan(folder.steps["min_clearance_m"][0])

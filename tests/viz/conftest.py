@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -18,9 +19,15 @@ import pytest
 import hneuro
 from hneuro.control.reference import Reference
 from hneuro.io.bundled import subject_path
+from hneuro.io.names import SOLVERS
 from hneuro.io.sessionfolder import STEP_COLUMNS, SessionSummary, step_dir, write_session
 from hneuro.model.obstacle import ObstacleShape
 from hneuro.viz.rundata import ACTUATORS, FES_MUSCLES, JOINTS, MOTORS
+
+# A code shown on its own, where a clinician reads words: an actuator, a solver or the safety
+# form whose code is a plain word (not inside a word, as pf in "plantarflexors" or kf in u_kf).
+CODE = re.compile(r"(?<![\w-])(" + "|".join(ACTUATORS + SOLVERS + ("discrete",)) +
+                  r")(?![\w-])")
 
 DT_S = 0.02
 HORIZON = 6

@@ -91,3 +91,37 @@ def test_dom_scene_tree_has_leg_and_obstacle(html, tmp_path):
     for name in ("leg", "pelvis", "thigh", "shank", "foot", "obstacle", "desired", "actual",
                  "toe", "Animations"):
         assert name in titles, f"{name!r} missing from the scene tree {sorted(set(titles))}"
+
+
+# --- report.html ----------------------------------------------------------------------------
+
+# The report has no script of its own; a copy of it gets this one, which writes into the DOM
+# how many images decoded and the size of each, once the page has loaded.
+_PROBE = """<script>
+window.addEventListener("load", () => {
+  const imgs = [...document.images];
+  const drawn = imgs.filter(i => i.complete && i.naturalWidth > 0 && i.naturalHeight > 0);
+  document.body.setAttribute("data-drawn", drawn.length + "/" + imgs.length);
+  document.body.setAttribute("data-sizes",
+                             imgs.map(i => i.naturalWidth + "x" + i.naturalHeight).join(","));
+});
+</script>
+"""
+
+
+def test_report_draws_every_figure(synthetic_run_dir, tmp_path):
+    from hneuro.viz.plots import plot_run
+
+    paths = plot_run(load_run(synthetic_run_dir), tmp_path / "run")
+    pngs, report = paths[:-1], paths[-1]
+    probe = tmp_path / "probe.html"
+    probe.write_text(report.read_text().replace("</body>", _PROBE + "</body>"))
+    proc = _chromium(tmp_path, "--dump-dom", probe.resolve().as_uri())
+    dom = proc.stdout.decode()
+    drawn = re.search(r'data-drawn="(\d+)/(\d+)"', dom)
+    assert drawn, f"the probe did not run: {proc.stderr.decode()[-2000:]}"
+    assert drawn.groups() == (str(len(pngs)), str(len(pngs)))
+    sizes = re.search(r'data-sizes="([^"]*)"', dom).group(1).split(",")
+    # each decoded image is its PNG, pixel for pixel in size
+    expected = [f"{w}x{h}" for w, h in (mpimg.imread(p).shape[1::-1] for p in pngs)]
+    assert sizes == expected

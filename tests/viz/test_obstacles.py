@@ -129,7 +129,8 @@ def test_no_obstacle_draws_nothing(clear_run, tmp_path, monkeypatch):
     paths = plots.plot_run(clear_run, tmp_path)  # NaN clearance and h1 plot as gaps
     assert all(p.stat().st_size > 5000 for p in paths)
     toe_ax = figures[0].axes[0]
-    assert not toe_ax.patches and "no obstacle" in toe_ax.get_title()
+    assert not [p for p in toe_ax.patches if p.get_label() == plots.OBSTACLE_LABEL]
+    assert "no obstacle" in toe_ax.get_title()
 
 
 # --- meshcat --------------------------------------------------------------------------------

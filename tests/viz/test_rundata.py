@@ -37,7 +37,7 @@ def test_reads_through_the_schema(synthetic_run_dir):
     run = load_run(synthetic_run_dir)
     assert isinstance(run, RunData) and isinstance(run, runfolder.RunFolder)
     assert REQUIRED_COLUMNS is runfolder.REQUIRED_COLUMNS
-    assert run.label == "robust/ipopt"
+    assert run.label == "robust ZCBF, Ipopt"  # the summary's codes, in words
     assert list(run.columns) == [c for c in runfolder.TRAJECTORY_COLUMNS if c in run.columns]
 
 

@@ -49,8 +49,8 @@ def test_swings_sit_on_the_session_clock(session, swings):
 
 def test_plot_session_writes_the_three_figures(session, tmp_path):
     paths = sf.plot_session(session, tmp_path / "figs")
-    assert [p.name for p in paths] == list(sf.SESSION_FILES)
-    for p in paths:
+    assert [p.name for p in paths] == [*sf.SESSION_FILES, "report.html"]
+    for p in paths[:-1]:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
 
 
@@ -61,15 +61,17 @@ def test_fatigue_spans_the_whole_session(session, swings):
     for ax, m in zip(fig.axes, ("pf", "df"), strict=True):
         lo, hi = ax.get_xlim()
         assert lo <= 0.0 and hi >= end
-        true = next(line for line in ax.lines if line.get_label() == f"μ_{m} (true)")
+        assert ax.get_title(loc="left") == {"pf": "plantarflexors (FES)",
+                                            "df": "dorsiflexors (FES)"}[m]
+        true = next(line for line in ax.lines if line.get_label() == sf.TRUE_LABEL)
         t, mu = true.get_data()
         assert t[0] == pytest.approx(0.0) and t[-1] == pytest.approx(end)
         # every swing's μ, shifted by its start; the rest is the segment between two of them
         assert np.allclose(mu, np.concatenate([sw.run[f"mu_{m}"] for sw in swings]))
         assert np.all(np.diff(t) > 0)
-        estimate = next(line for line in ax.lines if "estimated" in line.get_label())
+        estimate = next(line for line in ax.lines if line.get_label() == sf.ESTIMATE_LABEL)
         assert estimate.get_linewidth() < true.get_linewidth()
-        floor = [line for line in ax.lines if line.get_label().startswith("μ₀")]
+        floor = [line for line in ax.lines if line.get_label().startswith("floor μ₀")]
         assert floor and floor[0].get_linestyle() == "--"
         assert floor[0].get_ydata()[0] == pytest.approx(session.summary["mu0"][m])
 
@@ -96,14 +98,22 @@ def test_effort_has_three_panels_of_per_step_lines(session):
     assert len(fig.axes) == 3
     flexion, torque, activation = fig.axes
     assert "[deg]" in flexion.get_ylabel() and "[N·m]" in torque.get_ylabel()
-    for ax, columns in zip(fig.axes, [("peak_hip_flexion_deg", "peak_knee_flexion_deg"),
-                                      ("peak_hip_torque_Nm", "peak_knee_torque_Nm"),
-                                      ("mean_a_pf", "mean_a_df")], strict=True):
+    assert "[%]" in activation.get_ylabel()
+    for ax, columns, scale in zip(fig.axes, [("peak_hip_flexion_deg", "peak_knee_flexion_deg"),
+                                             ("peak_hip_torque_Nm", "peak_knee_torque_Nm"),
+                                             ("mean_a_pf", "mean_a_df")], (1, 1, 100),
+                                  strict=True):
         assert len(ax.lines) == 2
         for line, column in zip(ax.lines, columns, strict=True):
             x, y = line.get_data()
-            assert list(x) == [1, 2, 3] and line.get_marker() == "o"
-            assert np.allclose(y, session.steps[column])
+            assert list(x) == [1, 2, 3] and line.get_marker() in ("o", "s")
+            assert np.allclose(y, scale * session.steps[column])
+        # the two lines of a panel differ in colour, dash and marker
+        a, b = ax.lines
+        assert a.get_color() != b.get_color() and a.get_linestyle() != b.get_linestyle()
+        assert a.get_marker() != b.get_marker()
+    legend = [t.get_text() for t in activation.get_legend().get_texts()]
+    assert legend == ["plantarflexors (FES)", "dorsiflexors (FES)"]
 
 
 def test_session_animation_shows_each_obstacle_during_its_swing(session, swings,
@@ -159,7 +169,7 @@ def test_hneuro_plot_on_a_session(synthetic_session_dir, tmp_path, capsys):
     assert main(["plot", str(synthetic_session_dir), "--out", str(out)]) == 0
     assert sorted(p.name for p in out.glob("*.png")) == sorted(sf.SESSION_FILES)
     printed = capsys.readouterr().out.splitlines()
-    assert printed == [f"wrote {out / name}" for name in sf.SESSION_FILES]
+    assert printed == [f"wrote {out / name}" for name in (*sf.SESSION_FILES, "report.html")]
 
 
 def test_hneuro_view_exports_a_session(synthetic_session_dir, tmp_path, capsys):
