@@ -8,8 +8,7 @@ import os
 import shutil
 import sys
 import tempfile
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -198,70 +197,17 @@ def _cmd_report(args) -> int:
     return 0
 
 
-class _HtmlOnlyWindow:
-    """A meshcat viewer window that answers in this process, for ``hneuro view --html``.
-
-    meshcat 0.3.2 writes its static HTML only in its server, so ``replay(open_server=False)``
-    still starts one, prints its URL and stops it after the file is written. This window hands
-    each command to that server's own handler (``ZMQWebSocketBridge.handle_zmq``) on a bridge
-    that owns no socket or port: the same scene tree and the same HTML, with no server.
-    """
-
-    server_proc = None  # what viz.scene.stop_server looks for: nothing to stop
-    web_url = None
-
-    def __init__(self) -> None:
-        from types import SimpleNamespace
-
-        from meshcat.servers.tree import SceneTree
-        from meshcat.servers.zmqserver import ZMQWebSocketBridge
-
-        self._replies: list[bytes] = []
-        bridge = object.__new__(ZMQWebSocketBridge)  # its __init__ binds ports
-        bridge.tree = SceneTree()
-        bridge.websocket_pool = set()  # no browser to forward the commands to
-        bridge.zmq_socket = SimpleNamespace(send=self._replies.append)  # its answers
-        self._bridge = bridge
-
-    def send(self, command: Any) -> None:
-        import umsgpack
-
-        data = command.lower()
-        self._bridge.handle_zmq([data["type"].encode(), data["path"].encode(),
-                                 umsgpack.packb(data)])
-
-    def get_scene(self) -> str:
-        self._bridge.handle_zmq([b"get_scene"])
-        return self._replies.pop().decode("utf-8")
-
-
-@contextmanager
-def _html_only() -> Iterator[None]:
-    """Every meshcat Visualizer made inside draws into an :class:`_HtmlOnlyWindow`."""
-    import meshcat
-
-    real = meshcat.Visualizer
-    meshcat.Visualizer = lambda *a, **kw: real(*a, **{**kw, "window": _HtmlOnlyWindow()})
-    try:
-        yield
-    finally:
-        meshcat.Visualizer = real
-
-
 def _cmd_view(args) -> int:
-    from contextlib import nullcontext
-
     from hneuro.io.sessionfolder import is_session, read_session
     from hneuro.viz.rundata import load_run
     from hneuro.viz.scene import replay, replay_session
 
-    with _html_only() if args.html else nullcontext():
-        if is_session(args.run_dir):  # a session folder (hneuro walk): all its swings in turn
-            shown = replay_session(read_session(args.run_dir), html_path=args.html,
-                                   open_server=args.html is None)
-        else:
-            shown = replay(load_run(args.run_dir), html_path=args.html,
-                           open_server=args.html is None)
+    if is_session(args.run_dir):  # a session folder (hneuro walk): all its swings in turn
+        shown = replay_session(read_session(args.run_dir), html_path=args.html,
+                               open_server=args.html is None)
+    else:
+        shown = replay(load_run(args.run_dir), html_path=args.html,
+                       open_server=args.html is None)
     if args.html:
         print(f"wrote {args.html} (self-contained, opens offline)")
     else:

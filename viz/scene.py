@@ -410,10 +410,48 @@ def _set_animation(vis: meshcat.Visualizer, animation: Animation) -> None:
     vis.window.send(_SetAnimationLast(animation, vis.path.append("animation").lower()))
 
 
+class _HtmlOnlyWindow:
+    """A meshcat viewer window that answers in this process: the HTML export without a server.
+
+    meshcat 0.3.2 writes its static HTML only in its server (a subprocess that binds ports and
+    prints its URL). This window hands
+    each command to that server's own handler (``ZMQWebSocketBridge.handle_zmq``) on a bridge
+    that owns no socket or port: the same scene tree and the same HTML, with no server.
+    """
+
+    server_proc = None  # what viz.scene.stop_server looks for: nothing to stop
+    web_url = None
+
+    def __init__(self) -> None:
+        from types import SimpleNamespace
+
+        from meshcat.servers.tree import SceneTree
+        from meshcat.servers.zmqserver import ZMQWebSocketBridge
+
+        self._replies: list[bytes] = []
+        bridge = object.__new__(ZMQWebSocketBridge)  # its __init__ binds ports
+        bridge.tree = SceneTree()
+        bridge.websocket_pool = set()  # no browser to forward the commands to
+        bridge.zmq_socket = SimpleNamespace(send=self._replies.append)  # its answers
+        self._bridge = bridge
+
+    def send(self, command: Any) -> None:
+        import umsgpack
+
+        data = command.lower()
+        self._bridge.handle_zmq([data["type"].encode(), data["path"].encode(),
+                                 umsgpack.packb(data)])
+
+    def get_scene(self) -> str:
+        self._bridge.handle_zmq([b"get_scene"])
+        return self._replies.pop().decode("utf-8")
+
+
 def _replay(build: Callable[[meshcat.Visualizer], None], html_path: str | Path | None,
             open_server: bool) -> Replay:
-    """Start meshcat, ``build`` the scene and its animation, write the HTML file if asked."""
-    vis = meshcat.Visualizer()
+    """Start meshcat (``open_server``; else an in-process window), ``build`` the scene and its
+    animation, write the HTML file if asked."""
+    vis = meshcat.Visualizer() if open_server else meshcat.Visualizer(window=_HtmlOnlyWindow())
     try:
         build(vis)
         out = None
