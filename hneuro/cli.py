@@ -86,6 +86,15 @@ def _scenario(args, *, seed: bool = True):
         raise
 
 
+def _say_building(name: str, scenario) -> None:
+    """One line before the few seconds of building the controller (graphs, solver)."""
+    from hneuro.io.names import clinical_label
+
+    c = scenario.controller
+    print(f"building the controller for {name}: {clinical_label(c.safety)}, "
+          f"{clinical_label(c.solver)} …", flush=True)
+
+
 def _cmd_run(args) -> int:
     from hneuro.io.subject import load_subject
     from hneuro.sim.closedloop import ClosedLoop
@@ -93,6 +102,7 @@ def _cmd_run(args) -> int:
     subject = load_subject(args.subject)
     scenario = _scenario(args)
     plant = load_subject(args.plant_subject) if args.plant_subject else None
+    _say_building(subject.name, scenario)
     loop = ClosedLoop(subject, scenario, plant_subject=plant)
     on_step = None
     if args.view:
@@ -130,6 +140,7 @@ def _cmd_walk(args) -> int:
     session = (load_session(args.session, steps=args.steps) if args.session
                else Session.default(args.steps))
     plant = load_subject(args.plant_subject) if args.plant_subject else None
+    _say_building(subject.name, scenario)
     w = Walk(subject, scenario, session, plant_subject=plant)
     result = w.run(seed=args.seed)
     out = result.save(args.out)
@@ -253,7 +264,7 @@ def _cmd_schema(args) -> int:
     for i, name in enumerate(names):
         if i:
             print()
-        if args.format == "markdown":  # the README's tables, marker comments included
+        if args.format == "markdown":  # docs/configuration.md's tables, marker comments included
             print(markdown_block(SCHEMAS[name]))
         else:
             if len(names) > 1:
@@ -548,7 +559,7 @@ def _file_commands(sub) -> None:
                    help="one kind of file (default: all four)")
     p.add_argument("--format", choices=("text", "markdown", "json"), default="text",
                    help="text: a table wrapped to the terminal (default); markdown: the "
-                        "README's tables, marker comments included; json: every key with its "
+                        "docs/configuration.md's tables, marker comments included; json: every key with its "
                         "type, unit, default, bounds or choices and description, as "
                         "{kind: schema}")
     # the old flag, so a script that still gives it learns its new spelling in one line

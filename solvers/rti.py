@@ -16,8 +16,8 @@ linearization that preparation computes anyway: a normal step pays a finiteness 
 the leg at N = 20).
 One QP step per control step, always: extra unshifted SQP iterations after the measurement
 where the new plan violated its own rows (RTI correction iterations) were tried and removed — on
-the mismatch campaigns their converged plans collided more often than plain RTI's (README,
-Safety forms).
+the mismatch campaigns their converged plans collided more often than plain RTI's (experiments/safety_forms/
+notes.md).
 
 QP: min sum 0.5||r_k + Jx dx_k + Ju du_k||^2 + 0.5||rN + JN dx_N||^2 + w sum s
         + 0.5*regularization*||(dx, du, s)||^2
@@ -32,13 +32,13 @@ Backends (``backend=``):
                N(nu+ns) variables; fastest for short horizons and tiny models.
   "sparse"     the multiple-shooting QP for ProxQP's sparse backend.
 On the leg (``hneuro bench``, example subject, robust-relaxed, median per step, N = 10 / 20 /
-40 / 80): hpipm 6.4 / 9.3 / 19.1 / 39.8 ms, condensed 5.5 / 16.1 / 63.6 / 521 ms (README,
-Speed); sparse needed hundreds of ProxQP iterations from N = 40 and failed. On the Van der
+40 / 80): hpipm 6.4 / 9.3 / 19.1 / 39.8 ms, condensed 5.5 / 16.1 / 63.6 / 521 ms (docs/
+speed.md); sparse needed hundreds of ProxQP iterations from N = 40 and failed. On the Van der
 Pol toy (``python -m hneuro.solvers.toybench``, no path constraint) the condensed QP solved in
 0.05-0.18 ms at N = 10-40 against sparse's 0.16-1.33 ms.
 A step whose QP fails is a failed step (the plan kept, the next solve restarts from its
 guess); a second backend solving the same QP again was tried and removed: not time-bounded, a
-cold ProxQP ran its iteration caps for 20-49 s on QPs HPIPM had failed (README, Safety forms).
+cold ProxQP ran its iteration caps for 20-49 s on QPs HPIPM had failed (experiments/safety_forms/notes.md).
 Known limitation of ProxQP: with soft path constraints (L1 slacks) in CLOSED loop it often
 needs thousands of iterations / hits max_iter, worst for the unscaled sparse backend; such
 steps are reported as failures (plan kept). Fixed-problem iteration converges.

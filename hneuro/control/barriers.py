@@ -29,7 +29,7 @@ Forms (:data:`~hneuro.io.names.SAFETY_FORMS`), each a row g ≥ 0 at every const
   1 − λ = exp(−γ h_s) for a sample spacing h_s [s], the exact sampled decay of ḣ = −γh, so the
   γ sweeps mean the same for it. It carries no robust term, and its obstacle row is on h₁
   itself (subtracting h_s ξ(x_j), the robust term over one sample, and a row on h₁ + κḣ₁, an
-  exponential CBF, were tried and removed: README, Safety forms).
+  exponential CBF, were tried and removed: experiments/safety_forms/notes.md).
 
 Never less safe than nominal. Neither robust-relaxed nor robust-tunable alone kept the toe out
 of the disc at γ = 300 (single runs, both subjects, RTI): on the boundary both still demand

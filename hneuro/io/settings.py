@@ -4,7 +4,7 @@ Three schemas — :data:`SUBJECT`, :data:`SCENARIO`, :data:`CAMPAIGN` — are wh
 through (:func:`hneuro.io.subject.load_subject`, :func:`hneuro.io.scenario.load_scenario`,
 :func:`hneuro.campaign.spec.load_campaign`: a :class:`~hneuro.io.tables.Table` given a schema
 checks each key against its :class:`Setting`), what ``hneuro schema`` prints and what the
-README's key tables are generated from (:func:`markdown_table`). The dataclasses the loaders
+docs/configuration.md's key tables are generated from (:func:`markdown_table`). The dataclasses the loaders
 return take their defaults from here, so a default is written once.
 
 Units are SI inside; degrees appear only in keys ending ``_deg`` (the file edge, converted to
@@ -541,7 +541,7 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("sensing.seed", "integer", "1", "seed of the measurement noise (reset per swing)",
             0, NONNEG),
     # The plant as another person: factors turning the controller's subject into the plant's
-    # (hneuro.io.mismatch; literature ranges in the README, "A plant that is another person").
+    # (hneuro.io.mismatch; literature ranges in docs/parameters.md).
     *(Setting(f"mismatch.{name}", "number", "1", meaning, 1.0,
               Bounds(0.5, 2.0) if name == "length_scale" else _FACTOR)
       for name, meaning in _MISMATCH),
@@ -555,7 +555,7 @@ SCENARIO = Schema("scenario", "Scenario file", (
                     "old: below_path_m in units of the radius", 0.5, Bounds(-1.0, 1.0)),
             "obstacle.below_path_m", "below_path_m = depth_fraction × radius_m"),
 ), removed=(
-    # Knobs that lost in the research (README, Safety forms), each off by default: the default
+    # Knobs that lost in the research (experiments/safety_forms/notes.md), each off by default: the default
     # path is the one the product kept, so a file without them computes as before to the bit.
     Removed("controller.rti_qp_fallback",
             "RTI's second QP solver was not real-time safe (a cold ProxQP ran for seconds on "
@@ -820,7 +820,8 @@ def json_schema(schema: Schema) -> dict[str, Any]:
 
 
 def markdown_table(schema: Schema) -> str:
-    """The README's key table of ``schema`` (a test keeps the README equal to this)."""
+    """The key table of ``schema`` in docs/configuration.md (a test keeps the page equal to
+    this)."""
     def cell(text: str) -> str:
         return text.replace("|", "\\|")
 
@@ -838,6 +839,6 @@ def markdown_table(schema: Schema) -> str:
 
 
 def markdown_block(schema: Schema) -> str:
-    """The table between the README's marker comments, markers included."""
+    """The table between docs/configuration.md's marker comments, markers included."""
     name = schema.name
     return f"<!-- schema:{name} -->\n{markdown_table(schema)}\n<!-- /schema:{name} -->"

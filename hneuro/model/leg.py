@@ -100,7 +100,7 @@ class Leg:
         """A leg from any URDF: the named hip, knee, ankle joints move; all others lock at zero.
 
         ``endpoint_frame`` is a link; the toe point sits at ``endpoint_offset_m`` [m] in it.
-        ``joint_signs`` flips joint axes into hneuro's sign convention (see README).
+        ``joint_signs`` flips joint axes into hneuro's sign convention (docs/subject.md).
         """
         if len(joints) != 3:
             raise ConfigError(path, "joints", f"need hip, knee, ankle (3 names), got {joints!r}")

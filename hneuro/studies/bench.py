@@ -584,7 +584,7 @@ COMMITTED_BENCH = "experiments/bench/bench.json"
 
 
 def _ms(x: float | None) -> str:
-    """A time in ms to the README's precision: three significant figures at most, integers
+    """A time in ms to the docs' precision: three significant figures at most, integers
     from 100 ms on (the spread between swings is larger than a digit more)."""
     if x is None or not np.isfinite(x):
         return "–"

@@ -1,12 +1,11 @@
 """The declarations are the loaders: every declared key is accepted and arrives where it should,
 every other key is refused, every bad value is one line naming file and key (exit status 2), and
-``hneuro schema`` and the README's tables list exactly the declared keys."""
+``hneuro schema`` and the configuration page list exactly the declared keys."""
 
 from __future__ import annotations
 
 import json
 import math
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -33,8 +32,6 @@ from hneuro.io.settings import (
     text_table,
 )
 from hneuro.io.subject import DEFAULT_MUSCLES, load_subject
-
-README = Path(__file__).resolve().parents[2] / "README.md"
 
 
 # ----------------------------------------------------------------------------- writing files
@@ -425,16 +422,14 @@ def test_schema_without_argument_prints_all_three(capsys):
     assert "# old spelling obstacle.path_fraction" in out and "disturbance.phase_rad" in out
 
 
-def test_readme_tables_are_the_generated_ones(capsys):
-    text = README.read_text(encoding="utf-8")
-    for name, schema in SCHEMAS.items():
-        m = re.search(rf"<!-- schema:{name} -->.*?<!-- /schema:{name} -->", text, re.S)
-        assert m, f"README.md has no <!-- schema:{name} --> block"
-        assert m.group(0) == markdown_block(schema), (
-            f"README.md's {name} table is stale: paste `hneuro schema {name} --format "
-            "markdown`")
+def test_schema_markdown_prints_every_block(capsys):
+    """The markdown form is the configuration page's four blocks (tests/test_docs.py holds the
+    page equal to them)."""
     assert main(["schema", "--format", "markdown"]) == 0
-    assert capsys.readouterr().out.count("<!-- schema:") == 4
+    out = capsys.readouterr().out
+    assert out.count("<!-- schema:") == 4
+    for schema in SCHEMAS.values():
+        assert markdown_block(schema) in out
 
 
 @pytest.mark.parametrize("columns", [40, 60, 80, 100, 150])
