@@ -307,8 +307,9 @@ def _cmd_examples(args) -> int:
 _SUBJECT_HELP = "subject TOML file, or the name of a bundled one (hneuro examples)"
 
 # What each solver is for, as controller.solver's declaration says (hneuro.io.settings).
-_SOLVER_USE = {"ipopt": "each step's NLP solved to convergence",
-               "rti": "one SQP iteration on HPIPM per step, real time"}
+_SOLVER_USE = {"ipopt": "each step's NLP solved to convergence, ~10x slower than the 20 ms "
+                        "step: for reproducing the paper (experiments/default_solver)",
+               "rti": "one SQP iteration on HPIPM per step, within the device's 20 ms step"}
 
 
 def _solver_help(default: str | None) -> str:
@@ -559,8 +560,9 @@ def _file_commands(sub) -> None:
                    help="one kind of file (default: all four)")
     p.add_argument("--format", choices=("text", "markdown", "json"), default="text",
                    help="text: a table wrapped to the terminal (default); markdown: the "
-                        "docs/configuration.md's tables, marker comments included; json: every key with its "
-                        "type, unit, default, bounds or choices and description, as "
+                        "tables of docs/configuration.md, marker comments included; json: "
+                        "every key with its type, unit, default, bounds or choices and "
+                        "description, as "
                         "{kind: schema}")
     # the old flag, so a script that still gives it learns its new spelling in one line
     p.add_argument("--markdown", action="store_true", help=argparse.SUPPRESS)

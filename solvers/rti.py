@@ -16,8 +16,8 @@ linearization that preparation computes anyway: a normal step pays a finiteness 
 the leg at N = 20).
 One QP step per control step, always: extra unshifted SQP iterations after the measurement
 where the new plan violated its own rows (RTI correction iterations) were tried and removed — on
-the mismatch campaigns their converged plans collided more often than plain RTI's (experiments/safety_forms/
-notes.md).
+the mismatch campaigns their converged plans collided more often than plain RTI's
+(experiments/safety_forms/notes.md).
 
 QP: min sum 0.5||r_k + Jx dx_k + Ju du_k||^2 + 0.5||rN + JN dx_N||^2 + w sum s
         + 0.5*regularization*||(dx, du, s)||^2
@@ -38,7 +38,8 @@ Pol toy (``python -m hneuro.solvers.toybench``, no path constraint) the condense
 0.05-0.18 ms at N = 10-40 against sparse's 0.16-1.33 ms.
 A step whose QP fails is a failed step (the plan kept, the next solve restarts from its
 guess); a second backend solving the same QP again was tried and removed: not time-bounded, a
-cold ProxQP ran its iteration caps for 20-49 s on QPs HPIPM had failed (experiments/safety_forms/notes.md).
+cold ProxQP ran its iteration caps for 20-49 s on QPs HPIPM had failed
+(experiments/safety_forms/notes.md).
 Known limitation of ProxQP: with soft path constraints (L1 slacks) in CLOSED loop it often
 needs thousands of iterations / hits max_iter, worst for the unscaled sparse backend; such
 steps are reported as failures (plan kept). Fixed-problem iteration converges.

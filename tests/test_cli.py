@@ -177,7 +177,9 @@ def test_a_previous_run_folder_is_emptied_and_restored_if_nothing_was_written(tm
     monkeypatch.setattr("hneuro.sim.closedloop.ClosedLoop", loop)
     assert main(["run", "example", "--out", str(out)]) == 2
     assert seen == [[]]
-    assert "refused by the test" in _one_error_line(capsys)
+    captured = capsys.readouterr()  # the line that says the controller is being built, then …
+    assert captured.out.startswith("building the controller for example")
+    assert captured.err.strip() == "hneuro: error: command line: --set: refused by the test"
     assert set(_contents(out)) == {"summary.json", "trajectory.csv", "toe_path.png"}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 

@@ -2,8 +2,9 @@
 
 Each ``experiments/*/report.md`` is generated: from ``trials.csv.gz`` (a campaign, ``hneuro
 report``), ``results.json`` (the paper's experiment), ``bench.json`` (the bench),
-``walk_steps.csv.gz`` + ``walk_summary.json`` (the walking session), ``cells.csv`` (the forms'
-γ × disturbance check) or a folder's ``compare.py`` (a comparison of committed tables). A
+``walk_steps.csv.gz`` + ``walk_summary.json`` (the walking session), ``timings.json`` (the first
+result's times, its ``run.py``), ``cells.csv`` (the forms' γ × disturbance check) or a folder's
+``compare.py`` (a comparison of committed tables). A
 report with none of these beside it has no committed source and fails here; prose belongs in
 ``notes.md``. Nothing here runs a swing.
 """
@@ -46,6 +47,8 @@ def regenerated(folder: Path) -> str:
     if (folder / "walk_steps.csv.gz").is_file():
         walk = _script(folder / "run.py")
         return walk.walk_report(folder / "walk_steps.csv.gz", folder / "walk_summary.json")
+    if (folder / "timings.json").is_file():
+        return _script(folder / "run.py").report(folder / "timings.json")
     if (folder / "compare.py").is_file():  # a comparison of committed tables
         return _script(folder / "compare.py").report()
     if (folder / "cells.csv").is_file():

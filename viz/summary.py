@@ -147,9 +147,16 @@ def run_summary_text(summary: Mapping[str, Any], folder: str | Path | None = Non
         extra.append(f"safety constraints relaxed (slack) at {summary['slack_steps']} steps")
     if extra:
         lines.append("        " + "; ".join(extra) + ".")
+    return _closing(lines, summary, folder, "{:.2f} s of swing")
+
+
+def _closing(lines: list[str], summary: Mapping[str, Any], folder: str | Path | None,
+             simulated: str) -> str:
+    """The summary's last lines (simulated against computer time, the folder), all capped at
+    MAX_LINES."""
     sim, wall = _number(summary.get("simulated_time_s")), _number(summary.get("wall_time_s"))
     if sim is not None:
-        lines.append(f"Simulated {sim:.2f} s of swing" +
+        lines.append("Simulated " + simulated.format(sim) +
                      (f" in {wall:.1f} s of computer time." if wall is not None else "."))
     if folder is not None:
         lines.append(f"Folder: {folder} (figures and report.html)")
@@ -228,10 +235,4 @@ def session_summary_text(summary: Mapping[str, Any], steps: Mapping[str, Any] | 
         median = (f"median solve time {float(np.median(finite)) * MS:.1f} ms (median of the "
                   "swings' medians)" if finite.size else "no solve times")
         lines.append(f"Solver: {int(fails.sum())} failures in all swings{worst}; {median}.")
-    sim, wall = _number(summary.get("simulated_time_s")), _number(summary.get("wall_time_s"))
-    if sim is not None:
-        lines.append(f"Simulated {sim:.1f} s (swings and rests)" +
-                     (f" in {wall:.1f} s of computer time." if wall is not None else "."))
-    if folder is not None:
-        lines.append(f"Folder: {folder} (figures and report.html)")
-    return "\n".join(lines[:MAX_LINES])
+    return _closing(lines, summary, folder, "{:.1f} s (swings and rests)")

@@ -3,9 +3,9 @@
 Three schemas — :data:`SUBJECT`, :data:`SCENARIO`, :data:`CAMPAIGN` — are what the loaders read
 through (:func:`hneuro.io.subject.load_subject`, :func:`hneuro.io.scenario.load_scenario`,
 :func:`hneuro.campaign.spec.load_campaign`: a :class:`~hneuro.io.tables.Table` given a schema
-checks each key against its :class:`Setting`), what ``hneuro schema`` prints and what the
-docs/configuration.md's key tables are generated from (:func:`markdown_table`). The dataclasses the loaders
-return take their defaults from here, so a default is written once.
+checks each key against its :class:`Setting`), what ``hneuro schema`` prints and what the key
+tables of docs/configuration.md are generated from (:func:`markdown_table`). The dataclasses the
+loaders return take their defaults from here, so a default is written once.
 
 Units are SI inside; degrees appear only in keys ending ``_deg`` (the file edge, converted to
 radians on reading). A key written with a placeholder — ``muscles.<muscle>.T_f_s`` — is
@@ -490,8 +490,11 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("controller.fatigue_cbf", "boolean", "-",
             "the fatigue ZCBFs (μ_pf, μ_df ≥ μ₀) in the MPC", True),
     # Ipopt solves each step's NLP to convergence; RTI one SQP iteration on HPIPM (real time).
+    # RTI, decided by experiments/default_solver: on 100 paired trials of the three bundled
+    # subjects neither collided, RTI reached the landing point in 100 (Ipopt 98) at a median
+    # 8.2 ms per step against Ipopt's 224 ms, ten times the 20 ms control period.
     Setting("controller.solver", "choice", "-", "the OCP solver when no --solver is given",
-            "ipopt", choices=SOLVERS),
+            "rti", choices=SOLVERS),
     # λ = 5 in a single-run trial (issue 12): ξ₁ at e⁻⁵ once h₁ = R², i.e. the toe 0.41 R out
     Setting("controller.tunable_lambda", "number", "1",
             "robust-tunable: robust term weighted by exp(−λ h/h_ref)", 5.0, NONNEG),
@@ -555,8 +558,8 @@ SCENARIO = Schema("scenario", "Scenario file", (
                     "old: below_path_m in units of the radius", 0.5, Bounds(-1.0, 1.0)),
             "obstacle.below_path_m", "below_path_m = depth_fraction × radius_m"),
 ), removed=(
-    # Knobs that lost in the research (experiments/safety_forms/notes.md), each off by default: the default
-    # path is the one the product kept, so a file without them computes as before to the bit.
+    # Knobs that lost in the research (experiments/safety_forms/notes.md), each off by default:
+    # the default path is the one the product kept, so a file without them computes as before.
     Removed("controller.rti_qp_fallback",
             "RTI's second QP solver was not real-time safe (a cold ProxQP ran for seconds on "
             "the QPs HPIPM had failed); a failed QP is a failed step, the previous plan's input "

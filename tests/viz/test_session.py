@@ -146,7 +146,7 @@ def test_session_animation_shows_each_obstacle_during_its_swing(session, swings,
 
 def test_replay_session_gives_each_swing_its_own_obstacle(session, swings, monkeypatch,
                                                           recording_vis):
-    monkeypatch.setattr(scene_module.meshcat, "Visualizer", lambda: recording_vis)
+    monkeypatch.setattr(scene_module.meshcat, "Visualizer", lambda **kw: recording_vis)
     shown = scene_module.replay_session(session, open_server=False)
     assert shown.url is None and shown.html_path is None
     window = recording_vis.window
