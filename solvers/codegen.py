@@ -9,9 +9,9 @@ function loads it in milliseconds.
 ``HNEURO_CODEGEN`` says what happens when the object is not cached yet:
 
 - ``background`` (the default): a detached process compiles it and the uncompiled Function is
-  returned, with identical results. For one swing that is the faster choice (a single RTI run
-  took 5.0 s uncompiled against 6.0 s compiled and 64 s with the compile, docs/speed.md); the
-  next process finds the object cached.
+  returned, with identical results. For one swing that is the faster choice (``hneuro run
+  example`` took 6.3 s uncompiled, 6.6 s compiled and 35.1 s compiling first:
+  experiments/first_result); the next process finds the object cached.
 - ``wait``: compile now, saying so on stderr (benchmarks and campaigns, which run long enough
   to pay for it).
 - ``0``: never compile.
