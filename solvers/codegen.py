@@ -101,12 +101,17 @@ def _say(message: str) -> None:
 
 
 def compile_function(fn: cs.Function, flags: tuple[str, ...] = DEFAULT_FLAGS,
-                     with_jacobian: bool = False) -> cs.Function:
+                     with_jacobian: bool = False,
+                     parameters: tuple[int, ...] = ()) -> cs.Function:
     """``fn`` compiled to a cached shared object; ``fn`` itself if compilation is off or fails,
     or (mode ``background``) while the object is being compiled.
 
-    ``with_jacobian`` also compiles ``fn.jacobian()`` into the same object, where casadi's
-    ``external`` finds it (as ``jac_<name>``) when an MX graph around the call is differentiated.
+    ``with_jacobian`` also compiles ``fn``'s Jacobian into the same object, where casadi's
+    ``external`` finds it (as ``jac_<name>``) when an MX graph around the call is
+    differentiated. Its blocks for the inputs at ``parameters`` (indices) are structural zeros: the
+    caller never differentiates by them, and a parameter vector that carries a model's numbers
+    made those blocks cost twice the rest (Ipopt's stage residual: 19.5k instructions against
+    6.9k with the numbers as constants).
     """
     if not codegen_enabled():
         return fn
@@ -115,7 +120,7 @@ def compile_function(fn: cs.Function, flags: tuple[str, ...] = DEFAULT_FLAGS,
         cg = cs.CodeGenerator(f"{name}.c", {"with_header": False})
         cg.add(fn)
         if with_jacobian:
-            cg.add(fn.jacobian())
+            cg.add(_jacobian(fn, parameters))
         cg.generate(tmp + os.sep)
         text = (Path(tmp) / f"{name}.c").read_bytes()
     key = hashlib.sha256(text + " ".join(flags).encode() + cs.CasadiMeta.version().encode()
@@ -134,6 +139,23 @@ def compile_function(fn: cs.Function, flags: tuple[str, ...] = DEFAULT_FLAGS,
         return fn
     _say(f"compiled {name} in {time.perf_counter() - start:.0f} s")
     return cs.external(name, str(target))
+
+
+def _jacobian(fn: cs.Function, parameters: tuple[int, ...]) -> cs.Function:
+    """``fn.jacobian()`` (same name, inputs and outputs), with zero blocks for the inputs at
+    ``parameters``."""
+    full = fn.jacobian()
+    if any(not 0 <= i < fn.n_in() for i in parameters):
+        raise ValueError(f"{fn.name()} has {fn.n_in()} inputs, no {sorted(parameters)}")
+    if not parameters:
+        return full
+    ins = [cs.SX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
+    outs = fn.call(ins)
+    nominal = [cs.SX.sym(full.name_in(fn.n_in() + k), full.sparsity_in(fn.n_in() + k))
+               for k in range(fn.n_out())]
+    blocks = [cs.SX(out.numel(), x.numel()) if i in parameters else cs.jacobian(out, x)
+              for out in outs for i, x in enumerate(ins)]
+    return cs.Function(full.name(), ins + nominal, blocks, full.name_in(), full.name_out())
 
 
 def _compile(text: bytes, flags: tuple[str, ...], target: Path) -> bool:

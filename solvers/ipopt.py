@@ -66,10 +66,13 @@ def nlp_parts(desc: OcpDescription, tr: Transcription, compiled: bool) -> NlpPar
     plain = (tr.substep, desc.stage_residual, desc.path_constraint)
     if not (compiled and codegen_enabled()):
         return NlpParts(*plain, False)
-    parts = (compile_function(tr.substep, with_jacobian=True),
-             compile_function(plain[1].expand(), with_jacobian=True),
+    # Input 2 of each is p, the per-interval parameters (OcpDescription's signatures), never a
+    # decision: no Jacobian block for it.
+    parts = (compile_function(tr.substep, with_jacobian=True, parameters=(2,)),
+             compile_function(plain[1].expand(), with_jacobian=True, parameters=(2,)),
              None if plain[2] is None else compile_function(plain[2].expand(),
-                                                            with_jacobian=True))
+                                                            with_jacobian=True,
+                                                            parameters=(2,)))
     # compile_function hands back its argument on failure or while it compiles in the
     # background; the NLP is either all compiled (MX around C) or all SX, never mixed.
     if any(c is not None and not c.is_a("External") for c in parts):

@@ -268,10 +268,18 @@ class _SymbolicNumbers(URDFModelFactory):
         super().__init__(urdf_text, SpatialMath())
 
     def _take(self, prefix: str, labels: tuple[str, ...], values) -> cs.SX:
-        self.names += [f"{prefix}.{label}" for label in labels]
-        self.values += [float(x) for x in values]
-        new = [cs.SX.sym(f"theta_{len(self.symbols) + k}") for k in range(len(labels))]
-        self.symbols += new
+        """The symbols of ``values``, except that a number exactly 0 stays the constant 0.
+
+        Zeros are structure (a sagittal template has no off-axis offsets and no products of
+        inertia): folded, they keep Ipopt's exact Hessian as small as with constant numbers;
+        a leg with another zero pattern has other C, so it is compiled on its own."""
+        new = []
+        for label, x in zip(labels, values, strict=True):
+            self.names.append(f"{prefix}.{label}")
+            self.values.append(float(x))
+            sym = cs.SX.sym(f"theta_{len(self.symbols)}")
+            self.symbols.append(sym)
+            new.append(sym if float(x) != 0.0 else cs.SX(0.0))
         return cs.vertcat(*new)
 
     @property

@@ -68,3 +68,20 @@ def test_an_unknown_mode_is_refused(monkeypatch):
     monkeypatch.setenv("HNEURO_CODEGEN", "sometimes")
     with pytest.raises(ValueError, match="HNEURO_CODEGEN"):
         codegen.codegen_mode()
+
+
+def test_a_compiled_jacobian_has_no_blocks_for_the_parameters(tmp_path, monkeypatch):
+    """``parameters``: the Jacobian by the other inputs is the exact one, the parameters' blocks
+    are structurally empty (no instructions spent on derivatives nobody takes)."""
+    monkeypatch.setenv("HNEURO_CACHE_DIR", str(tmp_path))
+    x, p = cs.SX.sym("x", 2), cs.SX.sym("p", 3)
+    fn = cs.Function("par", [x, p], [cs.vertcat(x[0] * p[0], cs.sin(x[1]) * p[1] * p[2])],
+                     ["x", "p"], ["y"])
+    jac = codegen._jacobian(fn, (1,))
+    assert jac.name_in() == fn.jacobian().name_in() and jac.name_out() == ["jac_y_x", "jac_y_p"]
+    xv, pv = [0.3, -2.0], [1.5, 2.0, -0.5]
+    exact = fn.jacobian()(xv, pv, 0)
+    np.testing.assert_allclose(jac(xv, pv, 0)[0].full(), exact[0].full(), rtol=1e-15)
+    assert jac.sparsity_out(1).nnz() == 0 and exact[1].nnz() > 0
+    with pytest.raises(ValueError, match="has 2 inputs"):
+        codegen._jacobian(fn, (2,))
