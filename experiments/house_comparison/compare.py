@@ -6,7 +6,9 @@
 experiment's run summaries (``before_paper_runs.json``), the default campaign's format-1 table
 (``before_default_trials.csv.gz``) and the bench (``before_bench.json``, ``--no-peer``). "After"
 is the committed ``experiments/paper/results.json``, ``experiments/default/trials.csv.gz`` and
-``experiments/bench/bench.json``. Timings are left out: they are the machine's, not the code's.
+the bench of issue 27's close (``after_bench.json``, experiments/bench/bench.json at commit
+e4a9fed; the bench has been rerun since). Timings are left out: they are the machine's, not the
+code's.
 """
 
 from __future__ import annotations
@@ -101,7 +103,7 @@ def report() -> str:
     lines += paper_lines(HERE / "before_paper_runs.json", EXPERIMENTS / "paper" / "results.json")
     lines += [""] + campaign_lines(HERE / "before_default_trials.csv.gz",
                                    EXPERIMENTS / "default" / "trials.csv.gz")
-    lines += [""] + bench_lines(HERE / "before_bench.json", EXPERIMENTS / "bench" / "bench.json")
+    lines += [""] + bench_lines(HERE / "before_bench.json", HERE / "after_bench.json")
     return "\n".join(lines) + "\n"
 
 
