@@ -111,6 +111,7 @@ def _cmd_run(args) -> int:
         view = LiveView(loop)
         print(f"meshcat: {view.url}", flush=True)
         on_step = view.update
+    print(f"simulating the swing ({scenario.time_limit:g} s at most) …", flush=True)
     result = loop.run(on_step=on_step)
     out = result.save(args.out)
     s = result.summary
@@ -142,6 +143,7 @@ def _cmd_walk(args) -> int:
     plant = load_subject(args.plant_subject) if args.plant_subject else None
     _say_building(subject.name, scenario)
     w = Walk(subject, scenario, session, plant_subject=plant)
+    print(f"walking {session.steps} swings (a progress bar on a terminal) …", flush=True)
     result = w.run(seed=args.seed)
     out = result.save(args.out)
     s = result.summary

@@ -93,8 +93,9 @@ def test_run_writes_figures_and_report_and_prints_the_summary(synthetic_run_dir,
     printed = capsys.readouterr()
     lines = printed.out.splitlines()
     assert lines[0].startswith("building the controller for example: ")
-    assert lines[1] == "writing figures and report.html …"  # before the seconds of plotting
-    assert lines[2].startswith("Swing of example; controller: robust ZCBF, Ipopt")
+    assert lines[1].startswith("simulating the swing (")
+    assert lines[2] == "writing figures and report.html …"  # before the seconds of plotting
+    assert lines[3].startswith("Swing of example; controller: robust ZCBF, Ipopt")
     assert any(line.startswith("Obstacle: COLLIDED: the toe went") for line in lines)
     assert lines[-1] == f"Folder: {out} (figures and report.html)"
     assert len(lines) - 1 <= 15 and printed.err == ""
@@ -136,8 +137,9 @@ def test_walk_writes_the_session_report_and_prints_its_summary(synthetic_session
     assert main(["walk", "example", "--steps", "3", "--out", str(out)]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith("building the controller for example: ")
-    assert lines[1] == "writing figures and report.html …"
-    assert lines[2].startswith("Walking session of example; controller: robust ZCBF, "
+    assert lines[1] == "walking 3 swings (a progress bar on a terminal) …"
+    assert lines[2] == "writing figures and report.html …"
+    assert lines[3].startswith("Walking session of example; controller: robust ZCBF, "
                                "real-time SQP (RTI)")
     assert "Swings: 3 of 3 walked, 1.0 s of rest between two." in lines
     assert (out / "report.html").read_text().count("data:image/png;base64,") == 3
