@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hneuro.campaign.spec import base_subject_name, key_value
+from hneuro.campaign.spec import MODEL_KEY, base_subject_name, key_value
 from hneuro.campaign.statistics import (
     DASH,
     Rate,
@@ -295,13 +295,16 @@ class PairedStats:
 
 
 FORM_KEY = "controller.safety"
+# Variants differing only in these are paired: the safety form, and the controller's model of
+# the person (nominal, identified, oracle).
+PAIRED_KEYS = (FORM_KEY, MODEL_KEY)
 
 
 def grid_points(rows: list[dict]) -> dict[str, str]:
-    """Each variant's grid cell: its swept settings but the safety form, as ``key=value``
+    """Each variant's grid cell: its swept settings but :data:`PAIRED_KEYS`, as ``key=value``
     joined by ``/`` ("" when the spec sweeps nothing else; a key swept over one value, as
     ``"controller.solver" = ["rti"]``, splits no cells)."""
-    swept = [k for k in swept_columns(list(rows[0])) if k != FORM_KEY
+    swept = [k for k in swept_columns(list(rows[0])) if k not in PAIRED_KEYS
              and len({r[k] for r in rows}) > 1] if rows else []
     cells = {}
     for r in rows:

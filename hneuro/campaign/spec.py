@@ -84,6 +84,9 @@ _LABELS = {
     "sensing.full_state": lambda v: "full-state" if v else "device",
 }
 SEED_KEY = "sensing.seed"  # drawn per trial from its own child stream, not from a range
+# The one variant key that is not a scenario key: the controller's model of the person.
+MODEL_KEY = "model"
+_LABELS[MODEL_KEY] = str
 
 
 @dataclass(frozen=True)
@@ -141,6 +144,16 @@ class Variant:
         return "/".join(variant_label(k, v) for k, v in self.overrides) or "scenario"
 
     def settings(self) -> dict[str, Any]:
+        """The scenario overrides (the model is not a scenario setting: :attr:`model`)."""
+        return {k: v for k, v in self.overrides if k != MODEL_KEY}
+
+    @property
+    def model(self) -> str:
+        """The controller's model of the person (:data:`hneuro.io.names.CONTROLLER_MODELS`)."""
+        return dict(self.overrides).get(MODEL_KEY, "nominal")
+
+    def columns(self) -> dict[str, Any]:
+        """The swept columns of its rows: every override, the model too."""
         return dict(self.overrides)
 
 
@@ -232,6 +245,10 @@ def _read_variants(tab: Table, base: Scenario, file: Path) -> tuple[tuple[str, .
             notice(file, f"variants.{name}", f"old spelling, read as \"{key}\"; rename it")
         elif name == "rti_corrections":  # the one old short name whose key went too
             key = "controller.rti_corrections"
+        if key == MODEL_KEY:
+            # read through its declaration: a list of distinct models
+            grid[key] = list(Table({name: raw}, file, tab.path, CAMPAIGN).get(name))
+            continue
         removed = SCENARIO.removal(key)
         if removed is not None:
             raise tab.error(name, removed.problem)

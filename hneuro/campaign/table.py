@@ -7,7 +7,8 @@ trial it held simply runs again. Rows are keyed by (trial, variant) and kept onc
 campaign ends the file is rewritten (atomically) in trial order.
 
 Format 2, declared here once (:func:`columns`): ``trial``, ``variant``, one column per swept
-scenario key (named by the key, ``controller.safety``, in the spec's order), the row's
+scenario key (named by the key, ``controller.safety``, in the spec's order; ``model``, the
+controller's model of the person, when the spec sweeps it), the row's
 ``status``, ``error``, ``attempts`` and ``subject``, the drawn subject's ``height_m`` and
 ``mass_kg``, one column per drawn scenario key (``obstacle.radius_m``, ``disturbance.phase_deg``,
 ``mismatch.muscles.df.tau_max_scale``, … in the draw order, fixed ones too) and the trial's
@@ -31,7 +32,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from hneuro.campaign.spec import SEED_KEY, CampaignSpec, TrialSetting, Variant
+from hneuro.campaign.spec import MODEL_KEY, SEED_KEY, CampaignSpec, TrialSetting, Variant
 from hneuro.io.atomic import atomic_path
 from hneuro.io.errors import ConfigError
 from hneuro.io.runfolder import RunSummary, SummaryPath, summary_field_type, summary_value
@@ -74,8 +75,8 @@ _RESULTS: tuple[tuple[str, type, SummaryPath], ...] = (
 )
 RESULT_COLUMNS: tuple[tuple[str, type], ...] = tuple((n, k) for n, k, _ in _RESULTS)
 FROM_SUMMARY: dict[str, SummaryPath] = {n: p for n, _, p in _RESULTS}
-_FIXED: dict[str, type] = {"trial": int, "variant": str, "status": str, "error": str,
-                           "attempts": int, "subject": str, "height_m": float,
+_FIXED: dict[str, type] = {"trial": int, "variant": str, MODEL_KEY: str, "status": str,
+                           "error": str, "attempts": int, "subject": str, "height_m": float,
                            "mass_kg": float, **dict(RESULT_COLUMNS)}
 _SCENARIO_TYPES = {"number": float, "integer": int, "boolean": bool, "choice": str,
                    "string": str}
@@ -110,7 +111,7 @@ def swept_columns(header: tuple[str, ...] | list[str]) -> list[str]:
 
 def setting_columns(variant: Variant, setting: TrialSetting, attempts: int) -> dict:
     """The columns known before the swing runs (a recorded error keeps them too)."""
-    return {"trial": setting.index, "variant": variant.name, **variant.settings(),
+    return {"trial": setting.index, "variant": variant.name, **variant.columns(),
             "attempts": attempts, "subject": Path(setting.subject_file).stem,
             "height_m": setting.height_m, "mass_kg": setting.mass_kg, **setting.overrides()}
 

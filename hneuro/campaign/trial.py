@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 from collections import OrderedDict
+from dataclasses import replace
 
 from hneuro.campaign.spec import (
     CampaignSpec,
@@ -22,7 +23,9 @@ from hneuro.campaign.spec import (
     trial_subject,
 )
 from hneuro.campaign.table import result_row
-from hneuro.io.scenario import Scenario
+from hneuro.io.mismatch import NO_MISMATCH, mismatched_subject
+from hneuro.io.scenario import Scenario, override
+from hneuro.io.subject import Subject
 from hneuro.sim.closedloop import ClosedLoop, structure_key
 from hneuro.solvers.codegen import waiting
 
@@ -50,6 +53,59 @@ def _closed_loop(setting: TrialSetting, scenario: Scenario) -> ClosedLoop:
         while len(_LOOPS) > _LOOP_CACHE_SIZE:
             _LOOPS.popitem(last=False)
     return loop
+
+
+def _model_loop(setting: TrialSetting, scenario: Scenario, model: str,
+                nominal: ClosedLoop) -> ClosedLoop:
+    """The loop whose controller's model of the trial's person is ``model``: ``oracle``, the
+    person themself (the subject file times the trial's ``[mismatch]``); ``identified``, the
+    subject file identified from a calibration run on the person (:func:`_identified`). The
+    plant is the person in both. The obstacle stays where the ``nominal`` loop placed it on
+    its desired path, so every model of a trial faces the same obstacle in the world (an
+    oracle's longer leg would put it elsewhere on its own path); each model's landing point is
+    its own leg's at the swing's last keyframe, as for any subject.
+    A person heavier than the file may need more torque than the actuators have for the desired
+    swing: the nominal controller drives them anyway, and so do these (no feasibility check).
+    Built per trial, uncached: the derivatives take the subject's numbers as inputs, so a new
+    model loads the compiled objects every other uses."""
+    person = mismatched_subject(nominal.subject, scenario.mismatch)
+    sc = scenario
+    if nominal.obstacle is not None and scenario.obstacle.center_m is None:
+        sc = override(sc, {"obstacle.center_m": [float(x) for x in nominal.obstacle.center]})
+    sc = replace(sc, mismatch=NO_MISMATCH)  # the mismatch is in the person now
+    with waiting():
+        if model == "oracle":
+            return ClosedLoop(person, sc, check_swing=False)
+        return ClosedLoop(_identified(setting, scenario, nominal.subject), sc,
+                          plant_subject=person, check_swing=False)
+
+
+# Identified models, per worker: the variants of one trial (every safety form) share one
+# calibration and identification.
+_IDENTIFIED: OrderedDict[tuple, Subject] = OrderedDict()
+_IDENTIFIED_CACHE_SIZE = 4
+
+
+def _identified(setting: TrialSetting, scenario: Scenario, subject: Subject) -> Subject:
+    """``subject`` identified from the default calibration protocol run on the trial's person
+    (``scenario``'s ``[mismatch]``, FES delay and sensing; noise seeded by the trial's seed).
+    Identification reads only ``subject`` and the recording."""
+    # here, not at the top: a campaign without the identified model never loads them
+    from hneuro.identify import identify
+    from hneuro.sim.calibration import calibrate
+
+    key = (setting.index, str(setting.subject_file), setting.height_m, setting.mass_kg,
+           repr(scenario.mismatch), scenario.fes_delay_s, repr(scenario.sensing))
+    if key in _IDENTIFIED:
+        _IDENTIFIED.move_to_end(key)
+        return _IDENTIFIED[key]
+    recording = calibrate(subject, scenario=scenario, seed=setting.sensing_seed,
+                          progress=False)
+    identified = identify(subject, recording, progress=False).subject
+    _IDENTIFIED[key] = identified
+    while len(_IDENTIFIED) > _IDENTIFIED_CACHE_SIZE:
+        _IDENTIFIED.popitem(last=False)
+    return identified
 
 
 def _inject_fault(index: int, attempt: int) -> None:
@@ -80,9 +136,13 @@ def run_setting(spec: CampaignSpec, variant: Variant, setting: TrialSetting,
     """:func:`run_trial` on given draws (``experiments/scripts/replicas.py`` perturbs a
     trial's)."""
     scenario = trial_scenario(spec, variant, setting)
-    loop = _closed_loop(setting, scenario)
+    loop = nominal = _closed_loop(setting, scenario)
     loop.configure(scenario)
+    if variant.model != "nominal":
+        loop = _model_loop(setting, scenario, variant.model, nominal)
     result = loop.run(progress=False)
     if result.summary["status"] != "ok":
         raise RuntimeError(result.summary["error"])
-    return result_row(spec, variant, setting, result.summary, attempt)
+    row = result_row(spec, variant, setting, result.summary, attempt)
+    row["subject"] = nominal.subject.name  # the drawn subject, whoever the model is
+    return row

@@ -19,6 +19,9 @@ AXES = ("x", "y", "z", "-x", "-y", "-z")
 SAFETY_FORMS = ("robust", "nominal", "euclidean", "robust-relaxed", "robust-tunable", "discrete")
 PAPER_FORMS = SAFETY_FORMS[:3]
 SOLVERS = ("ipopt", "rti")
+# A campaign's controller models of one person: the subject file as written, a model identified
+# from a calibration run on the person, and the person's own numbers.
+CONTROLLER_MODELS = ("nominal", "identified", "oracle")
 
 # What a clinician reads, for every code above: figures, printed summaries and reports say these
 # words, never the codes (which stay the keys of files and columns). One table, so a figure and

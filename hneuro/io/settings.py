@@ -27,7 +27,15 @@ from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 from hneuro.io import anthropometry as anth
-from hneuro.io.names import ANKLE_MUSCLES, AXES, FES_MUSCLES, SAFETY_FORMS, SEGMENTS, SOLVERS
+from hneuro.io.names import (
+    ANKLE_MUSCLES,
+    AXES,
+    CONTROLLER_MODELS,
+    FES_MUSCLES,
+    SAFETY_FORMS,
+    SEGMENTS,
+    SOLVERS,
+)
 from hneuro.io.tables import NONNEG, POSITIVE, Bounds, fmt
 
 if TYPE_CHECKING:
@@ -638,6 +646,12 @@ CAMPAIGN = Schema("campaign", "Campaign file", (
     Setting("variants.<scenario_key>", "values", "-",
             "values of a scenario key to run, e.g. \"controller.gamma_obstacle\" = [30, 1500]",
             note="the scenario's"),
+    # Not a scenario key: who the controller's model is (hneuro.campaign.trial).
+    Setting("variants.model", "subset", "-",
+            "the controller's model of each trial's person: the subject file as written "
+            "(nominal), identified from a calibration run on that person with the trial's "
+            "seed (identified), or the person's own numbers (oracle)", ("nominal",),
+            choices=CONTROLLER_MODELS),
 ), renamed=(
     Renamed(Setting("disturbance.phase_rad", "range", "rad", "old: phase_deg in radians",
                     (0.0, 6.283185307179586)),

@@ -111,12 +111,16 @@ class ClosedLoop:
     same, bit for bit, as without a plant of its own.
 
     ``compiled=False`` skips the C compilation of the derivatives (right for a subject used for
-    one swing only).
+    one swing only). ``check_swing=False`` builds even when the subject's actuators cannot
+    produce the desired swing's torque (:meth:`Reference.check_feasible`, a file's error
+    otherwise): a campaign's model of a heavier person is such a subject, and its swing is
+    still the experiment.
     """
 
     def __init__(self, subject: Subject, scenario: Scenario | None = None, *,
                  system: Neuroprosthesis | None = None,
-                 compiled: bool = True, plant_subject: Subject | None = None):
+                 compiled: bool = True, plant_subject: Subject | None = None,
+                 check_swing: bool = True):
         sc = scenario or Scenario()
         self.subject = subject
         self.system = system or Neuroprosthesis(subject)
@@ -124,7 +128,8 @@ class ClosedLoop:
         # Errors about the swing name the scenario file, or the subject's with the defaults.
         self.file = sc.file or subject.file
         self.reference = Reference(self.system, sc.swing, mu_d=sc.fatigue.mu_d6(), file=self.file)
-        self.reference.check_feasible()
+        if check_swing:
+            self.reference.check_feasible()
         self.scenario = sc
         self.obstacle = place_obstacle(sc, self.reference)
         # before anything expensive is built

@@ -173,6 +173,8 @@ SWEPT = "controller.gamma_obstacle"  # the scenario key the campaign's [variants
 def _landed(schema, loaded, key):
     if schema is CAMPAIGN and key == f"variants.{SWEPT}":
         return sorted({v.settings()[SWEPT] for v in loaded.variants})
+    if schema is CAMPAIGN and key == "variants.model":
+        return sorted({v.model for v in loaded.variants})
     if schema is CAMPAIGN and key in {d.key for d in loaded.draws}:  # a range over a key
         r = next(d.range for d in loaded.draws if d.key == key)
         return [r.low, r.high]
@@ -423,11 +425,11 @@ def test_schema_without_argument_prints_all_three(capsys):
 
 
 def test_schema_markdown_prints_every_block(capsys):
-    """The markdown form is the configuration page's four blocks (tests/test_docs.py holds the
+    """The markdown form is the configuration page's blocks, one per schema (tests/test_docs.py holds the
     page equal to them)."""
     assert main(["schema", "--format", "markdown"]) == 0
     out = capsys.readouterr().out
-    assert out.count("<!-- schema:") == 4
+    assert out.count("<!-- schema:") == len(SCHEMAS)
     for schema in SCHEMAS.values():
         assert markdown_block(schema) in out
 
