@@ -425,8 +425,8 @@ def test_schema_without_argument_prints_all_three(capsys):
 
 
 def test_schema_markdown_prints_every_block(capsys):
-    """The markdown form is the configuration page's blocks, one per schema (tests/test_docs.py holds the
-    page equal to them)."""
+    """The markdown form is the configuration page's blocks, one per schema
+    (tests/test_docs.py holds the page equal to them)."""
     assert main(["schema", "--format", "markdown"]) == 0
     out = capsys.readouterr().out
     assert out.count("<!-- schema:") == len(SCHEMAS)
