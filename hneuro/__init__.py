@@ -7,10 +7,13 @@ Quick start::
     leg = hneuro.Leg.from_subject(subject)           # Pinocchio model + casadi twin
     scenario = hneuro.override(hneuro.load_scenario("paper"), {"controller.safety": "robust"})
     result = hneuro.run(subject, scenario)           # one disturbed closed-loop swing
+    recording = hneuro.calibrate(subject)            # a calibration session on the person
+    fitted = hneuro.identify(subject, recording)     # the subject identified from it
 
 The package is layered along the data flow, each stage importing only the ones before it:
 ``hneuro.io`` (files → dataclasses) → ``hneuro.model`` → ``hneuro.control`` → ``hneuro.sim`` →
-``hneuro.campaign`` (beside it ``hneuro.studies``: the paper's experiment, the bench);
+``hneuro.campaign`` (beside it ``hneuro.studies``: the paper's experiment, the bench;
+``hneuro.identification``, the fit of a subject to a recording, sees only io and model);
 ``hneuro.solvers`` is generic and imports nothing of the others, and
 ``hneuro.viz`` reads runs. The names below are imported on first use, so reading a subject file
 never loads Pinocchio, casadi or ProxQP.
@@ -47,6 +50,14 @@ _EXPORTS = {
     "load_session": "hneuro.io.session",
     "ObstacleShape": "hneuro.model.obstacle",
     "load_campaign": "hneuro.campaign.spec",
+    "load_protocol": "hneuro.io.protocol",
+    "Recording": "hneuro.io.recording",
+    "read_recording": "hneuro.io.recording",
+    "write_recording": "hneuro.io.recording",
+    "calibrate": "hneuro.sim.calibration",
+    "identify": "hneuro.identification",
+    "Identification": "hneuro.identification",
+    "write_identification": "hneuro.identification",
     "run_campaign": "hneuro.campaign.runner",
 }
 

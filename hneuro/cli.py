@@ -16,7 +16,7 @@ from typing import Any
 from hneuro.io.atomic import write_text_atomic
 from hneuro.io.errors import ConfigError
 from hneuro.io.names import SAFETY_FORMS, SOLVERS
-from hneuro.io.settings import SCENARIO
+from hneuro.io.settings import SCENARIO, SCHEMAS
 
 
 def _cmd_urdf(args) -> int:
@@ -156,6 +156,49 @@ def _cmd_walk(args) -> int:
     plot_session(session, out)
     print(session_summary_text(session.summary, session.steps, folder=out))
     return 0 if s.steps_walked == s.steps else 1
+
+
+def _cmd_calibrate(args) -> int:
+    from hneuro.io.protocol import load_protocol
+    from hneuro.io.recording import CSV_FILE, JSON_FILE, write_recording
+    from hneuro.io.subject import load_subject
+    from hneuro.sim.calibration import calibrate
+
+    subject = load_subject(args.subject)
+    person = load_subject(args.plant_subject) if args.plant_subject else None
+    scenario = _scenario(args, seed=False)
+    protocol = load_protocol(args.protocol or "default")
+    print(f"calibrating {person.name if person else subject.name} with the protocol "
+          f"{protocol.name!r} ({protocol.duration_s:g} s; a progress bar on a terminal) …",
+          flush=True)
+    recording = calibrate(subject, person, scenario, protocol, seed=args.seed)
+    out = write_recording(args.out, recording)
+    print(f"recorded {len(recording.t)} samples ({recording.duration_s:.1f} s at "
+          f"{recording.rate_hz:g} Hz) in {len(recording.blocks)} blocks")
+    stop = recording.meta["safety"]["stimulation_stopped"]
+    if stop is not None:
+        print(f"stimulation stopped at t = {stop['t_s']:.2f} s in the {stop['block']} block: the "
+              f"{stop['joint']} came within the protocol's margin of its range")
+    for name in (CSV_FILE, JSON_FILE):
+        print(f"wrote {out / name}")
+    return 0
+
+
+def _cmd_identify(args) -> int:
+    from hneuro.identification import identification_text, identify, write_identification
+    from hneuro.io.recording import read_recording
+    from hneuro.io.subject import load_subject
+
+    subject = load_subject(args.subject)
+    recording = read_recording(args.recording)
+    print(f"identifying {subject.name} from {args.recording} ({recording.duration_s:.0f} s "
+          f"recorded) …", flush=True)
+    ident = identify(subject, recording, progress=True)
+    out = write_identification(args.out, ident)
+    print(identification_text(ident))
+    for name in ("subject.toml", "identification.json"):
+        print(f"wrote {out / name}")
+    return 0
 
 
 def _cmd_paper(args) -> int:
@@ -298,10 +341,11 @@ def _cmd_examples(args) -> int:
     from hneuro.io.bundled import bundled
 
     found = bundled()
+    kind_w = max((len(b.kind) for b in found), default=0)
     name_w = max((len(b.name) for b in found), default=0)
     path_w = max((len(str(b.path)) for b in found), default=0)
     for b in found:  # one line each, so the list greps
-        print(f"{b.kind:<8} {b.name:<{name_w}}  {str(b.path):<{path_w}}  {b.description}")
+        print(f"{b.kind:<{kind_w}} {b.name:<{name_w}}  {str(b.path):<{path_w}}  {b.description}")
     return 0
 
 
@@ -537,6 +581,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 help="what to do; hneuro COMMAND -h lists its options")
     _file_commands(sub)
     _loop_commands(sub)
+    _calibration_commands(sub)
     _study_commands(sub)
     _output_commands(sub)
     return parser
@@ -558,8 +603,8 @@ def _file_commands(sub) -> None:
     p.set_defaults(func=_cmd_examples)
 
     p = sub.add_parser("schema", help="every configuration key: type, unit, default, range")
-    p.add_argument("kind", nargs="?", choices=("subject", "scenario", "campaign", "session"),
-                   help="one kind of file (default: all four)")
+    p.add_argument("kind", nargs="?", choices=tuple(SCHEMAS),
+                   help="one kind of file (default: all)")
     p.add_argument("--format", choices=("text", "markdown", "json"), default="text",
                    help="text: a table wrapped to the terminal (default); markdown: the "
                         "tables of docs/configuration.md, marker comments included; json: "
@@ -593,6 +638,45 @@ def _loop_commands(sub) -> None:
                            previous=_is_session),
                 help="session folder (session.json, steps.csv, steps/NNN/)", required=True)
     p.set_defaults(func=_cmd_walk)
+
+
+def _calibration_commands(sub) -> None:
+    """Learning the person: a calibration session's recording, and the fit of a subject."""
+    p = sub.add_parser("calibrate", help="run a calibration protocol on the person: "
+                                         "recording.csv, recording.json")
+    p.add_argument("subject", metavar="SUBJECT", help=_SUBJECT_HELP + " (the device's)")
+    p.add_argument("--plant-subject", default=None, metavar="PERSON",
+                   help="the person calibrated (a subject file or bundled name; default "
+                        "SUBJECT); a scenario [mismatch] applies to it")
+    p.add_argument("--scenario", default=None, metavar="SCENARIO",
+                   help="scenario TOML file or bundled name: the device's sensing (noise, "
+                        "delay) and the person's FES delay (default: the paper's)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="set any scenario key, e.g. --set sensing.q_noise_rad=0.002; "
+                        "repeatable")
+    p.add_argument("--protocol", default=None, metavar="PROTOCOL",
+                   help="calibration protocol TOML file or bundled name (default: default; "
+                        "hneuro schema calibration lists its keys)")
+    p.add_argument("--seed", type=int, default=0, metavar="SEED",
+                   help="seed of the measurement noise (default 0)")
+    _out_folder(p, _Output("--out", "out", folder=True, kind="recording folder",
+                           previous=_has_files("recording.json")),
+                help="recording folder (recording.csv, recording.json)", required=True)
+    p.set_defaults(func=_cmd_calibrate, safety=None, solver=None, no_fatigue_cbf=False,
+                   no_disturbance=False)
+
+    p = sub.add_parser("identify", help="fit a subject to a calibration recording: "
+                                        "subject.toml, identification.json")
+    p.add_argument("subject", metavar="SUBJECT",
+                   help=_SUBJECT_HELP + ": the starting values (the prior)")
+    p.add_argument("recording", type=Path, metavar="CAL",
+                   help="recording folder (recording.csv, recording.json): hneuro calibrate's "
+                        "or a lab's own in that format")
+    _out_folder(p, _Output("--out", "out", folder=True, kind="identification folder",
+                           previous=_has_files("identification.json")),
+                help="identification folder (subject.toml, identification.json)",
+                required=True)
+    p.set_defaults(func=_cmd_identify)
 
 
 def _study_commands(sub) -> None:

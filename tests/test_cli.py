@@ -354,4 +354,65 @@ def test_solver_help_names_the_scenario_default_and_what_the_other_is_for():
 def test_every_folder_command_has_force():
     with_out = {name for name, a in _options() if a.metavar == "FOLDER" and a.option_strings}
     with_force = {name for name, a in _options() if "--force" in a.option_strings}
-    assert with_out == with_force == {"run", "walk", "paper", "bench", "campaign", "plot"}
+    assert with_out == with_force == {"run", "walk", "calibrate", "identify",
+                                          "paper", "bench", "campaign", "plot"}
+
+
+def _hand_recording(folder: Path, *, excites=("muscles.kf.tau_max_Nm",)) -> Path:
+    """A small recording written without hneuro's writer (a lab's own, in the format)."""
+    import json
+
+    import numpy as np
+
+    from hneuro.io.recording import REQUIRED
+
+    folder.mkdir(parents=True, exist_ok=True)
+    t = np.arange(0.0, 8.0, 0.01)
+    cols = {"t_s": t, "q_hip_rad": 0.3 + 0.2 * np.sin(t), "q_knee_rad": 0.5 + 0.1 * np.sin(t),
+            "q_ankle_rad": 0 * t, "v_hip_rad_s": 0.2 * np.cos(t),
+            "v_knee_rad_s": 0.1 * np.cos(t), "v_ankle_rad_s": 0 * t}
+    lines = [",".join(REQUIRED)] + [",".join(repr(float(cols.get(c, np.zeros_like(t))[i]))
+                                             for c in REQUIRED) for i in range(len(t))]
+    (folder / "recording.csv").write_text("\n".join(lines) + "\n")
+    (folder / "recording.json").write_text(json.dumps({
+        "format": 1, "rate_hz": 100.0,
+        "blocks": [{"name": "motors", "kind": "motors", "start_s": 0.0, "end_s": 8.0,
+                    "excites": list(excites)}]}))
+    return folder
+
+
+def _drop_column(folder: Path) -> None:
+    lines = (folder / "recording.csv").read_text().splitlines()
+    (folder / "recording.csv").write_text("\n".join(",".join(x.split(",")[:-1])
+                                                    for x in lines) + "\n")
+
+
+def _nan(folder: Path) -> None:
+    lines = (folder / "recording.csv").read_text().splitlines()
+    lines[40] = ",".join(lines[40].split(",")[:3] + ["nan"] + lines[40].split(",")[4:])
+    (folder / "recording.csv").write_text("\n".join(lines) + "\n")
+
+
+def _gap(folder: Path) -> None:
+    lines = (folder / "recording.csv").read_text().splitlines()
+    (folder / "recording.csv").write_text("\n".join(lines[:300] + lines[320:]) + "\n")
+
+
+def _short(folder: Path) -> None:
+    lines = (folder / "recording.csv").read_text().splitlines()
+    (folder / "recording.csv").write_text("\n".join(lines[:20]) + "\n")
+
+
+@pytest.mark.parametrize("spoil, problem", [
+    (_drop_column, "column missing"), (_nan, "not a finite number"), (_gap, "a gap"),
+    (_short, "too short"),
+    (None, "the protocol did not excite what it claims"),
+])
+def test_identify_refuses_a_bad_recording_in_one_line(tmp_path, capsys, spoil, problem):
+    cal = _hand_recording(tmp_path / "cal")
+    if spoil is not None:
+        spoil(cal)
+    assert main(["identify", "example", str(cal), "--out", str(tmp_path / "id")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and problem in err and "recording" in err
+    assert not (tmp_path / "id").exists()  # nothing written

@@ -3,7 +3,8 @@
 Each ``experiments/*/report.md`` is generated: from ``trials.csv.gz`` (a campaign, ``hneuro
 report``), ``results.json`` (the paper's experiment), ``bench.json`` (the bench),
 ``walk_steps.csv.gz`` + ``walk_summary.json`` (the walking session), ``timings.json`` (the first
-result's times, its ``run.py``), ``cells.csv`` (the forms' γ × disturbance check) or a folder's
+result's times, its ``run.py``), ``estimates.csv.gz`` (the identification errors, its
+``run.py``), ``cells.csv`` (the forms' γ × disturbance check) or a folder's
 ``compare.py`` (a comparison of committed tables). A
 report with none of these beside it has no committed source and fails here; prose belongs in
 ``notes.md``. Nothing here runs a swing.
@@ -47,6 +48,8 @@ def regenerated(folder: Path) -> str:
     if (folder / "walk_steps.csv.gz").is_file():
         walk = _script(folder / "run.py")
         return walk.walk_report(folder / "walk_steps.csv.gz", folder / "walk_summary.json")
+    if (folder / "estimates.csv.gz").is_file():  # the identification-error table
+        return _script(folder / "run.py").report(folder / "estimates.csv.gz")
     if (folder / "timings.json").is_file():
         return _script(folder / "run.py").report(folder / "timings.json")
     if (folder / "compare.py").is_file():  # a comparison of committed tables

@@ -1,6 +1,7 @@
 """The layer order, checked on the source: each stage imports only the stages before it.
 
     hneuro.io → hneuro.model → hneuro.control → hneuro.sim → hneuro.campaign
+                          ↘ hneuro.identification (a fit to a recording) ↗
                                                            ↘ hneuro.studies (the paper, the bench)
     hneuro.solvers: generic, imports nothing else of hneuro (the control stage uses it)
     hneuro.viz: reads runs; may import any stage, and none imports it but the CLI
@@ -27,13 +28,17 @@ ALLOWED = {
     **{f"hneuro.{stage}": {f"hneuro.{s}" for s in ORDER[: i + 1]} | (
         {"hneuro.solvers"} if i >= ORDER.index("control") else set())
        for i, stage in enumerate(ORDER)},
+    # the fit of a subject to a recording: it sees what a device records, never the simulation
+    "hneuro.identification": {"hneuro.io", "hneuro.model", "hneuro.identification"},
     # beside the campaigns, not above or below them
     "hneuro.studies": {f"hneuro.{s}" for s in ORDER[:4]} | {"hneuro.studies", "hneuro.solvers"},
     "hneuro.viz": {f"hneuro.{s}" for s in ORDER} | {"hneuro.viz", "hneuro.studies",
-                                                    "hneuro.solvers"},
+                                                    "hneuro.solvers", "hneuro.identification"},
     "hneuro.cli": {"*"},  # the composition root
     "hneuro": set(),  # the package's __init__ names its exports as strings, imported lazily
 }
+# a campaign's identified model calibrates (sim) and identifies the trial's person
+ALLOWED["hneuro.campaign"] |= {"hneuro.identification"}
 HEAVY = ("pinocchio", "casadi", "proxsuite")
 
 

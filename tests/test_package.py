@@ -66,6 +66,10 @@ def test_wheel_carries_the_bundled_data(wheel_names):
     assert len(subjects) >= 3 and len(specs) >= 2
     for path in subjects:
         assert f"hneuro/urdf/subjects/{path.name}" in wheel_names
+    protocols = sorted((ROOT / "campaigns" / "protocols").glob("*.toml"))
+    assert protocols
+    for path in protocols:
+        assert f"hneuro/campaigns/protocols/{path.name}" in wheel_names
     for path in specs:
         assert f"hneuro/campaigns/{path.name}" in wheel_names
     # The measured campaign reports document the checkout; they are not package data.

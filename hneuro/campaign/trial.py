@@ -91,7 +91,7 @@ def _identified(setting: TrialSetting, scenario: Scenario, subject: Subject) -> 
     (``scenario``'s ``[mismatch]``, FES delay and sensing; noise seeded by the trial's seed).
     Identification reads only ``subject`` and the recording."""
     # here, not at the top: a campaign without the identified model never loads them
-    from hneuro.identify import identify
+    from hneuro.identification import identify
     from hneuro.sim.calibration import calibrate
 
     key = (setting.index, str(setting.subject_file), setting.height_m, setting.mass_kg,
@@ -101,7 +101,8 @@ def _identified(setting: TrialSetting, scenario: Scenario, subject: Subject) -> 
         return _IDENTIFIED[key]
     recording = calibrate(subject, scenario=scenario, seed=setting.sensing_seed,
                           progress=False)
-    identified = identify(subject, recording, progress=False).subject
+    # the estimates alone drive the controller: their standard errors' filter check is skipped
+    identified = identify(subject, recording, progress=False, filter_check=False).subject
     _IDENTIFIED[key] = identified
     while len(_IDENTIFIED) > _IDENTIFIED_CACHE_SIZE:
         _IDENTIFIED.popitem(last=False)

@@ -1,22 +1,22 @@
 """Files that ship with hneuro — the leg template and what a user starts from: example subjects,
-scenarios, campaign specs and walking sessions — found by name, and the URDFs of the
-example-robot-data wheel.
+scenarios, campaign specs, walking sessions and calibration protocols — found by name, and the
+URDFs of the example-robot-data wheel.
 
 The files live in two data packages mapped in pyproject.toml, which names each file:
 ``hneuro.urdf`` (the checkout's ``urdf/``: ``leg.urdf``; ``subjects/``: ``example``, ``small``,
 ``fatigue_prone``) and ``hneuro.campaigns`` (``campaigns/``: the campaign specs ``default``,
 ``mismatch``, ``subjects``; ``scenarios/``: ``paper`` — the paper's Section V written out, the
 same as no scenario file — ``uncertain_person`` and ``walking``; ``sessions/``: ``fatigue`` and
-``obstacles``). They are found with importlib.resources, which gives the checkout's folder in an
-editable install and the copy in site-packages in a plain wheel install — never a path beside the
-source tree. The research campaigns, their scenarios and notes are the checkout's
-``experiments/``, which is not package data: run one by its path
-(``hneuro campaign experiments/forms/spec.toml``).
+``obstacles``; ``protocols/``: the calibration protocol ``default``). They are found with
+importlib.resources, which gives the checkout's folder in an editable install and the copy in
+site-packages in a plain wheel install — never a path beside the source tree. The research
+campaigns, their scenarios and notes are the checkout's ``experiments/``, which is not package
+data: run one by its path (``hneuro campaign experiments/forms/spec.toml``).
 
-Wherever hneuro takes a subject, scenario, campaign or session file it also takes the name of a
-bundled one (the file stem): :func:`resolve_subject`, :func:`resolve_scenario`,
-:func:`resolve_campaign`, :func:`resolve_session`. An existing file always wins over a bundled
-name.
+Wherever hneuro takes a subject, scenario, campaign, session or calibration protocol file it also
+takes the name of a bundled one (the file stem): :func:`resolve_subject`, :func:`resolve_scenario`,
+:func:`resolve_campaign`, :func:`resolve_session`, :func:`resolve_protocol`. An existing file
+always wins over a bundled name.
 """
 
 from __future__ import annotations
@@ -61,16 +61,19 @@ _FOLDERS: dict[str, Path | None] = {
     "scenario": CAMPAIGNS_DIR / "scenarios",
     "campaign": CAMPAIGNS_DIR,
     "session": CAMPAIGNS_DIR / "sessions",
+    # calibration protocols (hneuro.io.protocol); the kind is the schema's name, as for the rest
+    "calibration": CAMPAIGNS_DIR / "protocols",
 }
 KINDS: tuple[str, ...] = tuple(_FOLDERS)
+_NOUNS = {"calibration": "calibration protocol"}  # how a message names a kind, where not its name
 
 _DESCRIPTION_CHARS = 90  # one terminal line beside the name and path
 
 
 @dataclass(frozen=True)
 class Bundled:
-    """One bundled file: ``kind`` (subject, scenario, campaign, session), ``name`` (the file stem,
-    what a user types), ``path`` and a one-line ``description``."""
+    """One bundled file: ``kind`` (subject, scenario, campaign, session, calibration), ``name``
+    (the file stem, what a user types), ``path`` and a one-line ``description``."""
 
     kind: str
     name: str
@@ -79,8 +82,8 @@ class Bundled:
 
 
 def bundled_names(kind: str) -> tuple[str, ...]:
-    """The names of the bundled files of ``kind`` (subject, scenario, campaign, session),
-    sorted."""
+    """The names of the bundled files of ``kind`` (subject, scenario, campaign, session,
+    calibration), sorted."""
     folder = _FOLDERS[kind]
     return tuple(sorted(p.stem for p in folder.glob("*.toml"))) if folder else ()
 
@@ -93,9 +96,10 @@ def _is_name(text: str) -> bool:
 
 def _not_found(kind: str, path: Path) -> ConfigError:
     names = bundled_names(kind)
-    choices = (f"the bundled {kind}s are {', '.join(names)}" if names
-               else f"no {kind} file is bundled")
-    return ConfigError(path, None, f"file not found, and not the name of a bundled {kind} "
+    noun = _NOUNS.get(kind, kind)
+    choices = (f"the bundled {noun}s are {', '.join(names)}" if names
+               else f"no {noun} file is bundled")
+    return ConfigError(path, None, f"file not found, and not the name of a bundled {noun} "
                                    f"({choices}; hneuro examples lists them)")
 
 
@@ -135,6 +139,11 @@ def resolve_scenario(name_or_path: str | Path, base: Path | None = None) -> Path
 def resolve_session(name_or_path: str | Path, base: Path | None = None) -> Path:
     """A session TOML file by path or bundled name (``fatigue``, ``obstacles``)."""
     return resolve("session", name_or_path, base)
+
+
+def resolve_protocol(name_or_path: str | Path, base: Path | None = None) -> Path:
+    """A calibration protocol TOML file by path or bundled name (``default``)."""
+    return resolve("calibration", name_or_path, base)
 
 
 def resolve_campaign(name_or_path: str | Path, base: Path | None = None) -> Path:
@@ -183,7 +192,8 @@ def describe(path: Path) -> str:
 
 
 def bundled() -> list[Bundled]:
-    """Every bundled subject, scenario, campaign spec and session, in that order and by name."""
+    """Every bundled subject, scenario, campaign spec, session and calibration protocol, in that
+    order and by name."""
     found: list[Bundled] = []
     for kind in KINDS:
         for name in bundled_names(kind):

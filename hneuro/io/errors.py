@@ -19,3 +19,7 @@ class ConfigError(ValueError):
         self.problem = problem
         where = self.file or "command line"  # no file: an argument
         super().__init__(f"{where}: {key}: {problem}" if key else f"{where}: {problem}")
+
+    def __reduce__(self):
+        # what a worker process (a campaign's, Dask's) sends back must rebuild as it was raised
+        return (type(self), (self.file, self.key, self.problem))

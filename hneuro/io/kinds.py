@@ -1,13 +1,14 @@
-"""Which kind of configuration file a TOML table is: subject, scenario, campaign or session.
+"""Which kind of configuration file a TOML table is: subject, scenario, campaign, session or
+calibration protocol.
 
 A file given where another kind belongs (a subject file as ``--scenario``) would otherwise be
 reported by its first table, ``subject: unknown key``, which reads as a typo in a scenario. Each
 loader asks :func:`check_kind` first, so the command line and the Python API both say what the
 file is instead. A kind is told by the top-level names only that kind's schema
 (:data:`hneuro.io.settings.SCHEMAS`) declares — ``[subject]``, ``[controller]``, ``trials``,
-``[walk]`` —, never by the tables two kinds share (``[obstacle]`` is in scenarios and
-campaigns): a file that uses none of the own names, or those of two kinds, is left to the
-loader's own key-by-key messages.
+``[walk]``, ``[protocol]`` —, never by the tables two kinds share (``[obstacle]`` is in
+scenarios and campaigns): a file that uses none of the own names, or those of two kinds, is left
+to the loader's own key-by-key messages.
 """
 
 from __future__ import annotations

@@ -16,7 +16,8 @@ identify`` reads; a lab's own recording in this format works the same way.
 
 ``recording.json``: ``{"format": 1, "rate_hz": …, "protocol": {…}, "blocks": [{"name", "kind",
 "start_s", "end_s", "excites": [subject keys]}], "units": {column: unit}, …}`` — the protocol as
-run, the rate, and which block excites which of the subject's numbers.
+run, the rate, and which block excites which of the subject's numbers (``fes_delay_s``, the
+FES delay, is the one key that is not a subject file's).
 """
 
 from __future__ import annotations
@@ -39,6 +40,9 @@ CSV_FILE = "recording.csv"
 JSON_FILE = "recording.json"
 BLOCK_KINDS = ("motors", "stimulation", "fatigue", "rest")
 MOTOR_TORQUES = ("hm", "km")
+# The one key a block may excite that is not a subject key: the FES electromechanical delay
+# (the plant's is a scenario setting, plant.fes_delay_s; nothing in the controller uses it).
+DELAY_KEY = "fes_delay_s"
 
 Q_COLUMNS = tuple(f"q_{j}_rad" for j in JOINTS)
 V_COLUMNS = tuple(f"v_{j}_rad_s" for j in JOINTS)

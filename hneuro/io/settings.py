@@ -1,10 +1,12 @@
 """Every configuration key, declared once: dotted name, type, unit, default, range and meaning.
 
-Three schemas — :data:`SUBJECT`, :data:`SCENARIO`, :data:`CAMPAIGN` — are what the loaders read
-through (:func:`hneuro.io.subject.load_subject`, :func:`hneuro.io.scenario.load_scenario`,
-:func:`hneuro.campaign.spec.load_campaign`: a :class:`~hneuro.io.tables.Table` given a schema
-checks each key against its :class:`Setting`), what ``hneuro schema`` prints and what the key
-tables of docs/configuration.md are generated from (:func:`markdown_table`). The dataclasses the
+The schemas — :data:`SUBJECT`, :data:`SCENARIO`, :data:`CAMPAIGN`, :data:`SESSION`,
+:data:`CALIBRATION` — are what the loaders read through (:func:`hneuro.io.subject.load_subject`,
+:func:`hneuro.io.scenario.load_scenario`, :func:`hneuro.campaign.spec.load_campaign`,
+:func:`hneuro.io.session.load_session`, :func:`hneuro.io.protocol.load_protocol`: a
+:class:`~hneuro.io.tables.Table` given a schema checks each key against its :class:`Setting`),
+what ``hneuro schema`` prints and what the key tables of docs/configuration.md are generated from
+(:func:`markdown_table`). The dataclasses the
 loaders return take their defaults from here, so a default is written once.
 
 Units are SI inside; degrees appear only in keys ending ``_deg`` (the file edge, converted to
@@ -693,7 +695,102 @@ SESSION = Schema("session", "Session file", (
         -0.3, 0.3), required=True),
 ))
 
-SCHEMAS: dict[str, Schema] = {s.name: s for s in (SUBJECT, SCENARIO, CAMPAIGN, SESSION)}
+# ================================================================================ calibration
+# A calibration protocol (hneuro.io.protocol, run by hneuro.sim.calibration): known motor and
+# stimulation inputs, in blocks rest → motors → stimulation → fatigue → recovery → rest. The
+# defaults are the bundled protocol ``default`` (campaigns/protocols/default.toml, which says why
+# each number is what it is), except plant_dt_s, a simulation setting the file gives.
+_LEVEL = Bounds(0.0, 1.0)
+_TOTAL = "rest + motors + stimulation + fatigue + recovery ≤ 180 s"
+
+CALIBRATION = Schema("calibration", "Calibration protocol", (
+    Setting("protocol.name", "string", "-", "the protocol's name in recordings",
+            note="file name"),
+    Setting("protocol.rate_hz", "number", "Hz",
+            "the device's loop and recording rate: measure, command, record once per period",
+            100.0, Bounds(20.0, 1000.0)),
+    Setting("protocol.start_posture_deg", "vector", "deg",
+            "hip, knee, ankle posture held at rest and between motions", (20.0, 30.0, 15.0),
+            length=3, rule="inside the joint ranges less safety.joint_margin_deg"),
+    Setting("protocol.motor_torque_sensors", "boolean", "-",
+            "the device measures its motor torques (tau_hm_Nm, tau_km_Nm columns)", False),
+    Setting("protocol.plant_dt_s", "number", "s",
+            "the simulated plant's RK4 step during calibration (a simulation setting)",
+            bounds=Bounds(1e-5, 5e-3), note="the scenario's plant.dt_int_s"),
+    Setting("protocol.seed", "integer", "1",
+            "seed of the multisine phases and of the stimulation pulse levels (the design; "
+            "the sensor noise has calibrate's own seed)", 0, NONNEG),
+    Setting("rest.start_s", "number", "s", "rest before the first block (posture held)", 2.0,
+            NONNEG, rule=_TOTAL),
+    Setting("rest.end_s", "number", "s", "rest after the last block", 2.0, NONNEG),
+    Setting("motors.duration_s", "number", "s",
+            "motors-only block, stimulation off: hip and knee track a multisine (0: no block)",
+            36.0, NONNEG),
+    Setting("motors.frequencies_hz", "numbers", "Hz",
+            "the multisine's frequencies, the same for hip and knee (their phases differ)",
+            (0.1, 0.22, 0.37, 0.55, 0.8, 1.1, 1.5), POSITIVE, rule="< protocol.rate_hz / 2"),
+    Setting("motors.amplitude_deg", "vector", "deg",
+            "peak deviation of the hip and knee desired paths from the start posture",
+            (25.0, 25.0), NONNEG, length=2,
+            rule="posture ± amplitude inside the ranges less the margin"),
+    Setting("motors.ramp_s", "number", "s", "the multisine fades in and out over this time",
+            2.0, NONNEG, rule="≤ motors.duration_s / 2"),
+    Setting("motors.kp_Nm_rad", "vector", "N·m/rad",
+            "hip and knee PD stiffness on the measured angles, in every block", (80.0, 60.0),
+            NONNEG, length=2),
+    Setting("motors.kd_Nms_rad", "vector", "N·m·s/rad",
+            "hip and knee PD damping on the measured rates, in every block", (8.0, 5.0),
+            NONNEG, length=2),
+    Setting("motors.gravity_compensation", "boolean", "-",
+            "add the device model's gravity torque at the measured angles to the PD", True),
+    Setting("stimulation.duration_s", "number", "s",
+            "stimulation pulses, one muscle at a time, the motors holding the posture "
+            "(0: no block)", 32.0, NONNEG),
+    Setting("stimulation.muscles", "subset", "-", "the muscles pulsed, in turn",
+            FES_MUSCLES, choices=FES_MUSCLES),
+    Setting("stimulation.on_s", "number", "s", "length of each pulse", 1.0, POSITIVE),
+    Setting("stimulation.off_s", "number", "s", "pause before each pulse", 1.0, POSITIVE),
+    # pf and df move the ankle alone (no motor there): pf at 0.1 already takes the default
+    # subject's ankle to ~36° of its 40° plantar-flexion limit
+    Setting("stimulation.level.<muscle>", "range", "1",
+            "each pulse's level, drawn uniformly in [low, high] (one number: fixed)",
+            PerName(kf=(0.2, 0.5), ke=(0.2, 0.5), pf=(0.02, 0.06), df=(0.1, 0.3)), _LEVEL),
+    Setting("fatiguing.duration_s", "number", "s",
+            "fatiguing phase: antagonists co-contracted, test contractions between bouts "
+            "(0: no fatigue block)", 72.0, NONNEG),
+    Setting("fatiguing.muscles", "subset", "-",
+            "the muscles fatigued (an antagonist pair at one joint is co-contracted)",
+            FES_MUSCLES, choices=FES_MUSCLES),
+    Setting("fatiguing.level.<muscle>", "number", "1",
+            "the co-contraction level (a pair's levels are balanced by the feedback below)",
+            PerName(kf=0.8, ke=0.6, pf=0.85, df=1.0), _LEVEL),
+    Setting("fatiguing.bout_s", "number", "s", "length of one co-contraction bout", 12.0,
+            POSITIVE),
+    Setting("fatiguing.test_s", "number", "s",
+            "length of each test contraction (one muscle alone, after each bout and in the "
+            "recovery)", 1.0, POSITIVE),
+    Setting("fatiguing.test_gap_s", "number", "s", "pause before each test contraction", 0.5,
+            POSITIVE),
+    Setting("fatiguing.test_level.<muscle>", "number", "1", "the test contraction's level",
+            PerName(kf=0.35, ke=0.3, pf=0.04, df=0.2), _LEVEL),
+    Setting("fatiguing.balance_kp", "number", "1/rad",
+            "antagonist balance: level shift per radian of the joint's error from the posture",
+            1.0, NONNEG),
+    Setting("fatiguing.balance_ki", "number", "1/(rad·s)",
+            "antagonist balance: integral gain on that error", 2.0, NONNEG),
+    Setting("fatiguing.recovery_s", "number", "s",
+            "recovery after the fatiguing phase: no stimulation but test contractions", 36.0,
+            NONNEG),
+    Setting("fatiguing.test_every_s", "number", "s",
+            "period of a round of test contractions (every fatigued muscle) in the recovery",
+            10.0, POSITIVE, rule="≥ one round's length"),
+    Setting("safety.joint_margin_deg", "number", "deg",
+            "stimulation stops for the rest of the protocol when a measured joint comes this "
+            "close to its range limit", 5.0, Bounds(0.0, 30.0)),
+))
+
+SCHEMAS: dict[str, Schema] = {s.name: s for s in (SUBJECT, SCENARIO, CAMPAIGN, SESSION,
+                                                     CALIBRATION)}
 
 COLUMNS = ("key", "type", "unit", "default", "range", "meaning")
 

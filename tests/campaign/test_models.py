@@ -89,3 +89,20 @@ def test_the_oracle_of_a_person_who_is_the_file_runs_the_nominal_swing(tmp_path)
     nominal, oracle = (run_trial(spec, v, 0) for v in spec.variants)
     for k in ("min_clearance_m", "final_error_m", "min_mu_df", "n_steps"):
         assert oracle[k] == pytest.approx(nominal[k], rel=1e-6, abs=1e-9), k
+
+
+def test_the_identified_model_learns_the_person_from_a_calibration(tmp_path):
+    """The identified loop's model is fitted to a calibration run on the trial's person (no
+    truth read): closer to the person than the file in what the protocol excites."""
+    spec = load_campaign(_spec(tmp_path, '["nominal", "identified"]'))
+    setting = sample_trial(spec, 0)
+    scenario = trial_scenario(spec, spec.variants[1], setting)
+    nominal = campaign._closed_loop(setting, scenario)
+    nominal.configure(scenario)
+    loop = campaign._model_loop(setting, scenario, "identified", nominal)
+    person, model, file = loop.plant_subject, loop.subject, nominal.subject
+    assert person == mismatched_subject(file, scenario.mismatch)  # the plant is the person
+    for get in (lambda s: s.segments["thigh"].mass_kg, lambda s: s.muscles["df"].tau_max_Nm):
+        assert abs(get(model) - get(person)) < 0.5 * abs(get(file) - get(person))
+    # the variants of one trial share one calibration
+    assert campaign._model_loop(setting, scenario, "identified", nominal).subject == model

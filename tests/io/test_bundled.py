@@ -1,6 +1,6 @@
 """Bundled files by name: every example resolves and loads, a wrong name lists the choices, and the
 CLI takes names wherever it takes a subject or campaign file. What ships is what a user starts
-from (at most 12 files); the research campaigns live in the checkout's experiments/, not in the
+from (at most 13 files); the research campaigns live in the checkout's experiments/, not in the
 package."""
 
 from __future__ import annotations
@@ -30,10 +30,11 @@ from hneuro.io.scenario import load_scenario
 from hneuro.io.session import load_session
 
 SUBJECTS = ("example", "fatigue_prone", "small")
-CAMPAIGNS = ("default", "mismatch", "subjects")
+CAMPAIGNS = ("default", "identify", "mismatch", "subjects")
 SCENARIOS = ("paper", "uncertain_person", "walking")
 SESSIONS = ("fatigue", "obstacles")
-MAX_BUNDLED = 12  # hneuro examples: a short list to start from, not the project's history
+PROTOCOLS = ("default",)  # calibration protocols (kind "calibration")
+MAX_BUNDLED = 13  # hneuro examples: a short list to start from, not the project's history
 
 ROOT = Path(__file__).resolve().parents[2]
 EXPERIMENTS = ROOT / "experiments"  # the checkout's research campaigns (not package data)
@@ -45,6 +46,7 @@ def test_bundled_names_are_the_shipped_files():
     assert bundled_names("campaign") == CAMPAIGNS
     assert bundled_names("scenario") == SCENARIOS
     assert bundled_names("session") == SESSIONS
+    assert bundled_names("calibration") == PROTOCOLS
 
 
 def test_files_come_from_the_data_packages():
@@ -142,9 +144,11 @@ def test_cli_info_defaults_to_the_example_subject(tmp_path, monkeypatch, capsys)
 def test_cli_examples_lists_one_line_per_bundled_file(capsys):
     assert main(["examples"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == len(SUBJECTS) + len(CAMPAIGNS) + len(SCENARIOS) + len(SESSIONS)
+    assert len(lines) == (len(SUBJECTS) + len(CAMPAIGNS) + len(SCENARIOS) + len(SESSIONS)
+                          + len(PROTOCOLS))
     expected = ([("subject", n) for n in SUBJECTS] + [("scenario", n) for n in SCENARIOS]
-                + [("campaign", n) for n in CAMPAIGNS] + [("session", n) for n in SESSIONS])
+                + [("campaign", n) for n in CAMPAIGNS] + [("session", n) for n in SESSIONS]
+                + [("calibration", n) for n in PROTOCOLS])
     for line, (kind, name) in zip(lines, expected, strict=True):
         fields = line.split()
         assert fields[:2] == [kind, name] and Path(fields[2]).is_file()
@@ -156,7 +160,7 @@ def test_hneuro_examples_is_a_short_list(capsys):
     assert len(capsys.readouterr().out.splitlines()) <= MAX_BUNDLED
     # nothing but the TOML files named above sits in the data folders (no report, no research)
     for folder in (bundled.SUBJECTS_DIR, bundled.CAMPAIGNS_DIR, bundled.CAMPAIGNS_DIR / "scenarios",
-                   bundled.CAMPAIGNS_DIR / "sessions"):
+                   bundled.CAMPAIGNS_DIR / "sessions", bundled.CAMPAIGNS_DIR / "protocols"):
         assert {p.name for p in folder.iterdir() if p.is_file()} - {"__init__.py"} == {
             p.name for p in folder.glob("*.toml")}
 

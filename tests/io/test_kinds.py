@@ -9,13 +9,14 @@ from hneuro.campaign.spec import load_campaign
 from hneuro.io.bundled import bundled
 from hneuro.io.errors import ConfigError
 from hneuro.io.kinds import WrongKind, kind_of, own_names
+from hneuro.io.protocol import load_protocol
 from hneuro.io.scenario import load_scenario
 from hneuro.io.session import load_session
 from hneuro.io.settings import SCHEMAS
 from hneuro.io.subject import load_subject
 
 LOADERS = {"subject": load_subject, "scenario": load_scenario, "campaign": load_campaign,
-           "session": load_session}
+           "session": load_session, "calibration": load_protocol}
 WRONG = [(b, expected) for b in bundled() for expected in LOADERS if expected != b.kind]
 
 
