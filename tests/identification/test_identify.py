@@ -64,15 +64,27 @@ def test_unknown_key_and_no_motors_block(prior, motors_only):
         identify(prior, rest)
 
 
-def test_model_subject_keeps_rigid_prior(motors_only):
-    from hneuro.io.bundled import subject_path
+def test_model_subject_keeps_rigid_prior(motors_only, tmp_path):
+    """A [model] subject (its own URDF) has no mass keys: the rigid body stays the URDF's."""
+    from hneuro.io.bundled import HUMAN_LEFT_LEG, example_robot_data_urdf
 
-    try:
-        subj = load_subject(subject_path("human_urdf"))
-    except Exception:
-        pytest.skip("no bundled [model] subject")
-    ident = identify(subj, read_recording(motors_only))
+    cfg = HUMAN_LEFT_LEG
+    path = tmp_path / "model.toml"
+    path.write_text(f"""
+[model]
+urdf = "{example_robot_data_urdf()}"
+joints = [{", ".join(f'"{j}"' for j in cfg["joints"])}]
+endpoint_frame = "{cfg['endpoint_frame']}"
+endpoint_offset_m = {list(cfg['endpoint_offset_m'])}
+forward_axis = "{cfg['forward_axis']}"
+up_axis = "{cfg['up_axis']}"
+joint_signs = {list(cfg['joint_signs'])}
+""")
+    ident = identify(load_subject(path), read_recording(motors_only))
     assert any("not identified" in n for n in ident.notes)
+    masses = [e for e in ident.estimates if e.key.startswith("segments.")]
+    assert masses and all(not e.identifiable and e.prior is None for e in masses)
+    assert ident.estimate("passive.scale").identifiable
 
 
 def test_written_result_reads_back(full_identification, tmp_path):
