@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
 
@@ -27,3 +28,23 @@ def small_subject() -> hneuro.Subject:
 @pytest.fixture(scope="session")
 def example_system(example_subject) -> hneuro.Neuroprosthesis:
     return hneuro.Neuroprosthesis(example_subject)
+
+
+def model_subject_toml(path: Path, extra: str = "", **override) -> Path:
+    """Write a [model] subject file (example-robot-data's human URDF, its left leg) to ``path``;
+    ``override`` replaces HUMAN_LEFT_LEG's entries, ``extra`` is appended TOML."""
+    from hneuro.io.bundled import HUMAN_LEFT_LEG, example_robot_data_urdf
+
+    cfg = {**HUMAN_LEFT_LEG, **override}
+    joints = ", ".join(f'"{j}"' for j in cfg["joints"])
+    path.write_text(f"""
+[model]
+urdf = "{example_robot_data_urdf()}"
+joints = [{joints}]
+endpoint_frame = "{cfg['endpoint_frame']}"
+endpoint_offset_m = {list(cfg['endpoint_offset_m'])}
+forward_axis = "{cfg['forward_axis']}"
+up_axis = "{cfg['up_axis']}"
+joint_signs = {list(cfg['joint_signs'])}
+""" + extra)
+    return path

@@ -12,6 +12,7 @@ from hneuro.identification import identify, write_identification
 from hneuro.io.errors import ConfigError
 from hneuro.io.recording import read_recording, write_recording
 from hneuro.io.subject import load_subject
+from tests.conftest import model_subject_toml
 from tests.identification import synthetic as sy
 
 
@@ -66,20 +67,7 @@ def test_unknown_key_and_no_motors_block(prior, motors_only):
 
 def test_model_subject_keeps_rigid_prior(motors_only, tmp_path):
     """A [model] subject (its own URDF) has no mass keys: the rigid body stays the URDF's."""
-    from hneuro.io.bundled import HUMAN_LEFT_LEG, example_robot_data_urdf
-
-    cfg = HUMAN_LEFT_LEG
-    path = tmp_path / "model.toml"
-    path.write_text(f"""
-[model]
-urdf = "{example_robot_data_urdf()}"
-joints = [{", ".join(f'"{j}"' for j in cfg["joints"])}]
-endpoint_frame = "{cfg['endpoint_frame']}"
-endpoint_offset_m = {list(cfg['endpoint_offset_m'])}
-forward_axis = "{cfg['forward_axis']}"
-up_axis = "{cfg['up_axis']}"
-joint_signs = {list(cfg['joint_signs'])}
-""")
+    path = model_subject_toml(tmp_path / "model.toml")
     ident = identify(load_subject(path), read_recording(motors_only))
     assert any("not identified" in n for n in ident.notes)
     masses = [e for e in ident.estimates if e.key.startswith("segments.")]

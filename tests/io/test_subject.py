@@ -12,6 +12,7 @@ import hneuro
 from hneuro.cli import main
 from hneuro.io.anthropometry import WINTER
 from hneuro.io.bundled import HUMAN_LEFT_LEG, bundled, example_robot_data_urdf, subject_path
+from tests.conftest import model_subject_toml
 
 GOOD = """
 [subject]
@@ -55,19 +56,7 @@ def test_bad_subject_files(tmp_path, capsys, text, key, problem):
 
 
 def _model_toml(tmp_path, **override):
-    cfg = {**HUMAN_LEFT_LEG, **override}
-    joints = ", ".join(f'"{j}"' for j in cfg["joints"])
-    text = f"""
-[model]
-urdf = "{example_robot_data_urdf()}"
-joints = [{joints}]
-endpoint_frame = "{cfg['endpoint_frame']}"
-endpoint_offset_m = {list(cfg['endpoint_offset_m'])}
-forward_axis = "{cfg['forward_axis']}"
-up_axis = "{cfg['up_axis']}"
-joint_signs = {list(cfg['joint_signs'])}
-"""
-    return _write(tmp_path, text, "model.toml")
+    return model_subject_toml(tmp_path / "model.toml", **override)
 
 
 def test_model_subject_loads_and_adds_exoskeleton(tmp_path):

@@ -7,6 +7,7 @@ import dataclasses
 from hneuro.io.bundled import subject_path
 from hneuro.io.subject import load_subject
 from hneuro.io.subjectwriter import subject_toml
+from tests.conftest import model_subject_toml
 
 
 def _round_trip(subject, tmp_path):
@@ -29,15 +30,10 @@ def test_template_subject(tmp_path):
 
 
 def test_model_subject(tmp_path):
-    import glob
-
-    candidates = [p for p in glob.glob(str(subject_path("example").parent / "*.toml"))
-                  if "[model]" in open(p).read()]
-    if not candidates:
-        import pytest
-
-        pytest.skip("no bundled [model] subject")
-    subj = load_subject(candidates[0])
+    """A [model] subject written elsewhere reads back equal: its URDF path still resolves."""
+    (tmp_path / "in").mkdir()
+    subj = load_subject(model_subject_toml(tmp_path / "in" / "model.toml",
+                                           "[exoskeleton]\nshank_mass_kg = 2.0\n"))
     back, path = _round_trip(subj, tmp_path)
     assert dataclasses.replace(back, file=None) == dataclasses.replace(subj, file=None)
-    assert "urdf = \"../" in path.read_text() or "urdf = \"" in path.read_text()
+    assert "[model]" in path.read_text() and "shank_mass_kg = 2.0" in path.read_text()
