@@ -45,20 +45,21 @@ def test_hand_written_motors_only(prior, truth, motors_only):
     assert not ident.estimate("fes_delay_s").identifiable
 
 
+def _claiming(rec, *keys):
+    """``rec`` with its motors block claiming to excite ``keys``."""
+    return dataclasses.replace(rec, blocks=(rec.blocks[0], dataclasses.replace(
+        rec.blocks[1], excites=keys)))
+
+
 def test_claim_without_information_is_refused(prior, motors_only):
-    rec = read_recording(motors_only)
-    bad = dataclasses.replace(rec, blocks=(rec.blocks[0], dataclasses.replace(
-        rec.blocks[1], excites=("muscles.kf.tau_max_Nm",))))
     with pytest.raises(ConfigError, match="did not excite what it claims"):
-        identify(prior, bad)
+        identify(prior, _claiming(read_recording(motors_only), "muscles.kf.tau_max_Nm"))
 
 
 def test_unknown_key_and_no_motors_block(prior, motors_only):
     rec = read_recording(motors_only)
-    typo = dataclasses.replace(rec, blocks=(rec.blocks[0], dataclasses.replace(
-        rec.blocks[1], excites=("segments.thigh.mass",))))
     with pytest.raises(ConfigError, match="not a subject key"):
-        identify(prior, typo)
+        identify(prior, _claiming(rec, "segments.thigh.mass"))
     rest = dataclasses.replace(rec, blocks=(dataclasses.replace(rec.blocks[1], kind="rest",
                                                                  excites=()),))
     with pytest.raises(ConfigError, match="no motors block"):
