@@ -10,7 +10,8 @@ scenario``):
   ``[sensing]`` give a range ``[low, high]`` (uniform; factors of ``[mismatch]`` uniform in their
   logarithm) or one number (fixed) for a scenario key;
 - **variants**, every combination run on every trial: ``[variants]`` gives a list of values for
-  any dotted scenario key.
+  any dotted scenario key — or ``list = [{…}, {…}]``, the variants one by one (an ablation whose
+  combinations are not all meaningful).
 
 ::
 
@@ -233,37 +234,71 @@ def _read_draws(root: Table, base: Scenario) -> tuple[Draw, ...]:
     return tuple(draws)
 
 
+def _variant_key(tab: Table, file: Path, name: str) -> str:
+    """The scenario key (or ``model``) a ``[variants]`` name stands for, refused if none."""
+    key = name
+    if name in OLD_VARIANT_KEYS:
+        key = OLD_VARIANT_KEYS[name]
+        notice(file, f"variants.{name}", f"old spelling, read as \"{key}\"; rename it")
+    elif name == "rti_corrections":  # the one old short name whose key went too
+        key = "controller.rti_corrections"
+    if key == MODEL_KEY:
+        return key
+    removed = SCENARIO.removal(key)
+    if removed is not None:
+        raise tab.error(name, removed.problem)
+    if key not in SCENARIO or "<" in key:
+        raise tab.error(name, "unknown key: not a scenario key (hneuro schema scenario "
+                        "lists them; write it dotted: \"controller.gamma_obstacle\")")
+    return key
+
+
+def _listed_variants(tab: Table, base: Scenario, file: Path) -> tuple[dict[str, list],
+                                                                      list[tuple]]:
+    """``[variants] list = [{…}, …]``: the variants as given, one table each (keys it does not
+    name take the scenario's value, the model ``nominal``)."""
+    raw = tab.raw("list")
+    if not isinstance(raw, list) or not raw or not all(isinstance(v, dict) for v in raw):
+        raise tab.error("list", "must be a non-empty list of tables, one per variant, e.g. "
+                        "[{\"estimator.kind\" = \"ekf\"}, {model = \"oracle\"}]")
+    entries = [{_variant_key(tab, file, k): v for k, v in dotted(e).items()} for e in raw]
+    keys = list(dict.fromkeys(k for e in entries for k in e))
+    for e in entries:
+        if MODEL_KEY in e:  # read through its declaration: one of the models
+            Table({MODEL_KEY: [e[MODEL_KEY]]}, file, tab.path, CAMPAIGN).get(MODEL_KEY)
+    default = {k: "nominal" if k == MODEL_KEY else setting_of(base, k) for k in keys}
+    combos = [tuple(e.get(k, default[k]) for k in keys) for e in entries]
+    return {k: [] for k in keys}, combos
+
+
 def _read_variants(tab: Table, base: Scenario, file: Path) -> tuple[tuple[str, ...],
                                                                    tuple[Variant, ...]]:
-    """The swept keys and every combination of their values, each checked by building its
-    scenario (a bad value names ``variants.<key>`` in the spec)."""
+    """The swept keys and their variants — every combination of the keys' values, or the
+    variants ``list`` names one by one — each checked by building its scenario (a bad value
+    names ``variants.<key>`` in the spec)."""
     grid: dict[str, list] = {}
-    for name, raw in dotted({n: tab.raw(n) for n in tab.names()}).items():
-        key = name
-        if name in OLD_VARIANT_KEYS:
-            key = OLD_VARIANT_KEYS[name]
-            notice(file, f"variants.{name}", f"old spelling, read as \"{key}\"; rename it")
-        elif name == "rti_corrections":  # the one old short name whose key went too
-            key = "controller.rti_corrections"
-        if key == MODEL_KEY:
-            # read through its declaration: a list of distinct models
-            grid[key] = list(Table({name: raw}, file, tab.path, CAMPAIGN).get(name))
-            continue
-        removed = SCENARIO.removal(key)
-        if removed is not None:
-            raise tab.error(name, removed.problem)
-        if key not in SCENARIO or "<" in key:
-            raise tab.error(name, "unknown key: not a scenario key (hneuro schema scenario "
-                            "lists them; write it dotted: \"controller.gamma_obstacle\")")
-        if key in grid:
-            raise tab.error(name, f"sweeps {key} twice")
-        if not isinstance(raw, list) or not raw:
-            raise tab.error(name, f"must be a non-empty list of values, got {raw!r}")
-        if len({json.dumps(v) for v in raw}) != len(raw):
-            raise tab.error(name, f"lists a value twice: {raw!r}")
-        grid[key] = raw
-    variants = tuple(Variant(tuple(zip(grid, combo, strict=True)))
-                     for combo in itertools.product(*grid.values()))
+    names = tab.names()
+    if "list" in names:
+        if len(names) > 1:
+            raise tab.error("list", "give the variants as a list or as keys with values, "
+                            "not both")
+        grid, combos = _listed_variants(tab, base, file)
+    else:
+        for name, raw in dotted({n: tab.raw(n) for n in names}).items():
+            key = _variant_key(tab, file, name)
+            if key == MODEL_KEY:
+                # read through its declaration: a list of distinct models
+                grid[key] = list(Table({name: raw}, file, tab.path, CAMPAIGN).get(name))
+                continue
+            if key in grid:
+                raise tab.error(name, f"sweeps {key} twice")
+            if not isinstance(raw, list) or not raw:
+                raise tab.error(name, f"must be a non-empty list of values, got {raw!r}")
+            if len({json.dumps(v) for v in raw}) != len(raw):
+                raise tab.error(name, f"lists a value twice: {raw!r}")
+            grid[key] = raw
+        combos = list(itertools.product(*grid.values()))
+    variants = tuple(Variant(tuple(zip(grid, combo, strict=True))) for combo in combos)
     for v in variants:  # every key, value and cross-key rule, before any trial runs
         override(base, v.settings(), source=file, key_prefix="variants.")
     names = [v.name for v in variants]  # a row is keyed by (trial, variant name)

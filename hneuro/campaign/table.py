@@ -35,6 +35,7 @@ from typing import Any
 from hneuro.campaign.spec import MODEL_KEY, SEED_KEY, CampaignSpec, TrialSetting, Variant
 from hneuro.io.atomic import atomic_path
 from hneuro.io.errors import ConfigError
+from hneuro.io.names import ESTIMATED_PARAMETERS, ESTIMATED_QUANTITIES
 from hneuro.io.runfolder import RunSummary, SummaryPath, summary_field_type, summary_value
 from hneuro.io.settings import SCENARIO
 
@@ -68,6 +69,10 @@ _RESULTS: tuple[tuple[str, type, SummaryPath], ...] = (
     _summary("accel_bias_inf_rad_s2"),
     *(_summary(f"{short}_{col}", "theorems", name, key)
       for short, name in _THEOREMS for col, key in _VERDICT),
+    # the EKF's (empty with the open-loop estimate)
+    *(_summary(f"coverage_{q}", "estimate_coverage", q) for q in ESTIMATED_QUANTITIES),
+    _summary("estimate_worst_z"),
+    *(_summary(f"estimated_{p}", "parameters_estimated", p) for p in ESTIMATED_PARAMETERS),
     _summary("solve_time_median_s", "solve_time_s", "median"),
     _summary("solve_time_p95_s", "solve_time_s", "p95"),
     _summary("solve_time_max_s", "solve_time_s", "max"),

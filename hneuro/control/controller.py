@@ -216,6 +216,7 @@ class MpcController:
         # (r + δ) + 0.0 is r + δ exactly: toe_error_m = 0 leaves today's radius to the bit
         seen = obstacle.inflated(self.margin + self.settings.toe_error_m)
         P[:, sl["zc"]] = seen.center_array
+        self._radius = seen.radius  # what set_margins adds to
         P[:, sl["radius"]] = seen.radius
         S = seen.shape_matrix()
         P[:, sl["shape"]] = (S[0, 0], S[0, 1], S[1, 1])
@@ -244,6 +245,32 @@ class MpcController:
         every step from k on; :meth:`reset` sets it back to 0."""
         self.P_all[k:, LAYOUT.slices["accel_bias"]] = bias
 
+    def set_model_numbers(self, k: int, theta: np.ndarray) -> None:
+        """The model's numbers θ (:class:`~hneuro.model.numbers.SubjectNumbers` order) for
+        every step from k on: an estimator's estimate of the person (:mod:`hneuro.control.ekf`);
+        :meth:`reset` sets the subject's own back."""
+        self.P_all[k:, self.problem.layout.slices["subject"]] = theta
+
+    def set_margins(self, k: int, radius: np.ndarray, floor: np.ndarray) -> None:
+        """Back-offs for the horizon of step k (:mod:`hneuro.control.margins`): the disc the
+        OCP avoids grown by ``radius`` (N,) [m], the fatigue floors μ₀ raised by ``floor``
+        (N, 2) [-] (pf, df); later rows keep the scenario's. :meth:`reset` clears them."""
+        sl, P = LAYOUT.slices, self.P_all
+        n = min(len(radius), len(P) - k)
+        if n <= 0:
+            return
+        rows = slice(k, k + n)
+        P[rows, sl["radius"]] = (self._radius + radius[:n])[:, None]
+        mu0 = self.scenario.fatigue.mu0
+        P[rows, sl["mu0_pf"]] = (mu0["pf"] + floor[:n, 0])[:, None]
+        P[rows, sl["mu0_df"]] = (mu0["df"] + floor[:n, 1])[:, None]
+
+    def clear_margins(self) -> None:
+        sl, P = LAYOUT.slices, self.P_all
+        P[:, sl["radius"]] = self._radius
+        P[:, sl["mu0_pf"]] = self.scenario.fatigue.mu0["pf"]
+        P[:, sl["mu0_df"]] = self.scenario.fatigue.mu0["df"]
+
     def parameters(self, k: int) -> np.ndarray:
         """P (N, np) for the horizon starting at control step k: a view of the table (the
         observer's bias held over the whole horizon)."""
@@ -257,6 +284,8 @@ class MpcController:
         self._plan: np.ndarray | None = None
         self._plan_age = 0
         self.set_accel_bias(0, 0.0)
+        self.set_model_numbers(0, self.system.numbers.values)
+        self.clear_margins()
 
     # ------------------------------------------------------------ guesses
     def reference_guess(self, k: int, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

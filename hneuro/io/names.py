@@ -22,6 +22,16 @@ SOLVERS = ("ipopt", "rti")
 # A campaign's controller models of one person: the subject file as written, a model identified
 # from a calibration run on the person, and the person's own numbers.
 CONTROLLER_MODELS = ("nominal", "identified", "oracle")
+# What the controller estimates a, μ and the person's parameters with (hneuro.control.estimator,
+# hneuro.control.ekf): its own model run open loop from the inputs sent, or an extended Kalman
+# filter on the measured motion.
+ESTIMATORS = ("open-loop", "ekf")
+# The person's numbers the EKF estimates, as log-ratios to the subject file's: each FES muscle's
+# peak torque, the leg links' masses, the passive torque, the ankle muscles' fatigue time.
+ESTIMATED_PARAMETERS = (*(f"tau_max_{g}" for g in FES_MUSCLES), "mass", "passive",
+                        *(f"T_f_{g}" for g in ANKLE_MUSCLES))
+# What a run reports the estimator's coverage of: the guarded μ, then those numbers.
+ESTIMATED_QUANTITIES = (*(f"mu_{g}" for g in ANKLE_MUSCLES), *ESTIMATED_PARAMETERS)
 
 # What a clinician reads, for every code above: figures, printed summaries and reports say these
 # words, never the codes (which stay the keys of files and columns). One table, so a figure and

@@ -38,7 +38,15 @@ import numpy as np
 from hneuro.io.atomic import atomic_path, write_text_atomic
 from hneuro.io.errors import ConfigError
 from hneuro.io.mismatch import MISMATCH_KEYS
-from hneuro.io.names import ACTUATORS, ANKLE_MUSCLES, FES_MUSCLES, JOINTS, MOTORS
+from hneuro.io.names import (
+    ACTUATORS,
+    ANKLE_MUSCLES,
+    ESTIMATED_PARAMETERS,
+    ESTIMATED_QUANTITIES,
+    FES_MUSCLES,
+    JOINTS,
+    MOTORS,
+)
 from hneuro.io.records import OMIT_IF_NONE, Record, keys_field
 
 SUMMARY_FILE = "summary.json"
@@ -73,6 +81,11 @@ class Column:
 def _columns(*cols: Column) -> Any:
     """A :class:`TrajectoryStep` field holding the values of ``cols``, in this order."""
     return field(metadata={"columns": cols})
+
+
+def _columns_or_none(*cols: Column) -> Any:
+    """As :func:`_columns`, for a field that may be left out (NaN: nothing to record)."""
+    return field(default=None, metadata={"columns": cols})
 
 
 def _joint_columns(prefix: str, unit: str, what: str,
@@ -144,6 +157,17 @@ class TrajectoryStep:
                                          for m in FES_MUSCLES))
     a_hat: Sequence[float] = _columns(*(Column(f"a_hat_{n}", "1", f"the controller's estimate "
                                                f"of a_{n}", False) for n in ACTUATORS))
+    # The EKF's uncertainty and its estimate of the person (NaN with the open-loop estimate,
+    # absent in folders written before the EKF): hneuro.control.ekf's PARAMETERS.
+    mu_std: Sequence[float] | None = _columns_or_none(*(Column(
+        f"mu_std_{m}", "1", f"standard deviation of the estimate of μ_{m} (EKF)", False)
+        for m in FES_MUSCLES))
+    theta_hat: Sequence[float] | None = _columns_or_none(*(Column(
+        f"theta_hat_{p}", "1", f"estimated {p} of the person ÷ the subject file's (EKF)", False)
+        for p in ESTIMATED_PARAMETERS))
+    theta_std: Sequence[float] | None = _columns_or_none(*(Column(
+        f"theta_std_{p}", "1", f"standard deviation of ln(theta_hat_{p}) (EKF)", False)
+        for p in ESTIMATED_PARAMETERS))
 
     def values(self) -> tuple[float, ...]:
         """The row's numbers in :data:`TRAJECTORY_COLUMNS` order, as Python floats.
@@ -343,6 +367,17 @@ class RunSummary(Record):
     # every scenario key the run's file and overrides set (dotted; the rest are the defaults
     # of ``hneuro schema scenario``): the effective settings, recorded once
     settings: dict[str, Any] | None = field(default=None, metadata=OMIT_IF_NONE)
+    # The estimator ([estimator] kind) and the margins' κ; with the EKF, per estimated quantity
+    # (mu_pf, mu_df, then hneuro.control.ekf's PARAMETERS) the fraction of steps whose ±2σ band
+    # covered the truth, the largest |error|/σ over steps and quantities, and the estimate of
+    # each parameter at the end (÷ the file's)
+    estimator: str | None = field(default=None, metadata=OMIT_IF_NONE)
+    margin_kappa: float | None = field(default=None, metadata=OMIT_IF_NONE)
+    estimate_coverage: dict[str, float] | None = field(
+        default=None, metadata={**OMIT_IF_NONE, "keys": ESTIMATED_QUANTITIES})
+    estimate_worst_z: float | None = field(default=None, metadata=OMIT_IF_NONE)
+    parameters_estimated: dict[str, float] | None = field(
+        default=None, metadata={**OMIT_IF_NONE, "keys": ESTIMATED_PARAMETERS})
 
     file_name: ClassVar[str] = SUMMARY_FILE
 
@@ -377,10 +412,13 @@ def summary_field_type(path: SummaryPath) -> type:
 
 
 def summary_value(summary: RunSummary | Mapping[str, Any], path: SummaryPath) -> Any:
-    """The entry at ``path`` of a summary (typed, or its JSON form as a dict)."""
+    """The entry at ``path`` of a summary (typed, or its JSON form as a dict); None where an
+    optional part is absent (an open-loop run has no ``estimate_coverage``)."""
     v: Any = summary.to_dict() if isinstance(summary, RunSummary) else summary
     for p in path:
-        v = v[p]
+        if v is None:
+            return None
+        v = v.get(p) if isinstance(v, Mapping) else v[p]
     return v
 
 

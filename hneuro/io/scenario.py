@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -96,6 +96,32 @@ class SensingSpec:
 
 
 @dataclass(frozen=True)
+class EstimatorSpec:
+    """How the controller estimates what it does not measure (``[estimator]``): ``kind``
+    ``open-loop`` (its model from the inputs sent) or ``ekf`` (an extended Kalman filter on the
+    measured q, q̇ that also estimates the person's parameters, :mod:`hneuro.control.ekf`),
+    its prior σ of each log-parameter and of μ(t₀), its process noise, and whether the
+    estimates become the MPC's model (``adapt``). ``identification``: an identification.json
+    (path, relative to the scenario file) whose standard errors replace the prior σ of what
+    it identified; "" none."""
+
+    kind: str = SCENARIO.default("estimator.kind")
+    adapt: bool = SCENARIO.default("estimator.adapt")
+    learn: bool = SCENARIO.default("estimator.learn")
+    tau_max_log_std: float = SCENARIO.default("estimator.tau_max_log_std")
+    mass_log_std: float = SCENARIO.default("estimator.mass_log_std")
+    passive_log_std: float = SCENARIO.default("estimator.passive_log_std")
+    T_f_log_std: float = SCENARIO.default("estimator.T_f_log_std")
+    mu_std: float = SCENARIO.default("estimator.mu_std")
+    fes_delay_s: float = SCENARIO.default("estimator.fes_delay_s")
+    fes_delay_log_std: float = SCENARIO.default("estimator.fes_delay_log_std")
+    accel_noise_rad_s2: float = SCENARIO.default("estimator.accel_noise_rad_s2")
+    activation_noise_per_s: float = SCENARIO.default("estimator.activation_noise_per_s")
+    parameter_drift_per_sqrt_s: float = SCENARIO.default("estimator.parameter_drift_per_sqrt_s")
+    identification: str = SCENARIO.default("estimator.identification")
+
+
+@dataclass(frozen=True)
 class ObstacleSpec:
     """A disc of ``radius_m`` [m] at ``center_m`` (forward, up) [m]; None = on the desired toe
     path at ``along_swing`` (fraction of the swing time), ``below_path_m`` [m] below it (None:
@@ -160,6 +186,7 @@ class ControllerSettings:
     toe_error_m: float = _CTL["toe_error_m"]  # [m] model-error margin on the disc
     length_uncertainty: float = _CTL["length_uncertainty"]  # ε: lengths within (1 ± ε)×
     observer_time_constant_s: float = _CTL["observer_time_constant_s"]  # [s]; 0: no observer
+    margin_kappa: float = _CTL["margin_kappa"]  # κ of the estimator's margins; 0: none
     tunable_lambda: float = _CTL["tunable_lambda"]
     relaxed_weight: float = _CTL["relaxed_weight"]
     robust_slack_weight: float = _CTL["robust_slack_weight"]
@@ -178,6 +205,7 @@ class Scenario:
     plant_dt_s: float = SCENARIO.default("plant.dt_int_s")
     fes_delay_s: float = SCENARIO.default("plant.fes_delay_s")
     sensing: SensingSpec = field(default_factory=SensingSpec)
+    estimator: EstimatorSpec = field(default_factory=EstimatorSpec)
     # the plant as another person (hneuro.io.mismatch); all ones: the plant is the subject
     mismatch: Mismatch = field(default_factory=Mismatch)
     file: Path | None = None
@@ -325,8 +353,23 @@ def scenario_from_dict(data: dict[str, Any], path: Path | None) -> Scenario:
     t = root.sub("sensing")
     sensing = SensingSpec(**{f.name: t.get(f.name) for f in fields(SensingSpec)})
     t.done()
+
+    t = root.sub("estimator")
+    estimator = EstimatorSpec(**{f.name: t.get(f.name) for f in fields(EstimatorSpec)})
+    t.done()
+    if estimator.identification:
+        ident = Path(estimator.identification)
+        if not ident.is_absolute() and path is not None:
+            ident = Path(path).parent / ident
+        if not ident.is_file():
+            raise root.error("estimator.identification", f"no such file: {ident}")
+        estimator = replace(estimator, identification=str(ident))
+    if ctl.margin_kappa > 0.0 and estimator.kind != "ekf":
+        raise root.error("controller.margin_kappa", "margins come from the estimator's "
+                         "uncertainty: they need estimator.kind = \"ekf\"")
     mismatch = read_mismatch(root.sub("mismatch"))
     root.done()
     return Scenario(obstacle=obstacle, swing=swing, time_limit_s=time_limit, fatigue=fatigue,
                     controller=ctl, disturbance=dist, plant_dt_s=plant_dt, fes_delay_s=fes_delay,
-                    sensing=sensing, mismatch=mismatch, file=path, source=data)
+                    sensing=sensing, estimator=estimator, mismatch=mismatch, file=path,
+                    source=data)

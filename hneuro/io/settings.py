@@ -33,6 +33,7 @@ from hneuro.io.names import (
     ANKLE_MUSCLES,
     AXES,
     CONTROLLER_MODELS,
+    ESTIMATORS,
     FES_MUSCLES,
     SAFETY_FORMS,
     SEGMENTS,
@@ -506,6 +507,13 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("controller.solver", "choice", "-", "the OCP solver when no --solver is given",
             "rti", choices=SOLVERS),
     # λ = 5 in a single-run trial (issue 12): ξ₁ at e⁻⁵ once h₁ = R², i.e. the toe 0.41 R out
+    # Margins from what the estimator does not know (hneuro.control.margins): the fatigue rows
+    # on μ̂ − κσ_μ, the obstacle disc grown by κ times the toe's standard deviation along the
+    # plan (the zoRO recursion of the EKF's covariance, parameters held constant).
+    Setting("controller.margin_kappa", "number", "1",
+            "κ: the barriers backed off by κ standard deviations of the estimator's "
+            "uncertainty propagated along the plan (0: none; needs estimator.kind = \"ekf\")",
+            0.0, Bounds(0.0, 10.0)),
     Setting("controller.tunable_lambda", "number", "1",
             "robust-tunable: robust term weighted by exp(−λ h/h_ref)", 5.0, NONNEG),
     Setting("controller.relaxed_weight", "number", "1",
@@ -553,6 +561,49 @@ SCENARIO = Schema("scenario", "Scenario file", (
             "measurement delay of q and q̇ (resolved to the plant step)", 0.0, Bounds(0.0, 0.1)),
     Setting("sensing.seed", "integer", "1", "seed of the measurement noise (reset per swing)",
             0, NONNEG),
+    # The estimator (hneuro.control.ekf). Prior standard deviations of the log-parameters: a
+    # log-uniform draw over the mismatch campaign's range [lo, hi] has σ = ln(hi/lo)/√12
+    # (τ_max ×0.5–1.5: 0.32; masses ×0.8–1.2: 0.12; passive ×0.8–1.5: 0.18; T_f ×0.33–3: 0.64).
+    Setting("estimator.kind", "choice", "-",
+            "how a, μ and the person's parameters are estimated: the model open loop from the "
+            "inputs sent, or an extended Kalman filter on the measured q, q̇", "open-loop",
+            choices=ESTIMATORS),
+    Setting("estimator.adapt", "boolean", "-",
+            "the EKF's parameter estimates become the MPC's model (else they are only "
+            "recorded and feed the margins)", True),
+    Setting("estimator.learn", "boolean", "-",
+            "the measured motion corrects a, μ and the parameters (false: only q, q̇ — a "
+            "Schmidt–Kalman filter that keeps the prior's a, μ and parameters and an honest "
+            "covariance of them, for margins from a fixed prior)", True),
+    Setting("estimator.tau_max_log_std", "number", "1",
+            "prior σ of ln(τ_max ÷ the file's) of each FES muscle", 0.32, NONNEG),
+    Setting("estimator.mass_log_std", "number", "1",
+            "prior σ of ln(the leg links' mass ÷ the file's) (masses and inertias together)",
+            0.12, NONNEG),
+    Setting("estimator.passive_log_std", "number", "1",
+            "prior σ of ln(passive torque ÷ the file's)", 0.18, NONNEG),
+    Setting("estimator.T_f_log_std", "number", "1",
+            "prior σ of ln(T_f ÷ the file's) of the ankle muscles", 0.64, NONNEG),
+    Setting("estimator.mu_std", "number", "1",
+            "prior σ of each μ(t₀) (0: the starting fatigue is known)", 0.0, NONNEG),
+    # (estimate) the electromechanical delay of stimulated muscle is tens of milliseconds
+    # (docs/parameters.md); the filter models it as a first-order lag and estimates its time.
+    Setting("estimator.fes_delay_s", "number", "s",
+            "prior of the stimulation's lag time constant τ_d (0: none, and not estimated)",
+            0.02, Bounds(0.0, 0.2)),
+    Setting("estimator.fes_delay_log_std", "number", "1", "prior σ of ln τ_d", 1.0, NONNEG),
+    # (estimate) what the model leaves out of q̈: the FES delay, T_act and inertia errors and
+    # the disturbance (48.3 °/s² = 0.84 rad/s²) show as a few rad/s² in the rate innovations.
+    Setting("estimator.accel_noise_rad_s2", "number", "rad/s²",
+            "process noise σ on each joint's q̈", 10.0, POSITIVE),
+    Setting("estimator.activation_noise_per_s", "number", "1/s",
+            "process noise σ on each ȧ (T_act errors, the FES delay)", 2.0, NONNEG),
+    Setting("estimator.parameter_drift_per_sqrt_s", "number", "1/√s",
+            "random-walk σ of the log-parameters (a person changes during a session)", 0.003,
+            NONNEG),
+    Setting("estimator.identification", "path", "-",
+            "identification.json whose standard errors set the prior σ of the parameters it "
+            "identified (the subject file then is hneuro identify's subject.toml)", ""),
     # The plant as another person: factors turning the controller's subject into the plant's
     # (hneuro.io.mismatch; literature ranges in docs/parameters.md).
     *(Setting(f"mismatch.{name}", "number", "1", meaning, 1.0,
@@ -648,6 +699,11 @@ CAMPAIGN = Schema("campaign", "Campaign file", (
     Setting("variants.<scenario_key>", "values", "-",
             "values of a scenario key to run, e.g. \"controller.gamma_obstacle\" = [30, 1500]",
             note="the scenario's"),
+    Setting("variants.list", "values", "-",
+            "instead of keys with values: the variants one by one, each a table of dotted "
+            "scenario keys (and model) to their values, e.g. [{\"estimator.kind\" = \"ekf\"}, "
+            "{model = \"oracle\"}]; a key a variant does not name takes the scenario's value",
+            note="none: every combination of the keys' values"),
     # Not a scenario key: who the controller's model is (hneuro.campaign.trial).
     Setting("variants.model", "subset", "-",
             "the controller's model of each trial's person: the subject file as written "

@@ -27,7 +27,9 @@ from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from hneuro.control.controller import MpcController, place_obstacle
+from hneuro.control.ekf import FilterState, PersonEstimator
 from hneuro.control.estimator import ActivationFatigueEstimator
+from hneuro.control.margins import Margins
 from hneuro.control.observer import AccelerationBiasObserver
 from hneuro.control.problem import LAYOUT
 from hneuro.control.reference import Reference
@@ -38,6 +40,7 @@ from hneuro.io.scenario import (
     NO_DISTURBANCE,
     ControllerSettings,
     Disturbance,
+    EstimatorSpec,
     ObstacleSpec,
     Scenario,
     SensingSpec,
@@ -62,19 +65,20 @@ BLAS_THREADS = 1
 STOP_TOLERANCE_M2 = 1e-4  # the paper's stopping rule ‖z − z_d‖² ≤ 1e-4, at the landing point
 # [controller] keys a built controller takes as parameters (the rest shape its OCP or solver)
 PARAMETER_CONTROLLER_KEYS = ("safety", "fatigue_cbf", "gamma_obstacle", "gamma_fatigue",
-                             "observer_time_constant_s")
+                             "observer_time_constant_s", "margin_kappa")
 
 
 def structure_key(scenario: Scenario) -> str:
     """What a built :class:`ClosedLoop` cannot change by :meth:`~ClosedLoop.configure`: the
     scenario without its parameter parts (obstacle, disturbance, plant, sensing, mismatch and
-    :data:`PARAMETER_CONTROLLER_KEYS`). Two scenarios with the same key share one loop."""
+    :data:`PARAMETER_CONTROLLER_KEYS`, the estimator). Two scenarios with the same key share
+    one loop."""
     defaults = ControllerSettings()
     ctl = replace(scenario.controller,
                   **{k: getattr(defaults, k) for k in PARAMETER_CONTROLLER_KEYS})
     bare = replace(scenario, obstacle=ObstacleSpec(), disturbance=Disturbance(),
                    plant_dt_s=0.0, fes_delay_s=0.0, sensing=SensingSpec(), mismatch=Mismatch(),
-                   controller=ctl, file=None)
+                   estimator=EstimatorSpec(), controller=ctl, file=None)
     return repr(bare)
 
 
@@ -96,6 +100,7 @@ class SwingStart:
     mu: np.ndarray  # (4,) FES_MUSCLES order
     a_hat: np.ndarray  # (6,) the estimator's
     mu_hat: np.ndarray  # (4,)
+    filter: FilterState | None = None  # the EKF's, when it estimates (hneuro.control.ekf)
 
 
 class ClosedLoop:
@@ -140,8 +145,12 @@ class ClosedLoop:
                                         fatigue_cbf=c.fatigue_cbf,
                                         compiled=compiled)
         desc = self.controller.problem.description
-        # What the device estimates instead of measuring (a, μ, from the inputs it sent).
-        self.estimator = ActivationFatigueEstimator(self.system, desc.n_sub)
+        # What the device estimates instead of measuring: a, μ from the inputs it sent, or
+        # with the EKF (built when a scenario first asks for it) also the person's numbers.
+        self.open_loop = ActivationFatigueEstimator(self.system, desc.n_sub)
+        self.ekf: PersonEstimator | None = None
+        self.margins: Margins | None = None
+        self._compiled = compiled
         model = self.controller.problem.model_integrator()
         self.observer = AccelerationBiasObserver(model, LAYOUT.slices["accel_bias"], c.dt_s,
                                                  c.observer_time_constant_s)
@@ -172,6 +181,23 @@ class ClosedLoop:
         self.observer.set_time_constant(c.observer_time_constant_s)
         self.plant_subject, self.plant_system = self.people.of(scenario.mismatch)
         self.omega.true_leg = self.plant_system.leg
+        if scenario.estimator.kind == "ekf":
+            if self.ekf is None:
+                problem = self.controller.problem
+                self.ekf = PersonEstimator(self.system, problem.model_integrator(),
+                                           problem.layout, c.dt_s, compiled=self._compiled)
+                self.margins = Margins(self.system, self.ekf, c.horizon)
+            self.ekf.configure(scenario.estimator, scenario.sensing)
+
+    @property
+    def filtering(self) -> bool:
+        """The EKF estimates (``[estimator] kind = "ekf"``), not the open-loop model."""
+        return self.scenario.estimator.kind == "ekf"
+
+    @property
+    def estimator(self) -> ActivationFatigueEstimator | PersonEstimator:
+        """What estimates a and μ this swing (``.a``, ``.mu``)."""
+        return self.ekf if self.filtering else self.open_loop
 
     def set_obstacle(self, obstacle: ObstacleShape | None) -> None:
         """The obstacle of the next swings (a disc, an ellipse, or None: none), for a
@@ -217,10 +243,15 @@ class ClosedLoop:
             s0[A], s0[MU] = start.a, start.mu
         plant.reset(s0)
         self.sensor.reset(s0)
-        if start is None:
-            self.estimator.reset(s0[A], s0[MU])
+        if self.filtering:
+            believed = s0.copy()
+            if start is not None:
+                believed[A], believed[MU] = start.a_hat, start.mu_hat
+            self.ekf.reset(believed, None if start is None else start.filter)
+        elif start is None:
+            self.open_loop.reset(s0[A], s0[MU])
         else:
-            self.estimator.reset(start.a_hat, start.mu_hat)
+            self.open_loop.reset(start.a_hat, start.mu_hat)
         return plant, SwingRecorder(self, s0, dist, peak_qdd)
 
     @_one_blas_thread
@@ -259,6 +290,8 @@ class ClosedLoop:
                 # redo that preparation after the measurement, inside the feedback
                 ctl.set_accel_bias(k + 1, bias)
             X = d.solution.X if d.solution is not None else None
+            if self.filtering:  # the estimate and its margins, for the plans from k + 1 on
+                self._adapt(k, d, X)
             toe_pred = np.asarray(self._fk_nodes(X[:, Q].T)).T if X is not None else None
             rec.step(k * ctl.dt, s, s_ctl, d, toe_pred)
             if on_step is not None:
@@ -269,7 +302,10 @@ class ClosedLoop:
                 error = f"{exc} at control step {k}; the run stopped there"
                 break
             self.sensor.record(step.samples)
-            self.estimator.advance(d.u, ctl.dt)
+            if self.filtering:
+                self.ekf.advance(d.u, p_k)
+            else:
+                self.open_loop.advance(d.u, ctl.dt)
             ctl.prepare(k + 1)  # RTI: the next linearization while the plant moves
             # ω: the controller's nominal model run from what it believed at the step's start
             self.omega.update(s_ctl, d.u, p_k, step.samples)
@@ -287,12 +323,28 @@ class ClosedLoop:
         return rec.result(s_end, reached=reached, error=error, wall_time_s=wall,
                           halved_steps=ctl.solver.counters()["halved_steps"] - halved_before)
 
+    def _adapt(self, k: int, d, X: np.ndarray | None) -> None:
+        """After step k's solve: the EKF's numbers become the model of the plans from k + 1 on
+        (``[estimator] adapt``), and its uncertainty along this plan their margins
+        (``[controller] margin_kappa``)."""
+        ctl, sc = self.controller, self.scenario
+        if sc.estimator.adapt:
+            ctl.set_model_numbers(k + 1, self.ekf.theta)
+        kappa = sc.controller.margin_kappa
+        if kappa > 0.0 and X is not None and d.solution is not None:
+            radius, floor = self.margins.of_plan(X, d.solution.U, ctl.parameters(k), kappa,
+                                                 self.obstacle)
+            ctl.set_margins(k + 1, radius, floor)
+
     def _belief(self) -> np.ndarray:
         """The state the controller works from: the measured q, q̇ (late, noisy) and its
-        estimates of a and μ — or, with ``[sensing] full_state``, the measured a and μ."""
+        estimates of a and μ — or, with ``[sensing] full_state``, the measured a and μ. The
+        EKF takes the measurement in first."""
         q, dq, late = self.sensor.measure()
         if self.scenario.sensing.full_state:
             return pack_state(q, dq, late[A], late[MU])
+        if self.filtering:
+            self.ekf.update(q, dq)
         return pack_state(q, dq, self.estimator.a, self.estimator.mu)
 
     def barriers(self, z: np.ndarray, s: np.ndarray) -> np.ndarray:

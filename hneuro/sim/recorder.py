@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 
 from hneuro.control.controller import Decision
-from hneuro.io.names import ANKLE_MUSCLES
+from hneuro.control.ekf import FilterState, log_ratios
+from hneuro.io.names import ANKLE_MUSCLES, ESTIMATED_PARAMETERS, ESTIMATED_QUANTITIES
 from hneuro.io.runfolder import (
     Gammas,
     Obstacle,
@@ -36,6 +37,9 @@ from hneuro.model.layout import MU, MUSCLE, A, Q, V
 from hneuro.model.obstacle import ObstacleShape
 from hneuro.model.plant import PlantStep
 from hneuro.sim.theorems import TheoremInputs, theorem_check
+
+COVERAGE_SIGMAS = 2.0  # an estimate covers the truth when |error| ≤ 2σ
+_ANKLE = [MUSCLE[m] for m in ANKLE_MUSCLES]
 
 
 @dataclass
@@ -55,6 +59,7 @@ class RunResult:
     # session carries into its rest (hneuro.sim.walk)
     end_state: np.ndarray | None = field(default=None, repr=False)
     end_estimate: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    end_filter: FilterState | None = field(default=None, repr=False)  # the EKF's, if it ran
     subject_file: Path | None = None
     scenario_file: Path | None = None
 
@@ -91,6 +96,10 @@ class SwingRecorder:
         self.sample_toe = [loop.plant_system.leg.fk(s0[Q])]
         self.mu_min = s0[MU].copy()  # over every plant sample
         self.u_ok = True
+        # the EKF's errors against the truth, normalised by its σ, per step and quantity
+        self.z_scores: list[np.ndarray] = []
+        self.truth_log = (log_ratios(loop.system.numbers, loop.plant_system.numbers)
+                          if loop.filtering else None)
 
     def step(self, t: float, s: np.ndarray, s_ctl: np.ndarray, d: Decision | None,
              toe_pred: np.ndarray | None = None) -> None:
@@ -100,9 +109,10 @@ class SwingRecorder:
         z = loop.plant_system.leg.fk(s[Q])
         g = loop.controller.grid
         zd = g.z[min(len(self.rows), len(g.z) - 1)]
+        est = _estimate(loop, s, self.truth_log, self.z_scores)
         self.rows.append(_trajectory_step(t, s, z, zd, d, loop.barriers(z, s),
                                           loop.clearance(z)[0], s_ctl,
-                                          loop.system.leg.fk(s_ctl[Q])).values())
+                                          loop.system.leg.fk(s_ctl[Q]), est).values())
         if d is None:
             return
         self.decisions.append(d)
@@ -131,7 +141,8 @@ class SwingRecorder:
         return RunResult(summary, cols, np.array(self.sample_t), toe, self.predicted,
                          urdf=loop.system.leg.urdf, plant_urdf=loop.plant_system.leg.urdf,
                          subject_file=loop.subject.file, scenario_file=loop.scenario.file,
-                         end_state=s_end, end_estimate=(est.a.copy(), est.mu.copy()))
+                         end_state=s_end, end_estimate=(est.a.copy(), est.mu.copy()),
+                         end_filter=loop.ekf.state() if loop.filtering else None)
 
     def _theorems(self, toe: np.ndarray, exact: bool) -> Theorems:
         loop = self.loop
@@ -204,16 +215,48 @@ class SwingRecorder:
             accel_fraction=float(dist.accel_amplitude_rad_s2 / self.peak_qdd),
             fes_delay_s=sc.fes_delay_s, sensing_delay_s=sc.sensing.delay_s,
             settings=dict(sorted(dotted(sc.source).items())),
+            estimator=sc.estimator.kind, margin_kappa=float(sc.controller.margin_kappa),
+            **self._estimate_summary(cols),
         )
+
+    def _estimate_summary(self, cols: dict[str, np.ndarray]) -> dict:
+        """The EKF's coverage, worst normalised error and final estimates (none open loop)."""
+        if not self.z_scores:
+            return {}
+        Z = np.abs(np.array(self.z_scores))  # (steps, ESTIMATED_QUANTITIES)
+        return {"estimate_coverage": {q: float(np.mean(Z[:, i] <= COVERAGE_SIGMAS))
+                                      for i, q in enumerate(ESTIMATED_QUANTITIES)},
+                "estimate_worst_z": float(np.max(Z)),
+                "parameters_estimated": {p: float(cols[f"theta_hat_{p}"][-1])
+                                         for p in ESTIMATED_PARAMETERS}}
+
+
+def _estimate(loop: Any, s: np.ndarray, truth_log: np.ndarray | None,
+              z_scores: list[np.ndarray]) -> tuple | None:
+    """(σ_μ (4,), ϑ̂ as ratios (8,), σ_ϑ (8,)) of the EKF now, its normalised errors appended
+    to ``z_scores`` (a zero σ with a zero error counts as covered); None open loop."""
+    if not loop.filtering:
+        return None
+    ekf = loop.ekf
+    mu_std, th, th_std = ekf.mu_std, ekf.log_parameters, ekf.log_parameter_std
+    err = np.concatenate([ekf.mu[_ANKLE] - s[MU][_ANKLE], th - truth_log])
+    std = np.concatenate([mu_std[_ANKLE], th_std])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zs = np.where(np.abs(err) <= 1e-12, 0.0, np.abs(err) / std)
+    z_scores.append(zs)
+    return mu_std, np.exp(th), th_std
 
 
 def _trajectory_step(t: float, s: np.ndarray, z: np.ndarray, zd: np.ndarray,
                      d: Decision | None, h: np.ndarray, clearance: float, s_ctl: np.ndarray,
-                     z_model: np.ndarray) -> TrajectoryStep:
+                     z_model: np.ndarray, estimate: tuple | None = None) -> TrajectoryStep:
     """One row of ``trajectory.csv``: the true state s at time t [s], the true toe z and its
     reference zd [m], barriers h, clearance [m], and what the controller believed: s_ctl,
-    toe z_model [m]; d None: the final state, no decision."""
+    toe z_model [m], the EKF's ``estimate`` (:func:`_estimate`); d None: the final state, no
+    decision."""
+    mu_std, theta_hat, theta_std = estimate if estimate is not None else (None, None, None)
     return TrajectoryStep(
+        mu_std=mu_std, theta_hat=theta_hat, theta_std=theta_std,
         toe_model=z_model, mu_hat=s_ctl[MU], a_hat=s_ctl[A],
         t=t, q=s[Q], dq=s[V], toe=z, toe_desired=zd, mu=s[MU], a=s[A], h=h,
         clearance_m=clearance, u=None if d is None else d.u,

@@ -164,8 +164,13 @@ class Walk:
                 break
             s_end, (a_hat, mu_hat) = result.end_state, result.end_estimate
             a, mu = rest(loop.plant_system, s_end[A], s_end[MU], u_rest, session.rest_s)
-            a_hat, mu_hat = rest(loop.system, a_hat, mu_hat, u_rest, session.rest_s)
-            start = SwingStart(a=a, mu=mu, a_hat=a_hat, mu_hat=mu_hat)
+            carried = None
+            if result.end_filter is not None:  # the EKF, through the rest at its estimates
+                carried = loop.ekf.after_rest(result.end_filter, u_rest, session.rest_s)
+                a_hat, mu_hat = carried.z[A], carried.z[MU]
+            else:
+                a_hat, mu_hat = rest(loop.system, a_hat, mu_hat, u_rest, session.rest_s)
+            start = SwingStart(a=a, mu=mu, a_hat=a_hat, mu_hat=mu_hat, filter=carried)
         bar.close()
         return WalkResult(self._summary(rows, runs, t_session - session.rest_s,
                                         time.perf_counter() - wall0), rows, runs)

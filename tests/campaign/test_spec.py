@@ -375,3 +375,52 @@ def test_observer_variants_run_their_time_constant(tmp_path):
     assert (off["controller.observer_time_constant_s"],
             on["controller.observer_time_constant_s"]) == (0.0, 0.05)
     assert off["accel_bias_inf_rad_s2"] == 0.0 < on["accel_bias_inf_rad_s2"]
+
+
+def _listed(path: Path, entries: str) -> Path:
+    """``path`` with its ``[variants]`` replaced by ``list = [entries]``."""
+    text = path.read_text()
+    path.write_text(text[:text.index("[variants]")] + f"[variants]\nlist = [{entries}]\n")
+    return path
+
+
+def test_listed_variants_are_run_as_given_with_the_scenarios_values_elsewhere(tmp_path):
+    """An ablation: the variants one by one, not every combination (margins need the EKF)."""
+    path = _listed(write_spec(tmp_path, trials=2),
+                   '{"estimator.kind" = "open-loop"}, '
+                   '{"estimator.kind" = "ekf", "controller.margin_kappa" = 3.0}, '
+                   '{model = "oracle"}')
+    spec = load_campaign(path)
+    assert spec.swept == ("estimator.kind", "controller.margin_kappa", "model")
+    assert [v.columns() for v in spec.variants] == [
+        {"estimator.kind": "open-loop", "controller.margin_kappa": 0.0, "model": "nominal"},
+        {"estimator.kind": "ekf", "controller.margin_kappa": 3.0, "model": "nominal"},
+        {"estimator.kind": "open-loop", "controller.margin_kappa": 0.0, "model": "oracle"}]
+    s = sample_trial(spec, 0)
+    sc = trial_scenario(spec, spec.variants[1], s)
+    assert (sc.estimator.kind, sc.controller.margin_kappa) == ("ekf", 3.0)
+    # the product would have paired κ = 3 with the open-loop estimate: refused there
+    with pytest.raises(ConfigError) as err:
+        load_campaign(_sweep(write_spec(tmp_path / "grid"),
+                             '"estimator.kind" = ["open-loop", "ekf"]\n'
+                             '"controller.margin_kappa" = [0.0, 3.0]\n'))
+    assert err.value.key == "variants.controller.margin_kappa"
+
+
+@pytest.mark.parametrize("entries, key, problem", [
+    ('{"estimator.kind" = "kalman"}', "variants.estimator.kind", "kalman"),
+    ('{"controller.nonsense" = 1.0}', "variants.controller.nonsense", "not a scenario key"),
+    ('{model = "clairvoyant"}', "variants.model", "clairvoyant"),
+])
+def test_a_bad_listed_variant_names_its_key(tmp_path, entries, key, problem):
+    with pytest.raises(ConfigError) as err:
+        load_campaign(_listed(write_spec(tmp_path, trials=1), entries))
+    assert err.value.key == key and problem in str(err.value)
+
+
+def test_a_list_and_keys_together_are_refused(tmp_path):
+    path = write_spec(tmp_path, trials=1)
+    path.write_text(path.read_text() + 'list = [{"estimator.kind" = "ekf"}]\n')
+    with pytest.raises(ConfigError) as err:
+        load_campaign(path)
+    assert err.value.key == "variants.list"

@@ -30,11 +30,11 @@ from hneuro.io.scenario import load_scenario
 from hneuro.io.session import load_session
 
 SUBJECTS = ("example", "fatigue_prone", "small")
-CAMPAIGNS = ("default", "identify", "mismatch", "subjects")
+CAMPAIGNS = ("adaptive", "default", "identify", "mismatch", "subjects")
 SCENARIOS = ("paper", "uncertain_person", "walking")
 SESSIONS = ("fatigue", "obstacles")
 PROTOCOLS = ("default",)  # calibration protocols (kind "calibration")
-MAX_BUNDLED = 13  # hneuro examples: a short list to start from, not the project's history
+MAX_BUNDLED = 14  # hneuro examples: a short list to start from, not the project's history
 
 ROOT = Path(__file__).resolve().parents[2]
 EXPERIMENTS = ROOT / "experiments"  # the checkout's research campaigns (not package data)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from hneuro.io.errors import ConfigError
-from hneuro.io.names import ACTUATORS, ANKLE_MUSCLES, FES_MUSCLES, JOINTS
+from hneuro.io.names import ACTUATORS, ANKLE_MUSCLES, ESTIMATED_PARAMETERS, FES_MUSCLES, JOINTS
 from hneuro.io.runfolder import (
     PREDICTION,
     REQUIRED_COLUMNS,
@@ -239,10 +239,13 @@ def test_trajectory_columns_are_the_schema_in_order():
     n_old = len(OLD_TRAJECTORY_COLUMNS)
     assert list(TRAJECTORY_COLUMNS[:n_old]) == OLD_TRAJECTORY_COLUMNS
     assert list(TRAJECTORY_COLUMNS[n_old:]) == ["x_toe_model", "z_toe_model"] + [
-        f"mu_hat_{m}" for m in FES_MUSCLES] + [f"a_hat_{a}" for a in ACTUATORS]
+        f"mu_hat_{m}" for m in FES_MUSCLES] + [f"a_hat_{a}" for a in ACTUATORS] + [
+        f"mu_std_{m}" for m in FES_MUSCLES] + [f"theta_hat_{p}" for p in ESTIMATED_PARAMETERS] + [
+        f"theta_std_{p}" for p in ESTIMATED_PARAMETERS]
     assert not set(TRAJECTORY_COLUMNS[n_old:]) & set(REQUIRED_COLUMNS)  # old folders read
     assert [c for c in TRAJECTORY_COLUMNS if c.startswith("q_")] == [f"q_{j}" for j in JOINTS]
-    assert [c for c in TRAJECTORY_COLUMNS if c.startswith("mu_") and "hat" not in c] == \
+    assert [c for c in TRAJECTORY_COLUMNS if c.startswith("mu_") and "hat" not in c
+            and "std" not in c] == \
         [f"mu_{m}" for m in FES_MUSCLES]
     assert [c for c in TRAJECTORY_COLUMNS if c.startswith("u_")] == [f"u_{a}" for a in ACTUATORS]
     assert len(TRAJECTORY_COLUMNS) == len(set(TRAJECTORY_COLUMNS))

@@ -165,6 +165,7 @@ LANDS = {  # key -> (loaded object -> the value in the file's units)
     "plant.dt_int_s": lambda sc: sc.plant_dt_s,
     "plant.fes_delay_s": lambda sc: sc.fes_delay_s,
     "scenario": lambda c: c.scenario_file.name,
+    "estimator.identification": lambda sc: Path(sc.estimator.identification).name,
     "subjects.files": lambda c: [str(f) for f in c.subject_files],
 }
 SWEPT = "controller.gamma_obstacle"  # the scenario key the campaign's [variants] sweeps here
@@ -207,7 +208,8 @@ def test_the_landing_map_names_declared_keys_only():
     # the two readings of the disturbance amplitude exclude each other
     (SCENARIO, load_scenario, lambda k: k != "disturbance.accel_fraction"),
     (SCENARIO, load_scenario, lambda k: k != "disturbance.accel_amplitude_deg_s2"),
-    (CAMPAIGN, load_campaign, lambda k: True),
+    # variants as a list exclude variants as keys (tests/campaign/test_spec.py reads lists)
+    (CAMPAIGN, load_campaign, lambda k: k != "variants.list"),
 ], ids=["subject-template", "subject-model", "scenario", "scenario-accel-fraction", "campaign"])
 def test_every_declared_key_is_accepted_and_arrives(tmp_path, schema, loader, keys):
     chosen = {s.key for s in schema.settings if keys(s.key)}
@@ -334,6 +336,8 @@ def _bad_values(s: Setting) -> list[tuple[object, str]]:
                                                                         "twice")]
     elif k == "paths":
         out += [([], "non-empty list"), ("a.toml", "list of paths")]
+    elif s.key == "variants.list":  # the variants one by one: tables of scenario keys
+        out += [(30.0, "non-empty list of tables"), ([30.0], "non-empty list of tables")]
     elif k == "values":  # checked by the swept key's own declaration (gamma_obstacle's)
         out += [(30.0, "non-empty list of values"), ([30.0, 30.0], "twice"),
                 ([-1.0], "must be positive")]

@@ -1,0 +1,144 @@
+"""The leg's EKF in the loop: told the truth it stays there, and it learns a weaker, heavier
+person; the margins' back-off has the right sign and the size a brute-force sensitivity gives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hneuro.control.ekf import NZ, PARAMETERS, THETA, log_ratios, parameter_map
+from hneuro.io.errors import ConfigError
+from hneuro.io.names import FES_MUSCLES
+from hneuro.io.scenario import Scenario, override
+from hneuro.model.layout import MU, A, Q
+from hneuro.sim.closedloop import ClosedLoop, SwingStart
+
+EKF = {"estimator.kind": "ekf", "disturbance.enabled": False}
+PERSON = {"mismatch.mass_scale": 1.15, "mismatch.muscles.pf.tau_max_scale": 0.7,
+          "mismatch.muscles.df.tau_max_scale": 0.7}
+
+
+@pytest.fixture(scope="module")
+def loop(example_subject) -> ClosedLoop:
+    return ClosedLoop(example_subject, override(Scenario(), EKF))
+
+
+def test_the_parameter_map_scales_what_it_names(example_system):
+    W = parameter_map(example_system.numbers)
+    names = example_system.numbers.names
+    assert W.shape == (len(names), len(PARAMETERS))
+    col = {p: i for i, p in enumerate(PARAMETERS)}
+    assert names[int(np.argmax(W[:, col["tau_max_pf"]]))] == "muscles.pf.tau_max_Nm"
+    massy = {names[i] for i in np.flatnonzero(W[:, col["mass"]])}
+    assert "urdf.link.shank.mass" in massy and "urdf.link.foot.izz" in massy
+    assert not any(".com_" in n or "origin" in n for n in massy)  # lengths stay the file's
+    assert np.all(W.sum(axis=1) <= 1.0)
+
+
+def test_told_the_truth_without_noise_it_equals_the_truth(loop):
+    loop.configure(override(Scenario(), {**EKF, "estimator.fes_delay_s": 0.0}))
+    r = loop.run(progress=False)
+    c = r.columns
+    mu_err = max(np.max(np.abs(c[f"mu_hat_{m}"] - c[f"mu_{m}"])) for m in FES_MUSCLES)
+    # the plant's finer integration and the lag's first step (its floor τ_d = 1 µs) differ
+    assert mu_err < 5e-6
+    th = r.summary["parameters_estimated"]
+    assert all(abs(np.log(v)) < 2e-3 for v in th.values()), th  # no drift
+    assert all(v == 1.0 for v in r.summary["estimate_coverage"].values())
+    assert r.summary["estimator"] == "ekf"
+    assert np.all(np.isfinite(c["mu_std_pf"])) and np.all(np.isfinite(c["theta_std_mass"]))
+
+
+def test_it_learns_a_weaker_heavier_person_over_a_few_swings(loop):
+    """One swing teaches it part of the person; the filter carried into the next swings (as a
+    walking session carries it) teaches it the rest."""
+    loop.configure(override(Scenario(), {**EKF, **PERSON}))
+    start, first = None, None
+    for _ in range(4):
+        r = loop.run(progress=False, start=start)
+        first = first or r.summary["parameters_estimated"]
+        s, (a_hat, mu_hat) = r.end_state, r.end_estimate
+        start = SwingStart(a=s[A], mu=s[MU], a_hat=a_hat, mu_hat=mu_hat, filter=r.end_filter)
+    truth = dict(zip(PARAMETERS, np.exp(log_ratios(loop.system.numbers,
+                                                   loop.plant_system.numbers)), strict=True))
+    est = r.summary["parameters_estimated"]
+    for p in ("tau_max_pf", "tau_max_df", "mass"):
+        assert abs(est[p] / truth[p] - 1.0) < 0.10, (p, est[p], truth[p])  # calibration's bound
+    # it started at the file's (1); later swings got closer than the first
+    assert abs(est["tau_max_pf"] - 0.7) < abs(first["tau_max_pf"] - 0.7)
+    cov = r.summary["estimate_coverage"]
+    assert min(cov.values()) >= 0.9, cov
+
+
+def test_margins_need_the_filter():
+    with pytest.raises(ConfigError) as err:
+        override(Scenario(), {"controller.margin_kappa": 2.0})
+    assert err.value.key == "controller.margin_kappa"
+
+
+def test_the_back_off_is_the_brute_force_sensitivity_of_the_toe(loop):
+    """zoRO's Φ recursion against finite differences of the plan in each parameter: the toe's
+    σ along the barrier normal and σ of μ_df at the plan's end."""
+    # no lag: the filter's rollout then runs along the OCP's own plan
+    loop.configure(override(Scenario(), {**EKF, "controller.margin_kappa": 2.0,
+                                         "estimator.fes_delay_s": 0.0}))
+    ctl, ekf = loop.controller, loop.ekf
+    loop._begin(None)
+    s0 = loop.initial_state()
+    d = ctl.step(0, s0)
+    X, U, P = d.solution.X, d.solution.U, ctl.parameters(0)
+    ekf.filter.P = np.zeros((NZ, NZ))
+    ekf.filter.P[THETA, THETA] = np.diag(ekf.prior_std**2)
+    Q_saved, ekf.Q = ekf.Q, np.zeros((NZ, NZ))
+    try:
+        radius, floor = loop.margins.of_plan(X, U, P, 2.0, loop.obstacle)
+    finally:
+        ekf.Q = Q_saved
+    assert np.all(radius >= 0.0) and np.all(floor >= 0.0)
+    assert radius[-1] > radius[0]  # what the parameters leave unknown grows along the plan
+
+    # brute force: the plan's inputs rolled out with each parameter moved by δ
+    step = ekf.step
+    leg = loop.system.leg
+
+    z0 = ekf.plan_states(X, U)[0]
+
+    def rollout(theta_log):
+        z = z0.copy()
+        z[THETA] = theta_log
+        for j in range(len(U)):
+            z = np.asarray(step(z, U[j], ekf.row(P[j]))[0]).ravel()
+        return z
+
+    base = rollout(np.zeros(len(PARAMETERS)))
+    toe = leg.fk(base[Q])
+    n = toe - loop.obstacle.center_array
+    n /= np.linalg.norm(n)
+    var_toe = var_mu = 0.0
+    for i, sd in enumerate(ekf.prior_std):
+        e = np.zeros(len(PARAMETERS))
+        e[i] = 1e-5
+        moved = rollout(e)
+        var_toe += (n @ (leg.fk(moved[Q]) - toe) / 1e-5 * sd) ** 2
+        var_mu += ((moved[MU][3] - base[MU][3]) / 1e-5 * sd) ** 2
+    # the last interval's row takes the larger of its two nodes: node N for both
+    assert radius[-1] == pytest.approx(2.0 * np.sqrt(var_toe), rel=0.02)
+    assert floor[-1, 1] == pytest.approx(2.0 * np.sqrt(var_mu), rel=0.02)
+
+
+def test_the_margins_reach_the_ocp_rows_and_leave_with_the_swing(loop):
+    loop.configure(override(Scenario(), {**EKF, "controller.margin_kappa": 2.0}))
+    from hneuro.control.problem import LAYOUT
+    ctl = loop.controller
+    r = loop.run(progress=False)
+    assert not r.summary["collided"]
+    base = ctl._radius
+    radius = LAYOUT.slices["radius"]
+    loop._begin(None)  # a new swing clears them
+    assert np.all(ctl.P_all[:, radius] == base)
+    d = ctl.step(0, loop.initial_state())
+    loop._adapt(0, d, d.solution.X)
+    rows = ctl.P_all[1:1 + ctl.N, radius].ravel()
+    assert np.all(rows >= base) and rows.max() > base
+    mu0 = loop.scenario.fatigue.mu0["df"]
+    assert np.all(ctl.P_all[1:1 + ctl.N, LAYOUT.slices["mu0_df"]] >= mu0)
