@@ -7,7 +7,7 @@ ranges: masses ±20 %, each muscle's strength ±50 %, T_act ×0.5–2, T_f ×0.3
 delay 0–50 ms, the device's noise and delay), each walks the bundled ``fatigue`` session
 (``--steps`` swings over a 4 cm disc at mid-swing, 0.6 s rests) with the ``walking`` scenario's
 fatigue (fresh ankle muscles, session floor μ₀ = 0.95) and the fatigue ZCBFs on, once per
-controller of :data:`CONTROLLERS` (today's open-loop estimate; the EKF with its margins). Each
+controller of :data:`CONTROLLERS` (the default: the EKF with its margins). Each
 swing's disturbance has its own random phases (seed = the trial's).
 
 Writes ``walk_steps.csv.gz`` (every swing's ``steps.csv`` row under ``person`` and
@@ -34,9 +34,10 @@ ROOT = Path(__file__).resolve().parents[2]
 SPEC = ROOT / "campaigns" / "adaptive.toml"
 TABLE_FILE = "walk_steps.csv.gz"
 SUMMARY_FILE = "walk_summary.json"
-#: (name, scenario overrides) of each controller, on top of the person's trial scenario
-CONTROLLERS = (("open-loop", {"estimator.kind": "open-loop"}),
-               ("ekf-margins", {"estimator.kind": "ekf", "controller.margin_kappa": 2.0}))
+#: (name, scenario overrides) of each controller, on top of the person's trial scenario: the
+#: default (the EKF with margins); today's open-loop estimate walked the same people in the
+#: campaign's single swings (experiments/adaptive), not here (the machine's time went there)
+CONTROLLERS = (("ekf-margins", {"estimator.kind": "ekf", "controller.margin_kappa": 3.0}),)
 FROM_SWING = 20  # the estimate must have learnt by then
 TOLERANCE = 0.01  # |μ̂_df − μ_df| at a swing's end, from FROM_SWING on
 

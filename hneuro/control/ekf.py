@@ -6,10 +6,12 @@ predicts with the same RK4 interval the OCP uses (its model, with the subject's 
 input) and corrects with the measured q and q̇, estimating at once
 
 - the state s = [q, q̇, a (6), μ (4)] (16), and
-- ϑ (8): the logarithm of the person's numbers over the file's, for what varies most between
+- ϑ (10): the logarithm of the person's numbers over the file's, for what varies most between
   people and within a session (:data:`PARAMETERS`): each FES muscle's peak torque τ_max, the
   leg links' masses (mass and inertia together: a heavier person), the passive torque's scale,
-  and the ankle muscles' fatigue time constant T_f, on which how far μ falls depends.
+  and the ankle muscles' fatigue and recovery time constants T_f and T_r, on which how far μ
+  falls and how fast it comes back depend (left out, T_r's ×0.5–2 made μ̂ wrong by ~0.002
+  over one swing of rest-like recovery, with a σ_μ that did not know it).
 
 θ(ϑ) = θ₀ · exp(W ϑ), W a 0/1 map from ϑ to θ's entries (:func:`parameter_map`), so the filter's
 transition is one casadi Function of (z = [s, ϑ], u, p) that returns its own Jacobian Φ: built
@@ -49,7 +51,7 @@ from hneuro.model.system import Neuroprosthesis
 PARAMETERS = ESTIMATED_PARAMETERS
 N_PARAM = len(PARAMETERS)
 N_FES = len(FES_MUSCLES)
-#: z = [s (16), w (4): the FES commands as they reach the muscles, ϑ (8), ln τ_d]
+#: z = [s (16), w (4): the FES commands as they reach the muscles, ϑ (10), ln τ_d]
 W_CMD = slice(NS, NS + N_FES)
 THETA = slice(W_CMD.stop, W_CMD.stop + N_PARAM)
 LAG = THETA.stop
@@ -63,7 +65,8 @@ _INERTIAL = ("mass", "ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 # θ's entry each parameter is reported against (the truth a campaign compares with)
 _REPRESENTATIVE = {**{f"tau_max_{g}": f"muscles.{g}.tau_max_Nm" for g in FES_MUSCLES},
                    "passive": "passive.scale",
-                   **{f"T_f_{g}": f"muscles.{g}.T_f_s" for g in ANKLE_MUSCLES}}
+                   **{f"T_f_{g}": f"muscles.{g}.T_f_s" for g in ANKLE_MUSCLES},
+                   **{f"T_r_{g}": f"muscles.{g}.T_r_s" for g in ANKLE_MUSCLES}}
 
 
 def parameter_map(numbers: SubjectNumbers) -> np.ndarray:
@@ -129,7 +132,8 @@ def prior_std(spec: EstimatorSpec, numbers: SubjectNumbers) -> np.ndarray:
     ``spec.identification`` names an identification.json whose standard error of a
     parameter's number is finite (σ ≈ SE ÷ estimate, the log's first-order SE)."""
     std = np.array([*(spec.tau_max_log_std,) * len(FES_MUSCLES), spec.mass_log_std,
-                    spec.passive_log_std, *(spec.T_f_log_std,) * len(ANKLE_MUSCLES)])
+                    spec.passive_log_std, *(spec.T_f_log_std,) * len(ANKLE_MUSCLES),
+                    *(spec.T_r_log_std,) * len(ANKLE_MUSCLES)])
     if not spec.identification:
         return std
     path = Path(spec.identification)
@@ -255,13 +259,14 @@ class PersonEstimator:
         z, P = state.z.copy(), state.P.copy()
         sys, fes = self.system, FES_INDEX
         fat = sys.fatigue
-        T_f = fat.T_f.copy()
+        T_f, T_r = fat.T_f.copy(), fat.T_r.copy()
         for g in ANKLE_MUSCLES:
             T_f[MUSCLE[g]] *= np.exp(z[THETA][PARAMETERS.index(f"T_f_{g}")])
+            T_r[MUSCLE[g]] *= np.exp(z[THETA][PARAMETERS.index(f"T_r_{g}")])
         u_rest = np.asarray(u_rest, float)
 
         def mu_after(mu0):
-            return rest_fatigue(mu0, z[A][fes], u_rest[fes], t, sys.T_act[fes], T_f, fat.T_r,
+            return rest_fatigue(mu0, z[A][fes], u_rest[fes], t, sys.T_act[fes], T_f, T_r,
                                 fat.mu_min)
 
         mu_end = mu_after(z[MU])

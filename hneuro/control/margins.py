@@ -57,10 +57,15 @@ class Margins:
         return Sigma
 
     def of_plan(self, X: np.ndarray, U: np.ndarray, P: np.ndarray, kappa: float,
-                obstacle: ObstacleShape | None) -> tuple[np.ndarray, np.ndarray]:
+                obstacle: ObstacleShape | None) -> tuple[np.ndarray, np.ndarray] | None:
         """(radius back-off (N,) [m], floor back-off (N, 2) [-] for pf, df): the next step's
-        intervals, from this step's plan X, U with its parameter rows P."""
-        Sigma = self.propagate(X, U, P)
+        intervals, from this step's plan X, U with its parameter rows P. None when the plan
+        leaves the model's range (a non-finite Jacobian): the caller keeps the margins it has,
+        rather than setting NaN into the OCP or dropping them."""
+        with np.errstate(invalid="ignore", over="ignore"):
+            Sigma = self.propagate(X, U, P)
+        if not np.all(np.isfinite(Sigma)):
+            return None
         sig_mu = np.sqrt(np.maximum(Sigma[:, _MU_ROWS, _MU_ROWS], 0.0))  # (N+1, 2)
         sig_toe = np.zeros(len(X))
         if obstacle is not None:

@@ -27,9 +27,11 @@ CONTROLLER_MODELS = ("nominal", "identified", "oracle")
 # filter on the measured motion.
 ESTIMATORS = ("open-loop", "ekf")
 # The person's numbers the EKF estimates, as log-ratios to the subject file's: each FES muscle's
-# peak torque, the leg links' masses, the passive torque, the ankle muscles' fatigue time.
+# peak torque, the leg links' masses, the passive torque, the ankle muscles' fatigue and
+# recovery times.
 ESTIMATED_PARAMETERS = (*(f"tau_max_{g}" for g in FES_MUSCLES), "mass", "passive",
-                        *(f"T_f_{g}" for g in ANKLE_MUSCLES))
+                        *(f"T_f_{g}" for g in ANKLE_MUSCLES),
+                        *(f"T_r_{g}" for g in ANKLE_MUSCLES))
 # What a run reports the estimator's coverage of: the guarded μ, then those numbers.
 ESTIMATED_QUANTITIES = (*(f"mu_{g}" for g in ANKLE_MUSCLES), *ESTIMATED_PARAMETERS)
 

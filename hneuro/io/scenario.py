@@ -112,6 +112,7 @@ class EstimatorSpec:
     mass_log_std: float = SCENARIO.default("estimator.mass_log_std")
     passive_log_std: float = SCENARIO.default("estimator.passive_log_std")
     T_f_log_std: float = SCENARIO.default("estimator.T_f_log_std")
+    T_r_log_std: float = SCENARIO.default("estimator.T_r_log_std")
     mu_std: float = SCENARIO.default("estimator.mu_std")
     fes_delay_s: float = SCENARIO.default("estimator.fes_delay_s")
     fes_delay_log_std: float = SCENARIO.default("estimator.fes_delay_log_std")

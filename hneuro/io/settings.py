@@ -427,8 +427,11 @@ SCENARIO = Schema("scenario", "Scenario file", (
             POSITIVE),
     Setting("controller.k1", "number", "1", "gain k₁ of the virtual activation law", 50.0,
             POSITIVE),
-    Setting("controller.gamma_obstacle", "number", "1", "obstacle ZCBF gain γ₁ (paper)",
-            1500.0, POSITIVE),
+    # The realistic default (issue 30), the paper's 1500 in scenarios/paper.toml: the toe
+    # approaches the disc with a 33 ms time constant, which leaves a weaker or slower leg than
+    # the model room to follow (the uncertain_person scenario's choice, experiments/mismatch_*).
+    Setting("controller.gamma_obstacle", "number", "1",
+            "obstacle ZCBF gain γ₁ (the paper's: 1500)", 30.0, POSITIVE),
     Setting("controller.gamma_fatigue", "number", "1", "fatigue ZCBF gains γ₂,₃ (paper)", 1500.0,
             POSITIVE),
     Setting("controller.q_e", "number", "1", "cost weight on the endpoint error e", 1e4,
@@ -484,14 +487,14 @@ SCENARIO = Schema("scenario", "Scenario file", (
     # puts the toe within ε‖z‖ of the model's (control/barriers.py, obstacle_barrier).
     Setting("controller.length_uncertainty", "number", "1",
             "relative uncertainty ε of the segment lengths: the disc the OCP avoids grows by "
-            "ε × the toe's distance from the hip, per state (0: the model's toe)",
-            0.0, Bounds(0.0, 0.5, open_hi=True)),
+            "ε × the toe's distance from the hip, per state (0: the model's toe, the paper's)",
+            0.03, Bounds(0.0, 0.5, open_hi=True)),
     # Offset-free MPC (Pannocchia & Rawlings 2003; Maeder, Borrelli & Morari 2009): the model
     # error the device sees in its joint rates, fed back into the prediction as a joint-
     # acceleration bias held over the horizon (hneuro.control.observer).
     Setting("controller.observer_time_constant_s", "number", "s",
             "time constant of the joint-acceleration bias observer (0: off, the paper's MPC)",
-            0.0, NONNEG),
+            0.05, NONNEG),
     # On RTI's default QP (HPIPM) the form with the fewest collisions in the safety-forms
     # campaigns and the RTI γ sweep; on the mismatch campaigns no form differed from another
     # (experiments/forms_discrete, experiments/mismatch_forms).
@@ -509,11 +512,13 @@ SCENARIO = Schema("scenario", "Scenario file", (
     # λ = 5 in a single-run trial (issue 12): ξ₁ at e⁻⁵ once h₁ = R², i.e. the toe 0.41 R out
     # Margins from what the estimator does not know (hneuro.control.margins): the fatigue rows
     # on μ̂ − κσ_μ, the obstacle disc grown by κ times the toe's standard deviation along the
-    # plan (the zoRO recursion of the EKF's covariance, parameters held constant).
+    # plan (the zoRO recursion of the EKF's covariance, parameters held constant). κ = 3 by data:
+    # of κ = 1, 2, 3 on 60 mismatched people, the only one without a collision and with the
+    # fewest fatigue-floor crossings (experiments/adaptive_kappa).
     Setting("controller.margin_kappa", "number", "1",
             "κ: the barriers backed off by κ standard deviations of the estimator's "
-            "uncertainty propagated along the plan (0: none; needs estimator.kind = \"ekf\")",
-            0.0, Bounds(0.0, 10.0)),
+            "uncertainty propagated along the plan (0: none, the paper's; needs "
+            "estimator.kind = \"ekf\")", 3.0, Bounds(0.0, 10.0)),
     Setting("controller.tunable_lambda", "number", "1",
             "robust-tunable: robust term weighted by exp(−λ h/h_ref)", 5.0, NONNEG),
     Setting("controller.relaxed_weight", "number", "1",
@@ -553,21 +558,27 @@ SCENARIO = Schema("scenario", "Scenario file", (
     Setting("sensing.full_state", "boolean", "-",
             "the idealized loop: a and μ measured too; else estimated from the inputs sent",
             False),
+    # The device's loop by default (estimates, docs/parameters.md "What a device measures"):
+    # encoders read through backlash and straps to ~0.3°, rates differentiated and filtered,
+    # a real-time bus between sensor and controller. The idealized loop is all three at 0
+    # (scenarios/paper.toml).
     Setting("sensing.q_noise_rad", "number", "rad",
-            "standard deviation of the joint-angle measurement noise", 0.0, NONNEG),
+            "standard deviation of the joint-angle measurement noise", 0.005, NONNEG),
     Setting("sensing.dq_noise_rad_s", "number", "rad/s",
-            "standard deviation of the joint-rate measurement noise", 0.0, NONNEG),
+            "standard deviation of the joint-rate measurement noise", 0.03, NONNEG),
     Setting("sensing.delay_s", "number", "s",
-            "measurement delay of q and q̇ (resolved to the plant step)", 0.0, Bounds(0.0, 0.1)),
+            "measurement delay of q and q̇ (resolved to the plant step)", 0.003,
+            Bounds(0.0, 0.1)),
     Setting("sensing.seed", "integer", "1", "seed of the measurement noise (reset per swing)",
             0, NONNEG),
     # The estimator (hneuro.control.ekf). Prior standard deviations of the log-parameters: a
     # log-uniform draw over the mismatch campaign's range [lo, hi] has σ = ln(hi/lo)/√12
-    # (τ_max ×0.5–1.5: 0.32; masses ×0.8–1.2: 0.12; passive ×0.8–1.5: 0.18; T_f ×0.33–3: 0.64).
+    # (τ_max ×0.5–1.5: 0.32; masses ×0.8–1.2: 0.12; passive ×0.8–1.5: 0.18; T_f ×0.33–3: 0.64;
+    # T_r ×0.5–2: 0.40).
     Setting("estimator.kind", "choice", "-",
             "how a, μ and the person's parameters are estimated: the model open loop from the "
-            "inputs sent, or an extended Kalman filter on the measured q, q̇", "open-loop",
-            choices=ESTIMATORS),
+            "inputs sent (the paper's), or an extended Kalman filter on the measured q, q̇",
+            "ekf", choices=ESTIMATORS),
     Setting("estimator.adapt", "boolean", "-",
             "the EKF's parameter estimates become the MPC's model (else they are only "
             "recorded and feed the margins)", True),
@@ -584,6 +595,8 @@ SCENARIO = Schema("scenario", "Scenario file", (
             "prior σ of ln(passive torque ÷ the file's)", 0.18, NONNEG),
     Setting("estimator.T_f_log_std", "number", "1",
             "prior σ of ln(T_f ÷ the file's) of the ankle muscles", 0.64, NONNEG),
+    Setting("estimator.T_r_log_std", "number", "1",
+            "prior σ of ln(T_r ÷ the file's) of the ankle muscles", 0.40, NONNEG),
     Setting("estimator.mu_std", "number", "1",
             "prior σ of each μ(t₀) (0: the starting fatigue is known)", 0.0, NONNEG),
     # (estimate) the electromechanical delay of stimulated muscle is tens of milliseconds

@@ -332,9 +332,10 @@ class ClosedLoop:
             ctl.set_model_numbers(k + 1, self.ekf.theta)
         kappa = sc.controller.margin_kappa
         if kappa > 0.0 and X is not None and d.solution is not None:
-            radius, floor = self.margins.of_plan(X, d.solution.U, ctl.parameters(k), kappa,
-                                                 self.obstacle)
-            ctl.set_margins(k + 1, radius, floor)
+            backoff = self.margins.of_plan(X, d.solution.U, ctl.parameters(k), kappa,
+                                           self.obstacle)
+            if backoff is not None:  # else the margins set at the steps before stay
+                ctl.set_margins(k + 1, *backoff)
 
     def _belief(self) -> np.ndarray:
         """The state the controller works from: the measured q, q̇ (late, noisy) and its

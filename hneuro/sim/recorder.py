@@ -38,7 +38,8 @@ from hneuro.model.obstacle import ObstacleShape
 from hneuro.model.plant import PlantStep
 from hneuro.sim.theorems import TheoremInputs, theorem_check
 
-COVERAGE_SIGMAS = 2.0  # an estimate covers the truth when |error| ≤ 2σ
+COVERAGE_SIGMAS = 2.0  # an estimate covers the truth when |error| ≤ 2σ (+ EXACT)
+EXACT = 1e-6  # errors this small are the integrators' (μ, and ϑ's log-ratios): none
 _ANKLE = [MUSCLE[m] for m in ANKLE_MUSCLES]
 
 
@@ -233,16 +234,18 @@ class SwingRecorder:
 
 def _estimate(loop: Any, s: np.ndarray, truth_log: np.ndarray | None,
               z_scores: list[np.ndarray]) -> tuple | None:
-    """(σ_μ (4,), ϑ̂ as ratios (8,), σ_ϑ (8,)) of the EKF now, its normalised errors appended
-    to ``z_scores`` (a zero σ with a zero error counts as covered); None open loop."""
+    """(σ_μ (4,), ϑ̂ as ratios, σ_ϑ) of the EKF now, its normalised errors appended to
+    ``z_scores``: |error| beyond :data:`EXACT` over σ (an error within it is none: the plant
+    integrates finer than the filter, and a known μ(t₀) has σ = 0); None open loop."""
     if not loop.filtering:
         return None
     ekf = loop.ekf
     mu_std, th, th_std = ekf.mu_std, ekf.log_parameters, ekf.log_parameter_std
     err = np.concatenate([ekf.mu[_ANKLE] - s[MU][_ANKLE], th - truth_log])
     std = np.concatenate([mu_std[_ANKLE], th_std])
+    excess = np.maximum(np.abs(err) - EXACT, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        zs = np.where(np.abs(err) <= 1e-12, 0.0, np.abs(err) / std)
+        zs = np.where(excess == 0.0, 0.0, excess / std)
     z_scores.append(zs)
     return mu_std, np.exp(th), th_std
 

@@ -117,7 +117,7 @@ def run_paper(out_dir: str | Path, *, subject: Subject | None = None,
     out.mkdir(parents=True, exist_ok=True)
     subject = subject or load_subject(subject_path("example"))
     fatigue_subject = fatigue_subject or load_subject(subject_path("fatigue_prone"))
-    scenario = override(scenario or load_scenario(None), {"controller.solver": solver})
+    scenario = override(scenario or load_scenario("paper"), {"controller.solver": solver})
     gammas = (300.0, 1500.0) if quick else GAMMAS
     scales = (1.0, 16.0) if quick else DISTURBANCE_SCALES
     res = PaperResults(out, gammas=gammas, scales=scales)

@@ -9,10 +9,12 @@ import pytest
 from hneuro.control.ekf import NZ, PARAMETERS, THETA, log_ratios, parameter_map
 from hneuro.io.errors import ConfigError
 from hneuro.io.names import FES_MUSCLES
-from hneuro.io.scenario import Scenario, override
+from hneuro.io.scenario import load_scenario, override
 from hneuro.model.layout import MU, A, Q
 from hneuro.sim.closedloop import ClosedLoop, SwingStart
 
+# the idealized loop (no noise, no delay), with the filter and without a disturbance
+PAPER = load_scenario("paper")
 EKF = {"estimator.kind": "ekf", "disturbance.enabled": False}
 PERSON = {"mismatch.mass_scale": 1.15, "mismatch.muscles.pf.tau_max_scale": 0.7,
           "mismatch.muscles.df.tau_max_scale": 0.7}
@@ -20,7 +22,7 @@ PERSON = {"mismatch.mass_scale": 1.15, "mismatch.muscles.pf.tau_max_scale": 0.7,
 
 @pytest.fixture(scope="module")
 def loop(example_subject) -> ClosedLoop:
-    return ClosedLoop(example_subject, override(Scenario(), EKF))
+    return ClosedLoop(example_subject, override(PAPER, EKF))
 
 
 def test_the_parameter_map_scales_what_it_names(example_system):
@@ -36,7 +38,7 @@ def test_the_parameter_map_scales_what_it_names(example_system):
 
 
 def test_told_the_truth_without_noise_it_equals_the_truth(loop):
-    loop.configure(override(Scenario(), {**EKF, "estimator.fes_delay_s": 0.0}))
+    loop.configure(override(PAPER, {**EKF, "estimator.fes_delay_s": 0.0}))
     r = loop.run(progress=False)
     c = r.columns
     mu_err = max(np.max(np.abs(c[f"mu_hat_{m}"] - c[f"mu_{m}"])) for m in FES_MUSCLES)
@@ -52,7 +54,7 @@ def test_told_the_truth_without_noise_it_equals_the_truth(loop):
 def test_it_learns_a_weaker_heavier_person_over_a_few_swings(loop):
     """One swing teaches it part of the person; the filter carried into the next swings (as a
     walking session carries it) teaches it the rest."""
-    loop.configure(override(Scenario(), {**EKF, **PERSON}))
+    loop.configure(override(PAPER, {**EKF, **PERSON}))
     start, first = None, None
     for _ in range(4):
         r = loop.run(progress=False, start=start)
@@ -72,7 +74,7 @@ def test_it_learns_a_weaker_heavier_person_over_a_few_swings(loop):
 
 def test_margins_need_the_filter():
     with pytest.raises(ConfigError) as err:
-        override(Scenario(), {"controller.margin_kappa": 2.0})
+        override(PAPER, {"controller.margin_kappa": 2.0})
     assert err.value.key == "controller.margin_kappa"
 
 
@@ -80,7 +82,7 @@ def test_the_back_off_is_the_brute_force_sensitivity_of_the_toe(loop):
     """zoRO's Φ recursion against finite differences of the plan in each parameter: the toe's
     σ along the barrier normal and σ of μ_df at the plan's end."""
     # no lag: the filter's rollout then runs along the OCP's own plan
-    loop.configure(override(Scenario(), {**EKF, "controller.margin_kappa": 2.0,
+    loop.configure(override(PAPER, {**EKF, "controller.margin_kappa": 2.0,
                                          "estimator.fes_delay_s": 0.0}))
     ctl, ekf = loop.controller, loop.ekf
     loop._begin(None)
@@ -127,7 +129,7 @@ def test_the_back_off_is_the_brute_force_sensitivity_of_the_toe(loop):
 
 
 def test_the_margins_reach_the_ocp_rows_and_leave_with_the_swing(loop):
-    loop.configure(override(Scenario(), {**EKF, "controller.margin_kappa": 2.0}))
+    loop.configure(override(PAPER, {**EKF, "controller.margin_kappa": 2.0}))
     from hneuro.control.problem import LAYOUT
     ctl = loop.controller
     r = loop.run(progress=False)

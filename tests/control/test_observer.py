@@ -13,7 +13,7 @@ from hneuro.control.observer import BIAS_LIMIT_RAD_S2, AccelerationBiasObserver
 from hneuro.control.problem import LAYOUT
 from hneuro.control.reference import Reference
 from hneuro.io.mismatch import Mismatch
-from hneuro.io.scenario import Scenario, override
+from hneuro.io.scenario import load_scenario, override
 from hneuro.model.layout import NA, NQ, NS, V
 from hneuro.sim.closedloop import ClosedLoop
 
@@ -74,7 +74,7 @@ def test_the_estimate_is_bounded_off_is_nothing_and_nan_teaches_nothing():
 
 
 # ---------------------------------------------------------------- in the closed loop
-SC = override(Scenario(), {"controller.horizon": 5, "controller.solver": "rti",
+SC = override(load_scenario("paper"), {"controller.horizon": 5, "controller.solver": "rti",
                            "disturbance.enabled": False})
 OBSERVER_S = 0.05
 

@@ -1,13 +1,13 @@
 """Bundled files by name: every example resolves and loads, a wrong name lists the choices, and the
 CLI takes names wherever it takes a subject or campaign file. What ships is what a user starts
-from (at most 13 files); the research campaigns live in the checkout's experiments/, not in the
+from (at most 14 files); the research campaigns live in the checkout's experiments/, not in the
 package."""
 
 from __future__ import annotations
 
 import importlib.resources
 import tomllib
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 
 import pytest
@@ -26,8 +26,9 @@ from hneuro.io.bundled import (
     subject_path,
 )
 from hneuro.io.errors import ConfigError
-from hneuro.io.scenario import load_scenario
+from hneuro.io.scenario import load_scenario, setting_of
 from hneuro.io.session import load_session
+from hneuro.io.settings import SCENARIO
 
 SUBJECTS = ("example", "fatigue_prone", "small")
 CAMPAIGNS = ("adaptive", "default", "identify", "mismatch", "subjects")
@@ -177,10 +178,28 @@ def test_every_bundled_session_loads(name, tmp_path, monkeypatch):
     load_session(name)
 
 
-def test_the_paper_scenario_is_the_defaults_written_out():
+# What the device's loop (the default) changes against the paper's idealized one.
+REALISTIC = {"controller.gamma_obstacle": (30.0, 1500.0),
+             "controller.length_uncertainty": (0.03, 0.0),
+             "controller.observer_time_constant_s": (0.05, 0.0),
+             "controller.margin_kappa": (3.0, 0.0), "sensing.q_noise_rad": (0.005, 0.0),
+             "sensing.dq_noise_rad_s": (0.03, 0.0), "sensing.delay_s": (0.003, 0.0),
+             "estimator.kind": ("ekf", "open-loop")}
+
+
+def test_the_paper_scenario_is_the_defaults_but_the_device_loop():
+    """The default is the device's loop; the paper's idealized loop is one file away, and
+    differs from the defaults in those keys only."""
     paper, defaults = load_scenario("paper"), load_scenario(None)
+    for key, (device, ideal) in REALISTIC.items():
+        assert SCENARIO.default(key) == device and setting_of(paper, key) == ideal, key
+    assert replace(paper.controller, gamma_obstacle=30.0, length_uncertainty=0.03,
+                   observer_time_constant_s=0.05, margin_kappa=3.0) == defaults.controller
+    assert replace(paper.sensing, q_noise_rad=0.005, dq_noise_rad_s=0.03, delay_s=0.003) == \
+        defaults.sensing
+    assert replace(paper.estimator, kind="ekf") == defaults.estimator
     for f in fields(paper):
-        if f.name not in ("file", "source"):
+        if f.name not in ("file", "source", "controller", "sensing", "estimator"):
             assert getattr(paper, f.name) == getattr(defaults, f.name), f.name
     written = tomllib.loads(resolve_scenario("paper").read_text())
     assert {"obstacle", "swing", "fatigue", "controller", "disturbance"} <= set(written)

@@ -13,12 +13,12 @@ import pytest
 from hneuro.cli import main
 from hneuro.io.bundled import subject_path
 from hneuro.io.runfolder import TRAJECTORY_COLUMNS
-from hneuro.io.scenario import Scenario, override
+from hneuro.io.scenario import load_scenario, override
 from hneuro.sim.closedloop import ClosedLoop, structure_key
 from hneuro.solvers.qp_common import QpOutcome
 
 ROOT = Path(__file__).resolve().parents[2]
-IPOPT = override(Scenario(), {"controller.horizon": 10})  # the default solver
+IPOPT = override(load_scenario("paper"), {"controller.horizon": 10})  # the default solver
 RTI = override(IPOPT, {"controller.solver": "rti"})
 ROBUST = {"controller.safety": "robust"}
 CALM = {"controller.safety": "robust", "disturbance.enabled": False}

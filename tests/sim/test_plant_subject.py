@@ -12,11 +12,11 @@ import pytest
 import hneuro
 from hneuro.cli import main
 from hneuro.io.names import ACTUATORS
-from hneuro.io.scenario import Scenario, load_scenario, override
+from hneuro.io.scenario import load_scenario, override
 from hneuro.model.layout import Q
 from hneuro.sim.closedloop import ClosedLoop
 
-SC = override(Scenario(), {"controller.horizon": 5, "controller.solver": "rti"})
+SC = override(load_scenario("paper"), {"controller.horizon": 5, "controller.solver": "rti"})
 TIMING = ("solve_time_s", "preparation_time_s", "feedback_time_s")
 
 

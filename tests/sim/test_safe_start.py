@@ -9,11 +9,17 @@ import pytest
 from hneuro.cli import main
 from hneuro.io.bundled import subject_path
 from hneuro.io.errors import ConfigError
-from hneuro.io.scenario import FatigueSpec, ObstacleSpec, Scenario, SwingSpec, override
+from hneuro.io.scenario import (
+    FatigueSpec,
+    ObstacleSpec,
+    SwingSpec,
+    load_scenario,
+    override,
+)
 from hneuro.model.obstacle import ObstacleShape
 from hneuro.sim.closedloop import ClosedLoop
 
-SCENARIO = override(Scenario(), {"controller.horizon": 5, "controller.solver": "rti"})
+SCENARIO = override(load_scenario("paper"), {"controller.horizon": 5, "controller.solver": "rti"})
 
 
 def _start_toe(subject) -> list[float]:

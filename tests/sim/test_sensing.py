@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hneuro.io.scenario import Scenario, SensingSpec, override
+from hneuro.io.scenario import SensingSpec, load_scenario, override
 from hneuro.model.layout import NS, Q, V
 from hneuro.sim.closedloop import ClosedLoop
 from hneuro.sim.sensing import Sensor
 
-BASE = override(Scenario(), {"controller.horizon": 5, "controller.solver": "rti"})
+BASE = override(load_scenario("paper"), {"controller.horizon": 5, "controller.solver": "rti"})
 
 
 def _samples(t0: int, n: int) -> np.ndarray:

@@ -6,11 +6,11 @@ from dataclasses import replace
 
 import pytest
 
-from hneuro.io.scenario import Scenario, override
+from hneuro.io.scenario import load_scenario, override
 from hneuro.sim.closedloop import ClosedLoop
 from hneuro.sim.theorems import TheoremInputs, theorem_check
 
-SCENARIO = override(Scenario(), {"controller.horizon": 10, "controller.solver": "rti",
+SCENARIO = override(load_scenario("paper"), {"controller.horizon": 10, "controller.solver": "rti",
                                  "controller.safety": "robust"})
 
 BASE = TheoremInputs(omega_inf=0.005, alpha=10.0, gamma_obstacle=1500.0, gamma_fatigue=1500.0,

@@ -8,7 +8,7 @@ import pytest
 from hneuro.cli import main
 from hneuro.io.names import ACTUATORS, FES_MUSCLES
 from hneuro.io.runfolder import read_run
-from hneuro.io.scenario import Scenario, override
+from hneuro.io.scenario import load_scenario, override
 from hneuro.io.session import Rise, Session, SessionObstacle
 from hneuro.io.sessionfolder import read_session
 from hneuro.model.layout import FES_INDEX
@@ -20,7 +20,7 @@ ELLIPSE = SessionObstacle(steps=(3,), shape="ellipse", along_swing=0.5, below_pa
                           semi_axes_m=(0.06, 0.025), angle_rad=0.2)
 DISC = SessionObstacle(steps=(1,), shape="disc", along_swing=0.5, below_path_m=0.02,
                        semi_axes_m=(0.04, 0.04))
-RTI = override(Scenario(), {"controller.solver": "rti"})
+RTI = override(load_scenario("paper"), {"controller.solver": "rti"})
 
 
 @pytest.fixture(scope="module")

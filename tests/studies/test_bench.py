@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from hneuro.io.scenario import Scenario, override
+from hneuro.io.scenario import load_scenario, override
 from hneuro.sim.closedloop import ClosedLoop
 
 
@@ -13,7 +13,7 @@ def test_do_mpc_first_step_agrees_with_ipopt(example_subject):
     pytest.importorskip("do_mpc")
     from hneuro.studies.bench import first_step_ipopt, peer_do_mpc
 
-    sc = override(Scenario(), {"controller.horizon": 5, "controller.solver": "ipopt"})
+    sc = override(load_scenario("paper"), {"controller.horizon": 5, "controller.solver": "ipopt"})
     loop = ClosedLoop(example_subject, sc)
     res = peer_do_mpc(loop, 1, first_step_ipopt(loop))
     assert res is not None
