@@ -29,7 +29,11 @@ def _spec(folder, models: str, person: str = PERSON, trials: int = 1):
     path = write_spec(folder, trials=trials, safety=("robust",))
     text = path.read_text().replace("[variants]", person + "[variants]")
     path.write_text(text + f"model = {models}\n")
-    (folder / "scenario.toml").write_text("[controller]\nhorizon = 5\n")
+    # the loop these tests were written for: exact measurements (the calibration's fit then
+    # sees the person's own motion; under the device's noise see experiments/identification)
+    (folder / "scenario.toml").write_text("[controller]\nhorizon = 5\n[sensing]\n"
+                                          "q_noise_rad = 0.0\ndq_noise_rad_s = 0.0\n"
+                                          "delay_s = 0.0\n")
     return path
 
 

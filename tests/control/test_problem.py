@@ -12,12 +12,13 @@ import pytest
 import hneuro
 from hneuro.control.barriers import form_flags
 from hneuro.control.problem import LAYOUT, ParamLayout, build_problem
-from hneuro.io.scenario import ControllerSettings, FatigueSpec
+from hneuro.io.scenario import FatigueSpec, load_scenario
 from hneuro.io.subject import load_subject
 from hneuro.model.layout import pack_state
 from hneuro.solvers.description import simulate
 
-SETTINGS = ControllerSettings(horizon=6, substeps=4)
+# the paper's controller (ε = 0, γ = 1500): the rows as the paper writes them
+SETTINGS = replace(load_scenario("paper").controller, horizon=6, substeps=4)
 MU_D = FatigueSpec().mu_d6()
 
 

@@ -163,8 +163,10 @@ def test_run_folder_files(tmp_path, robust_ipopt):
         assert key in summary
     assert set(summary["solve_time_s"]) == {"median", "p95", "max"}
     assert summary["halved_steps"] == 0  # Ipopt takes no halved steps, and says so
-    # the settings are what the scenario's file and overrides set, dotted
-    assert summary["settings"] == {"controller.horizon": 10, "controller.safety": "robust"}
+    # the settings are what the scenario's file (the paper's) and overrides set, dotted
+    from hneuro.io.tables import dotted
+    assert summary["settings"] == {**dotted(load_scenario("paper").source),
+                                   "controller.horizon": 10, "controller.safety": "robust"}
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
     assert header == list(TRAJECTORY_COLUMNS)
     rows = (out / "trajectory.csv").read_text().splitlines()[1:]

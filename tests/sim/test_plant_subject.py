@@ -49,10 +49,8 @@ def _assert_same_run(a, b, tol=1e-9):
 def test_a_plant_equal_to_the_subject_is_todays_run(example_subject, today, tmp_path):
     same = _loop(example_subject, plant_subject=example_subject)
     assert same.plant_system is same.system  # nothing rebuilt
-    path = tmp_path / "ones.toml"
-    path.write_text("[controller]\nhorizon = 5\nsolver = \"rti\"\n[mismatch]\nmass_scale = 1.0\n"
-                    "[mismatch.muscles.df]\nT_f_scale = 1.0\n")
-    ones = _loop(example_subject, load_scenario(path))
+    ones = _loop(example_subject, override(SC, {"mismatch.mass_scale": 1.0,
+                                                "mismatch.muscles.df.T_f_scale": 1.0}))
     assert ones.plant_subject is example_subject
     for loop in (same, ones):
         r = loop.run(progress=False)

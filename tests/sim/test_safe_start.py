@@ -12,14 +12,14 @@ from hneuro.io.errors import ConfigError
 from hneuro.io.scenario import (
     FatigueSpec,
     ObstacleSpec,
+    Scenario,
     SwingSpec,
-    load_scenario,
     override,
 )
 from hneuro.model.obstacle import ObstacleShape
 from hneuro.sim.closedloop import ClosedLoop
 
-SCENARIO = override(load_scenario("paper"), {"controller.horizon": 5, "controller.solver": "rti"})
+SCENARIO = override(Scenario(), {"controller.horizon": 5, "controller.solver": "rti"})
 
 
 def _start_toe(subject) -> list[float]:

@@ -5,12 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hneuro.io.scenario import SensingSpec, load_scenario, override
+from hneuro.io.scenario import Scenario, SensingSpec, override
 from hneuro.model.layout import NS, Q, V
 from hneuro.sim.closedloop import ClosedLoop
 from hneuro.sim.sensing import Sensor
 
-BASE = override(load_scenario("paper"), {"controller.horizon": 5, "controller.solver": "rti"})
+# the defaults with exact measurements and the open-loop estimate (whose exactness these tests
+# check; the EKF's: tests/control/test_ekf.py): each test sets the noise and delay it studies
+BASE = override(Scenario(), {"controller.horizon": 5, "controller.solver": "rti",
+                             "sensing.q_noise_rad": 0.0, "sensing.dq_noise_rad_s": 0.0,
+                             "sensing.delay_s": 0.0, "estimator.kind": "open-loop",
+                             "controller.margin_kappa": 0.0})
 
 
 def _samples(t0: int, n: int) -> np.ndarray:
@@ -19,14 +24,15 @@ def _samples(t0: int, n: int) -> np.ndarray:
 
 
 def test_the_sensor_reports_the_state_delay_s_ago():
-    sensor = Sensor(SensingSpec(delay_s=0.003), dt_plant=1e-3)
+    sensor = Sensor(SensingSpec(q_noise_rad=0.0, dq_noise_rad_s=0.0, delay_s=0.003), dt_plant=1e-3)
     sensor.reset(np.full(NS, -1.0))
     q, _, _ = sensor.measure()
     assert np.all(q == -1.0)  # before the swing: the initial state
     sensor.record(_samples(0, 20))  # samples 1..20 arrive
     q, dq, late = sensor.measure()
     assert np.all(q == 17.0) and np.all(dq == 17.0)  # three samples late
-    no_delay = Sensor(SensingSpec(), dt_plant=1e-3)
+    no_delay = Sensor(SensingSpec(q_noise_rad=0.0, dq_noise_rad_s=0.0, delay_s=0.0),
+                      dt_plant=1e-3)
     no_delay.reset(np.zeros(NS))
     no_delay.record(_samples(0, 20))
     assert np.all(no_delay.measure()[0] == 20.0)
