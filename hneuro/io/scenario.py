@@ -365,9 +365,6 @@ def scenario_from_dict(data: dict[str, Any], path: Path | None) -> Scenario:
         if not ident.is_file():
             raise root.error("estimator.identification", f"no such file: {ident}")
         estimator = replace(estimator, identification=str(ident))
-    if ctl.margin_kappa > 0.0 and estimator.kind != "ekf":
-        raise root.error("controller.margin_kappa", "margins come from the estimator's "
-                         "uncertainty: they need estimator.kind = \"ekf\"")
     mismatch = read_mismatch(root.sub("mismatch"))
     root.done()
     return Scenario(obstacle=obstacle, swing=swing, time_limit_s=time_limit, fatigue=fatigue,

@@ -517,8 +517,9 @@ SCENARIO = Schema("scenario", "Scenario file", (
     # fewest fatigue-floor crossings (experiments/adaptive_kappa).
     Setting("controller.margin_kappa", "number", "1",
             "κ: the barriers backed off by κ standard deviations of the estimator's "
-            "uncertainty propagated along the plan (0: none, the paper's; needs "
-            "estimator.kind = \"ekf\")", 3.0, Bounds(0.0, 10.0)),
+            "uncertainty propagated along the plan (0: none, the paper's; the EKF's "
+            "uncertainty: the open-loop estimate has none, and no margins)", 3.0,
+            Bounds(0.0, 10.0)),
     Setting("controller.tunable_lambda", "number", "1",
             "robust-tunable: robust term weighted by exp(−λ h/h_ref)", 5.0, NONNEG),
     Setting("controller.relaxed_weight", "number", "1",

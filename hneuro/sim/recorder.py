@@ -216,7 +216,9 @@ class SwingRecorder:
             accel_fraction=float(dist.accel_amplitude_rad_s2 / self.peak_qdd),
             fes_delay_s=sc.fes_delay_s, sensing_delay_s=sc.sensing.delay_s,
             settings=dict(sorted(dotted(sc.source).items())),
-            estimator=sc.estimator.kind, margin_kappa=float(sc.controller.margin_kappa),
+            # the margins' κ as it acted: the open-loop estimate carries none
+            estimator=sc.estimator.kind,
+            margin_kappa=float(sc.controller.margin_kappa) if loop.filtering else 0.0,
             **self._estimate_summary(cols),
         )
 

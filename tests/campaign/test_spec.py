@@ -23,6 +23,7 @@ from hneuro.campaign.trial import run_setting, run_trial
 from hneuro.cli import main
 from hneuro.io.bundled import campaign_path
 from hneuro.io.errors import ConfigError
+from hneuro.io.settings import SCENARIO
 from tests.campaign.specs import assert_same_rows, write_spec
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -392,19 +393,15 @@ def test_listed_variants_are_run_as_given_with_the_scenarios_values_elsewhere(tm
                    '{model = "oracle"}')
     spec = load_campaign(path)
     assert spec.swept == ("estimator.kind", "controller.margin_kappa", "model")
+    kappa = SCENARIO.default("controller.margin_kappa")  # the spec's scenario names none
     assert [v.columns() for v in spec.variants] == [
-        {"estimator.kind": "open-loop", "controller.margin_kappa": 0.0, "model": "nominal"},
+        {"estimator.kind": "open-loop", "controller.margin_kappa": kappa, "model": "nominal"},
         {"estimator.kind": "ekf", "controller.margin_kappa": 3.0, "model": "nominal"},
-        {"estimator.kind": "open-loop", "controller.margin_kappa": 0.0, "model": "oracle"}]
+        {"estimator.kind": SCENARIO.default("estimator.kind"), "controller.margin_kappa": kappa,
+         "model": "oracle"}]
     s = sample_trial(spec, 0)
     sc = trial_scenario(spec, spec.variants[1], s)
     assert (sc.estimator.kind, sc.controller.margin_kappa) == ("ekf", 3.0)
-    # the product would have paired κ = 3 with the open-loop estimate: refused there
-    with pytest.raises(ConfigError) as err:
-        load_campaign(_sweep(write_spec(tmp_path / "grid"),
-                             '"estimator.kind" = ["open-loop", "ekf"]\n'
-                             '"controller.margin_kappa" = [0.0, 3.0]\n'))
-    assert err.value.key == "variants.controller.margin_kappa"
 
 
 @pytest.mark.parametrize("entries, key, problem", [

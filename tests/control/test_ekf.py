@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from hneuro.control.ekf import NZ, PARAMETERS, THETA, log_ratios, parameter_map
-from hneuro.io.errors import ConfigError
 from hneuro.io.names import FES_MUSCLES
 from hneuro.io.scenario import load_scenario, override
 from hneuro.model.layout import MU, A, Q
@@ -72,10 +71,13 @@ def test_it_learns_a_weaker_heavier_person_over_a_few_swings(loop):
     assert min(cov.values()) >= 0.9, cov
 
 
-def test_margins_need_the_filter():
-    with pytest.raises(ConfigError) as err:
-        override(PAPER, {"controller.margin_kappa": 2.0})
-    assert err.value.key == "controller.margin_kappa"
+def test_the_open_loop_estimate_carries_no_margins(loop):
+    """κ is the EKF's: with the open-loop estimate (no covariance) it sets nothing."""
+    loop.configure(override(PAPER, {"controller.margin_kappa": 3.0}))
+    from hneuro.control.problem import LAYOUT
+    r = loop.run(progress=False)
+    assert r.summary["estimator"] == "open-loop" and r.summary["margin_kappa"] == 0.0
+    assert np.all(loop.controller.P_all[:, LAYOUT.slices["radius"]] == loop.controller._radius)
 
 
 def test_the_back_off_is_the_brute_force_sensitivity_of_the_toe(loop):

@@ -25,8 +25,9 @@ from hneuro.sim.sensing import Sensor
 RATE_HZ = 100.0
 DT_INT_S = 5e-3  # the plant's RK4 step: the leg's fastest mode (the foot on the ankle's
 # passive stiffness, ~8 Hz) is far slower than 1/(5 ms); the FES delay resolves to it
-# An encoder's resolution and a differentiated rate's noise: the default SensingSpec has none.
-NOISE = SensingSpec(q_noise_rad=0.002, dq_noise_rad_s=0.02, seed=7)
+# An encoder's resolution and a differentiated rate's noise, on time (the default SensingSpec is
+# a device's: noisier, and 3 ms late).
+NOISE = SensingSpec(q_noise_rad=0.002, dq_noise_rad_s=0.02, delay_s=0.0, seed=7)
 
 
 @dataclass(frozen=True)

@@ -65,7 +65,7 @@ def test_an_override_starts_from_the_file_and_leaves_it_alone(tmp_path):
     assert o.controller.gamma_obstacle == 30.0 and o.controller.substeps == 2
     assert o.disturbance.phase_rad == float(np.deg2rad(90.0))  # in the key's unit: degrees
     assert o.disturbance.scale == 2.0 and o.obstacle.center_m == (0.1, -0.8)
-    assert sc.controller.gamma_obstacle == 1500.0 and sc.source == {
+    assert sc.controller.gamma_obstacle == 30.0 and sc.source == {  # the default's γ₁
         "controller": {"horizon": 7}, "obstacle": {"radius_m": 0.05}}
     assert setting_of(o, "controller.gamma_obstacle") == 30.0
     assert setting_of(o, "controller.horizon") == 7

@@ -13,12 +13,13 @@ from hneuro.io.errors import ConfigError
 from hneuro.io.scenario import load_scenario
 
 
-def test_obstacle_only_file_keeps_paper_defaults(tmp_path):
+def test_obstacle_only_file_keeps_the_defaults(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text("[obstacle]\ncenter_m = [0.1, -0.9]\nradius_m = 0.03\n")
     sc = load_scenario(path)
     assert sc.obstacle.center_m == (0.1, -0.9) and sc.obstacle.radius_m == 0.03
-    assert sc.controller.gamma_obstacle == 1500.0 and sc.controller.gamma_fatigue == 1500.0
+    # the device loop's γ₁ (30) and the paper's γ₂,₃
+    assert sc.controller.gamma_obstacle == 30.0 and sc.controller.gamma_fatigue == 1500.0
     assert sc.fatigue.mu0 == {"pf": 0.698, "df": 0.698}
     assert sc.fatigue.mu_initial["pf"] == 0.7 and sc.fatigue.mu_initial["df"] == 0.7
     assert sc.disturbance.enabled and sc.disturbance.frequency_hz == 2.0

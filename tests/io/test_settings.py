@@ -480,7 +480,7 @@ def test_schema_json_is_every_key_machine_readable(capsys):
             if s.bounds is not None:
                 assert (r["bounds"]["min"], r["bounds"]["max"]) == (s.bounds.lo, s.bounds.hi)
     gamma = {r["key"]: r for r in doc["scenario"]["keys"]}["controller.gamma_obstacle"]
-    assert gamma["default"] == 1500.0 and gamma["bounds"]["min"] == 0 and gamma["bounds"][
+    assert gamma["default"] == 30.0 and gamma["bounds"]["min"] == 0 and gamma["bounds"][
         "min_open"] is True
     solver = {r["key"]: r for r in doc["scenario"]["keys"]}["controller.solver"]
     assert solver["choices"] == ["ipopt", "rti"] and solver["default"] in solver["choices"]
