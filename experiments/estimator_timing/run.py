@@ -63,7 +63,7 @@ def run(out: Path, swings: int) -> None:
     with waiting():
         loop = ClosedLoop(subject, base)
     for name, keys in CONFIGS:
-        steps = {p: [] for p in PARTS}
+        steps = {p: [] for p in PARTS}  # per part, one list per swing
         for seed in range(swings):
             loop.configure(override(base, {**keys, "disturbance.seed": seed,
                                            "disturbance.random_phase": True}))
@@ -71,14 +71,14 @@ def run(out: Path, swings: int) -> None:
             r = loop.run(progress=False)
             times["solve"] = [float(x) for x in r.columns["solve_time_s"][:-1]]
             for p in PARTS:
-                steps[p] += times[p]
+                steps[p].append(times[p])
             if loop.ekf is not None:  # unwrap: the next configuration times afresh
                 for obj in (loop.ekf, loop.margins):
                     for attr in ("update", "advance", "of_plan"):
                         obj.__dict__.pop(attr, None)
         data[name] = steps
-        print(name, {p: f"{1e3 * np.median(v):.2f} ms" if v else "—" for p, v in steps.items()},
-              flush=True)
+        print(name, {p: f"{1e3 * np.median(sum(v, [])):.2f} ms" if sum(v, []) else "—"
+                     for p, v in steps.items()}, flush=True)
     info = {"settings": {"subject": "example", "horizon": 20, "solver": "rti",
                          "swings": swings, "configs": {n: k for n, k in CONFIGS}},
             "machine": machine_info() | {"start": start, "end": moment()},
@@ -86,6 +86,27 @@ def run(out: Path, swings: int) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "timings.json").write_text(json.dumps(info) + "\n")
     (out / "report.md").write_text(report(out / "timings.json"))
+
+
+def _total(steps: dict[str, list[list[float]]], first: bool) -> dict[str, np.ndarray]:
+    """Each part's times over all swings (``first``: with each swing's first step, which
+    RTI spends on its 10 starting SQP iterations), and their per-step sum."""
+    out = {}
+    for p in PARTS:
+        per = [v[:len(steps["solve"][i])] for i, v in enumerate(steps[p])]
+        out[p] = np.array(sum((v if first else v[1:] for v in per), []), float)
+    total = out["solve"].copy()
+    for p in ("update", "margins", "predict"):
+        if len(out[p]) == len(total):
+            total += out[p]
+    out["total"] = total
+    return out
+
+
+def _cell(v: np.ndarray) -> str:
+    if not len(v):
+        return "—"
+    return f"{1e3 * np.median(v):.2f} / {1e3 * np.percentile(v, 99):.2f} / {1e3 * v.max():.2f}"
 
 
 def report(path: str | Path) -> str:
@@ -96,24 +117,20 @@ def report(path: str | Path) -> str:
              f"subject, N = {info['settings']['horizon']}, RTI, the default form, "
              f"{info['settings']['swings']} disturbed swings per configuration; wall-clock "
              "times per control step [ms]: median / p99 / max. *Total* is the sum of a "
-             "step's parts (the 20 ms period is the budget).", "",
-             "| configuration | update | solve | margins | predict | total |",
-             "|---|---|---|---|---|---|"]
-    for name, steps in info["steps_s"].items():
-        n = len(steps["solve"])
-        total = np.array(steps["solve"], float)
-        cells = []
-        for p in PARTS:
-            v = np.array(steps[p], float)
-            if p != "solve" and len(v) >= n:  # the filter also takes the final measurement
-                total = total + v[:n]
-            cells.append("—" if not len(v) else
-                         f"{1e3 * np.median(v):.2f} / {1e3 * np.percentile(v, 99):.2f} / "
-                         f"{1e3 * v.max():.2f}")
-        cells.append(f"{1e3 * np.median(total):.2f} / {1e3 * np.percentile(total, 99):.2f} / "
-                     f"{1e3 * total.max():.2f}")
-        lines.append(f"| {name} ({n} steps) | " + " | ".join(cells) + " |")
-    lines += ["", f"Run {m['start']['time_utc']} – {m['end']['time_utc']}, load "
+             "step's parts (the 20 ms period is the budget). Each swing's first step holds "
+             "RTI's 10 starting SQP iterations (~80 ms, issue 31 moves them out of the loop): "
+             "the first table has them, the second not.", ""]
+    for first in (True, False):
+        title = "Every step" if first else "Without each swing's first step"
+        lines += [f"{title}:", "",
+                  "| configuration | steps | update | solve | margins | predict | total |",
+                  "|---|---|---|---|---|---|---|"]
+        for name, steps in info["steps_s"].items():
+            t = _total(steps, first)
+            lines.append(f"| {name} | {len(t['solve'])} | "
+                         + " | ".join(_cell(t[p]) for p in (*PARTS, "total")) + " |")
+        lines.append("")
+    lines += [f"Run {m['start']['time_utc']} – {m['end']['time_utc']}, load "
               f"{m['start']['loadavg'][0]:g} at the start, {m['cpu_model']}."]
     return "\n".join(lines) + "\n"
 

@@ -141,6 +141,22 @@ def walk_report(table_path: str | Path, summary_path: str | Path) -> str:
         lines.append(f"| {name} | {below_people}/{len(people)} | {below_swings}/{len(mine)} | "
                      f"{worst:.4f} | {within}/{len(people)} | {col:.0f}/{len(mine)} | "
                      f"{reached:.0f}/{len(mine)} |")
+    lines += ["", "The first swing of a session apart from the later ones (collisions, true μ_df below "
+              "μ₀ during the swing, reached; and μ̂_df − μ_df at the swing's end, median and "
+              "largest: > 0 is an estimate above the truth):", "",
+              "| controller | swings | collided | true μ_df < μ₀ | reached | μ̂_df − μ_df median / "
+              "max |", "|---|---|---|---|---|---|"]
+    for name in names:
+        mine = [r for r in rows if r["controller"] == name]
+        for label, part in (("first", [r for r in mine if int(float(r["step"])) == 1]),
+                            ("later", [r for r in mine if int(float(r["step"])) > 1])):
+            err = np.array([float(r["mu_hat_df_end"]) - float(r["mu_df_end"]) for r in part])
+            lines.append(
+                f"| {name}: {label} | {len(part)} | "
+                f"{sum(float(r['collided']) for r in part):.0f} | "
+                f"{sum(float(r['min_mu_df']) < mu0 for r in part)} | "
+                f"{sum(float(r['reached_target']) for r in part):.0f} | "
+                f"{np.median(err):+.4f} / {err.max():+.4f} |")
     lines += ["", "Per person (true min μ_df over the session; max |μ̂_df − μ_df| at swing "
               f"ends from swing {FROM_SWING}):", "",
               "| person | " + " | ".join(f"{n}: min μ_df | {n}: max error" for n in names)
