@@ -3,10 +3,13 @@ person; the margins' back-off has the right sign and the size a brute-force sens
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from hneuro.control.ekf import NZ, PARAMETERS, THETA, log_ratios, parameter_map
+from hneuro.io.errors import ConfigError
 from hneuro.io.names import FES_MUSCLES
 from hneuro.io.scenario import load_scenario, override
 from hneuro.model.layout import MU, A, Q
@@ -146,3 +149,35 @@ def test_the_margins_reach_the_ocp_rows_and_leave_with_the_swing(loop):
     assert np.all(rows >= base) and rows.max() > base
     mu0 = loop.scenario.fatigue.mu0["df"]
     assert np.all(ctl.P_all[1:1 + ctl.N, LAYOUT.slices["mu0_df"]] >= mu0)
+
+
+def test_an_identifications_standard_errors_set_the_prior(tmp_path, example_system):
+    """What calibration identified enters with its own uncertainty; the rest keeps the
+    scenario's σ."""
+    import json
+
+    from hneuro.control.ekf import prior_std
+    from hneuro.io.scenario import EstimatorSpec
+
+    rows = [{"key": "muscles.pf.tau_max_Nm", "estimate": 40.0, "std_error": 2.0,
+             "identifiable": True},
+            {"key": "muscles.df.tau_max_Nm", "estimate": 30.0, "std_error": 3.0,
+             "identifiable": False},  # not excited: the prior stays
+            {"key": "segments.thigh.mass_kg", "estimate": 8.0, "std_error": 0.4,
+             "identifiable": True},
+            {"key": "segments.shank.mass_kg", "estimate": 4.0, "std_error": 0.4,
+             "identifiable": True}]
+    path = tmp_path / "identification.json"
+    path.write_text(json.dumps({"format": 1, "estimates": rows}))
+    spec = EstimatorSpec()
+    std = dict(zip(PARAMETERS, prior_std(replace(spec, identification=str(path)),
+                                         example_system.numbers), strict=True))
+    plain = dict(zip(PARAMETERS, prior_std(spec, example_system.numbers), strict=True))
+    assert std["tau_max_pf"] == pytest.approx(0.05)
+    assert std["tau_max_df"] == plain["tau_max_df"] == spec.tau_max_log_std
+    assert std["mass"] == pytest.approx(np.mean([0.05, 0.1]))
+    assert std["T_f_pf"] == plain["T_f_pf"]
+    path.write_text("{}")
+    with pytest.raises(ConfigError) as err:
+        prior_std(replace(spec, identification=str(path)), example_system.numbers)
+    assert err.value.key == "estimates"
