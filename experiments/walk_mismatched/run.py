@@ -141,9 +141,9 @@ def walk_report(table_path: str | Path, summary_path: str | Path) -> str:
         lines.append(f"| {name} | {below_people}/{len(people)} | {below_swings}/{len(mine)} | "
                      f"{worst:.4f} | {within}/{len(people)} | {col:.0f}/{len(mine)} | "
                      f"{reached:.0f}/{len(mine)} |")
-    lines += ["", "The first swing of a session apart from the later ones (collisions, true μ_df below "
-              "μ₀ during the swing, reached; and μ̂_df − μ_df at the swing's end, median and "
-              "largest: > 0 is an estimate above the truth):", "",
+    lines += ["", "The first swing of a session apart from the later ones (collisions, true "
+              "μ_df below μ₀ during the swing, reached; and μ̂_df − μ_df at the swing's end, "
+              "median and largest: > 0 is an estimate above the truth):", "",
               "| controller | swings | collided | true μ_df < μ₀ | reached | μ̂_df − μ_df median / "
               "max |", "|---|---|---|---|---|---|"]
     for name in names:
