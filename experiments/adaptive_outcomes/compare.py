@@ -139,6 +139,32 @@ def _speed(groups: dict[str, list[dict]]) -> list[str]:
     return lines
 
 
+def _collided(groups: dict[str, list[dict]]) -> list[str]:
+    """Every trial where a variant collided, with every variant's clearance and the person."""
+    names = list(groups)
+    by = {n: {r["trial"]: r for r in rs} for n, rs in groups.items()}
+    trials = sorted({r["trial"] for rs in groups.values() for r in rs if r["collided"]})
+    if not trials:
+        return []
+    lines = ["| trial | " + " | ".join(f"{n} [mm]" for n in names)
+             + " | FES delay [ms] | τ_max pf, df | T_act pf, df | mass | slack steps (last) |",
+             "|---|" + "---|" * len(names) + "---|---|---|---|---|"]
+    for t in trials:
+        r = next(by[n][t] for n in names if t in by[n])
+        cells = [f"{1e3 * by[n][t]['min_clearance_m']:+.1f}" if t in by[n] else "—"
+                 for n in names]
+        def factor(muscle: str, name: str, r: dict = r) -> str:
+            return f"×{r[f'mismatch.muscles.{muscle}.{name}']:.2f}"
+        last = by[names[-1]]
+        slack = last[t]["slack_steps"] if t in last else "—"
+        lines.append(
+            f"| {t} | " + " | ".join(cells) + f" | {1e3 * r['plant.fes_delay_s']:.0f} | "
+            f"{factor('pf', 'tau_max_scale')}, {factor('df', 'tau_max_scale')} | "
+            f"{factor('pf', 'T_act_scale')}, {factor('df', 'T_act_scale')} | "
+            f"×{r['mismatch.mass_scale']:.2f} | {slack} |")
+    return lines
+
+
 def _corners(groups: dict[str, list[dict]]) -> list[str]:
     lines = ["| corner (τ_max, T_f, FES delay, mass) | trials | collided | worst clearance "
              "[mm] | reached | true μ < μ₀ |", "|---|---|---|---|---|---|"]
@@ -178,6 +204,10 @@ def report() -> str:
                     "| a | b | people | collided | fatigue missed | clearance a − b [mm] |",
                     "|---|---|---|---|---|---|"]
             out += [_paired(groups, n, names[0]) for n in names[1:]] + [""]
+        collided = _collided(groups)
+        if collided and name == "adaptive":
+            out += ["The trials where either collided (minimum clearance; the person):", ""]
+            out += collided + [""]
         cov = _coverage(groups)
         if cov:
             out += ["Coverage of the EKF's ±2σ band (fraction of control steps):", ""] + cov + [""]
