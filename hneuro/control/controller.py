@@ -237,8 +237,7 @@ class MpcController:
         P[:, sl["beta"]], P[:, sl["rho"]] = flags.beta, flags.rho
         P[:, sl["xi_decay"]], P[:, sl["discrete"]] = flags.xi_decay, flags.discrete
         P[:, sl["fatigue_on"]] = 1.0 if fatigue_cbf else 0.0
-        P[:, sl["mu0_pf"]] = self.scenario.fatigue.mu0["pf"]
-        P[:, sl["mu0_df"]] = self.scenario.fatigue.mu0["df"]
+        self.clear_margins()  # the floors μ₀ (and the disc) as the scenario gives them
 
     def set_accel_bias(self, k: int, bias: np.ndarray) -> None:
         """The model's joint-acceleration bias [rad/s²] (:mod:`hneuro.control.observer`) for
@@ -266,6 +265,8 @@ class MpcController:
         P[rows, sl["mu0_df"]] = (mu0["df"] + floor[:n, 1])[:, None]
 
     def clear_margins(self) -> None:
+        """The disc as :meth:`set_obstacle` placed it and the scenario's floors μ₀ on every
+        row: no margins."""
         sl, P = LAYOUT.slices, self.P_all
         P[:, sl["radius"]] = self._radius
         P[:, sl["mu0_pf"]] = self.scenario.fatigue.mu0["pf"]

@@ -187,7 +187,6 @@ class PersonEstimator:
             from hneuro.solvers.codegen import compile_function
             step = compile_function(step)
         self.step = step
-        self._map: dict[int, cs.Function] = {}
         H = np.zeros((2 * NQ, NZ))
         H[:NQ, Q], H[NQ:, V] = np.eye(NQ), np.eye(NQ)
         lo, hi = np.full(NZ, -np.inf), np.full(NZ, np.inf)
@@ -282,11 +281,12 @@ class PersonEstimator:
         return FilterState(z, P)
 
     def row(self, p: np.ndarray) -> np.ndarray:
-        """The filter's parameter row from the controller's ``p``: the file's numbers θ₀ (the
-        filter scales them by exp(W ϑ̂)) and no bias (the filter explains the error itself)."""
+        """The filter's parameter row(s) from the controller's ``p`` (np,) or (n, np): the
+        file's numbers θ₀ (the filter scales them by exp(W ϑ̂)) and no bias (the filter explains
+        the error itself)."""
         row = np.array(p, float)
-        row[self.layout.slices["subject"]] = self.theta0
-        row[self.layout.slices["accel_bias"]] = 0.0
+        row[..., self.layout.slices["subject"]] = self.theta0
+        row[..., self.layout.slices["accel_bias"]] = 0.0
         return row
 
     def update(self, q: np.ndarray, dq: np.ndarray) -> None:
@@ -314,13 +314,12 @@ class PersonEstimator:
             w = u + (w - u) * decay
         return Z
 
-    def transitions(self, Z: np.ndarray, U: np.ndarray, P: np.ndarray) -> np.ndarray:
-        """Φ at each of n plan nodes: Z (n, NZ), U (n, NA), P (n, np) -> (n, NZ, NZ)."""
+    def transitions(self, mapped: cs.Function, Z: np.ndarray, U: np.ndarray,
+                    P: np.ndarray) -> np.ndarray:
+        """Φ at each of n plan nodes through ``mapped`` (:attr:`step` mapped over n, built once
+        by its caller): Z (n, NZ), U (n, NA), P (n, np) -> (n, NZ, NZ)."""
         n = len(Z)
-        if n not in self._map:
-            self._map[n] = self.step.map(n)
-        rows = np.array([self.row(p) for p in P])
-        _, Phi = self._map[n](Z.T, U.T, rows.T)
+        _, Phi = mapped(Z.T, U.T, self.row(P).T)
         return np.asarray(Phi).reshape(NZ, n, NZ).transpose(1, 0, 2)
 
     # ------------------------------------------------------------ what it believes

@@ -44,12 +44,13 @@ class Margins:
         leg = system.leg.casadi()
         self._fk = leg["fk"].map(self.N + 1)
         self._J = leg["J"].map(self.N + 1)
+        self._Phi = estimator.step.map(self.N)  # the filter's Jacobians along a plan
 
     def propagate(self, X: np.ndarray, U: np.ndarray, P: np.ndarray) -> np.ndarray:
         """Σⱼ (N + 1, NZ, NZ) at the plan's nodes: X (N + 1, NS), U (N, ≥ NA), P (N, np)."""
         est = self.estimator
         U = U[:, :est.system.u_min.size]  # robust-relaxed's ω do not move the leg
-        Phi = est.transitions(est.plan_states(X, U), U, P)
+        Phi = est.transitions(self._Phi, est.plan_states(X, U), U, P)
         Sigma = np.empty((len(X), NZ, NZ))
         Sigma[0] = est.P
         for j, F in enumerate(Phi):
