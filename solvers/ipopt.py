@@ -364,6 +364,11 @@ class IpoptSolver:
         """Nothing to do before the state is measured (the interface's preparation): 0.0 [s]."""
         return 0.0
 
+    def start(self, x0: npt.ArrayLike, P: npt.ArrayLike, guess: Guess | None = None) -> float:
+        """Nothing to prepare: Ipopt's first solve is a cold start from the guess and the
+        measured state (bounded by ``start_max_iter``). 0.0 [s]."""
+        return 0.0
+
     def solve(self, x0: npt.ArrayLike, P: npt.ArrayLike, guess: Guess | None = None) -> OcpSolution:
         """Solve the OCP from initial state x0 (nx,) with parameters P (N, np).
 

@@ -3,6 +3,7 @@
 Per control step k, with P_k the parameters (N, np) of the horizon starting at step k::
 
     solver.reset()                        # before a new problem (a new swing)
+    solver.start(x0_expected, P_0, guess) # optional, before x0 is measured: the first plan
     while running:
         sol = solver.solve(x0, P_k, guess) # feedback for the measured state x0 (nx,)
         apply(sol.U[0])                    # sol.stats says how it went (success, times)
@@ -53,6 +54,13 @@ class OcpSolver(Protocol):
     def prepare(self, P: ArrayLike) -> float:
         """Do the work for the next :meth:`solve` that needs no measured state, for parameters
         P (N, np); return its wall time [s]. A no-op (0.0) when there is nothing to prepare."""
+        ...
+
+    def start(self, x0: ArrayLike, P: ArrayLike, guess: Guess | None = None) -> float:
+        """Before the first :meth:`solve` after :meth:`reset`: the work of a first plan for the
+        expected initial state x0 and parameters P (step 0's), done before the state is
+        measured (in a swing's stance); return its wall time [s]. A no-op (0.0) for a solver
+        whose first solve cannot be prepared."""
         ...
 
     def counters(self) -> dict[str, int]:

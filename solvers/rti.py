@@ -341,6 +341,14 @@ class RtiSolver:
         return self.feedback(x0)
 
     # ---- the solver interface ------------------------------------------------------------
+    def start(self, x0: npt.ArrayLike, P: npt.ArrayLike, guess: Guess | None = None) -> float:
+        """The first plan before the state is measured: :meth:`initialize` from ``guess`` for
+        the expected x0 with ``init_sqp_iters`` SQP iterations, left prepared for P, so that
+        the first :meth:`solve` for P is a feedback only. Returns its wall time [s]."""
+        t0 = time.perf_counter()
+        self.initialize(x0, P, guess=guess, sqp_iters=self.init_sqp_iters)
+        return time.perf_counter() - t0
+
     def solve(self, x0: npt.ArrayLike, P: npt.ArrayLike, guess: Guess | None = None) -> OcpSolution:
         """One closed-loop step for the measured x0 (nx,) and parameters P (N, np).
 

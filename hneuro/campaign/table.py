@@ -77,6 +77,14 @@ _RESULTS: tuple[tuple[str, type, SummaryPath], ...] = (
     _summary("solve_time_p95_s", "solve_time_s", "p95"),
     _summary("solve_time_max_s", "solve_time_s", "max"),
     _summary("wall_time_s"),
+    # the device's timing ([controller] latency): commands after their period, the measured
+    # latency (measurement → command), the whole work per period, the first plan before toe-off
+    _summary("deadline_misses"),
+    _summary("latency_p50_s", "latency_s", "p50"),
+    _summary("latency_p99_s", "latency_s", "p99"),
+    _summary("latency_max_s", "latency_s", "max"),
+    _summary("cycle_p99_s", "cycle_s", "p99"),
+    _summary("start_time_s"),
 )
 RESULT_COLUMNS: tuple[tuple[str, type], ...] = tuple((n, k) for n, k, _ in _RESULTS)
 FROM_SUMMARY: dict[str, SummaryPath] = {n: p for n, _, p in _RESULTS}
@@ -84,8 +92,10 @@ _FIXED: dict[str, type] = {"trial": int, "variant": str, MODEL_KEY: str, "status
                            "error": str, "attempts": int, "subject": str, "height_m": float,
                            "mass_kg": float, **dict(RESULT_COLUMNS)}
 _SCENARIO_TYPES = {"number": float, "integer": int, "boolean": bool, "choice": str,
-                   "string": str}
-TIMING_COLUMNS = ("solve_time_median_s", "solve_time_p95_s", "solve_time_max_s", "wall_time_s")
+                   "string": str, "choice_or_number": str}
+TIMING_COLUMNS = ("solve_time_median_s", "solve_time_p95_s", "solve_time_max_s", "wall_time_s",
+                  "latency_p50_s", "latency_p99_s", "latency_max_s", "cycle_p99_s",
+                  "start_time_s")
 MAX_ERROR_CHARS = 400
 
 Key = tuple[int, str]

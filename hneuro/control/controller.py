@@ -314,6 +314,22 @@ class MpcController:
         """
         return self.solver.prepare(self.parameters(k))
 
+    def start(self, s0: np.ndarray) -> float:
+        """The first plan, before the swing's state is measured (in stance, or in a session's
+        rest): the solver's :meth:`~hneuro.solvers.protocol.OcpSolver.start` for the expected
+        toe-off state s0 (16,), with step 0's parameters and the reference as the guess. RTI's
+        initial SQP iterations then happen here, not inside step 0. Call it after
+        :meth:`reset`; returns its wall time [s]."""
+        return self.solver.start(s0, self.parameters(0), self.reference_guess(0, s0))
+
+    def held_input(self) -> np.ndarray | None:
+        """The last plan's next input, within bounds (None before a first plan): what the
+        device applies when a step's command is not there in time (a deadline miss)."""
+        if self._plan is None:
+            return None
+        u = self._plan[min(self._plan_age + 1, len(self._plan) - 1)]
+        return np.clip(u, self.system.u_min, self.system.u_max)
+
     def step(self, k: int, s: np.ndarray) -> Decision:
         """Decide the input for control step k from the measured state s (16,)."""
         # The solver uses the reference guess only when it has no plan of its own (after a

@@ -68,3 +68,6 @@ def clinical_label(code: str) -> str:
     option read from an old folder's neighbour) is shown as it is rather than failing a
     figure."""
     return CLINICAL_LABELS.get(code, code)
+# How the simulated device's plant feels the controller's computation ([controller] latency;
+# a number [s] is the third way, hneuro.sim.closedloop)
+LATENCY_MODES = ("none", "measured")

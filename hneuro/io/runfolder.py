@@ -169,6 +169,23 @@ class TrajectoryStep:
         f"theta_std_{p}", "1", f"standard deviation of ln(theta_hat_{p}) (EKF)", False)
         for p in ESTIMATED_PARAMETERS))
 
+    # The device's timing (hneuro.sim.closedloop; absent in folders written before it was
+    # recorded, NaN in the last row).
+    latency_s: float | None = _columns_or_none(Column(
+        "latency_s", "s", "the device's work from the measurement to the command: the "
+        "estimator's update and the solver's feedback (wall clock)", False))
+    cycle_s: float | None = _columns_or_none(Column(
+        "cycle_s", "s", "the device's whole work of the period: latency_s, then the margins, "
+        "the estimator's prediction and the next preparation (wall clock)", False))
+    applied_latency_s: float | None = _columns_or_none(Column(
+        "applied_latency_s", "s", "how long into the period the plant still got the previous "
+        "input ([controller] latency: 0 for none; the control step on a deadline miss)",
+        False))
+    deadline_miss: float | None = _columns_or_none(Column(
+        "deadline_miss", "1", "1 if the command came after its period (latency = "
+        "\"measured\"): the plant got the previous plan's next input instead, else 0",
+        False))
+
     def values(self) -> tuple[float, ...]:
         """The row's numbers in :data:`TRAJECTORY_COLUMNS` order, as Python floats.
 
@@ -191,6 +208,10 @@ class TrajectoryStep:
         return tuple(out)
 
 
+#: trajectory.csv's wall-clock columns: the only ones two runs of one swing may differ in (with
+#: ``[controller] latency = "measured"`` the plant feels them, and then everything may)
+WALL_CLOCK_COLUMNS = ("solve_time_s", "preparation_time_s", "feedback_time_s", "latency_s",
+                      "cycle_s")
 TRAJECTORY: tuple[Column, ...] = tuple(
     c for f in dataclasses.fields(TrajectoryStep) for c in f.metadata["columns"])
 TRAJECTORY_COLUMNS: tuple[str, ...] = tuple(c.name for c in TRAJECTORY)
@@ -232,6 +253,24 @@ class Stats(Record):
         if x.size == 0:
             return cls(math.nan, math.nan, math.nan)
         return cls(float(np.median(x)), float(np.percentile(x, 95)), float(np.max(x)))
+
+
+@dataclass(frozen=True)
+class Quantiles(Record):
+    """Median, 99th percentile and maximum of a per-step time [s] (a device lives on its
+    worst steps)."""
+
+    p50: float
+    p99: float
+    max: float
+
+    @classmethod
+    def of(cls, values: Sequence[float] | np.ndarray) -> Quantiles:
+        """The quantiles of ``values``; NaN for none."""
+        x = np.asarray(values, float)
+        if x.size == 0:
+            return cls(math.nan, math.nan, math.nan)
+        return cls(float(np.median(x)), float(np.percentile(x, 99)), float(np.max(x)))
 
 
 @dataclass(frozen=True)
@@ -378,6 +417,17 @@ class RunSummary(Record):
     estimate_worst_z: float | None = field(default=None, metadata=OMIT_IF_NONE)
     parameters_estimated: dict[str, float] | None = field(
         default=None, metadata={**OMIT_IF_NONE, "keys": ESTIMATED_PARAMETERS})
+    # The device's timing ([controller] latency: "none", "measured" or a fixed time [s]): the
+    # measured latency (measurement → command), the latency the plant felt, the whole work per
+    # period, the commands that came after their period (the plant got the last plan's next
+    # input), and the first plan's work before toe-off, apart from the steps (RTI's initial
+    # SQP iterations).
+    latency_mode: str | None = field(default=None, metadata=OMIT_IF_NONE)  # none|measured|fixed
+    latency_s: Quantiles | None = field(default=None, metadata=OMIT_IF_NONE)
+    applied_latency_s: Quantiles | None = field(default=None, metadata=OMIT_IF_NONE)
+    cycle_s: Quantiles | None = field(default=None, metadata=OMIT_IF_NONE)
+    deadline_misses: int | None = field(default=None, metadata=OMIT_IF_NONE)
+    start_time_s: float | None = field(default=None, metadata=OMIT_IF_NONE)
 
     file_name: ClassVar[str] = SUMMARY_FILE
 

@@ -188,6 +188,7 @@ class ControllerSettings:
     length_uncertainty: float = _CTL["length_uncertainty"]  # ε: lengths within (1 ± ε)×
     observer_time_constant_s: float = _CTL["observer_time_constant_s"]  # [s]; 0: no observer
     margin_kappa: float = _CTL["margin_kappa"]  # κ of the estimator's margins; 0: none
+    latency: str | float = _CTL["latency"]  # "none" | "measured" | fixed [s]
     tunable_lambda: float = _CTL["tunable_lambda"]
     relaxed_weight: float = _CTL["relaxed_weight"]
     robust_slack_weight: float = _CTL["robust_slack_weight"]
@@ -327,6 +328,10 @@ def scenario_from_dict(data: dict[str, Any], path: Path | None) -> Scenario:
     names_safety = t.has("safety")
     ctl = ControllerSettings(**{f.name: t.get(f.name) for f in fields(ControllerSettings)})
     t.done()
+    if isinstance(ctl.latency, float) and ctl.latency >= ctl.dt_s:
+        raise root.error("controller.latency", f"a fixed latency of {ctl.latency:g} s is not "
+                         f"shorter than the control step dt_s = {ctl.dt_s:g} s: every command "
+                         "would miss its period")
     if names_safety and ctl.safety == "discrete" and ctl.enforce == "nodes" and ctl.substeps > 1:
         raise root.error("controller.safety", "the discrete form compares consecutive "
                          "sub-steps; with enforce = \"nodes\" it needs substeps = 1")

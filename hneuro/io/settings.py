@@ -35,6 +35,7 @@ from hneuro.io.names import (
     CONTROLLER_MODELS,
     ESTIMATORS,
     FES_MUSCLES,
+    LATENCY_MODES,
     SAFETY_FORMS,
     SEGMENTS,
     SOLVERS,
@@ -53,7 +54,8 @@ PLACEHOLDERS: dict[str, tuple[str, ...]] = {
 # kind: what ``hneuro schema`` calls it (vectors and rows add their length)
 KINDS = {
     "number": "number", "integer": "integer", "boolean": "boolean", "string": "string",
-    "path": "path", "choice": "choice", "vector": "vector", "names": "names", "rows": "rows",
+    "path": "path", "choice": "choice", "choice_or_number": "choice or number",
+    "vector": "vector", "names": "names", "rows": "rows",
     "range": "range", "subset": "list", "paths": "paths", "numbers": "numbers",
     "integers": "integers", "values": "list",
 }
@@ -110,7 +112,7 @@ class Setting:
             raise ValueError(f"{self.key}: unknown kind {self.kind!r}")
         if self.kind in ("vector", "names", "rows") and self.length is None:
             raise ValueError(f"{self.key}: a {self.kind} needs a length")
-        if self.kind in ("choice", "subset") and not self.choices:
+        if self.kind in ("choice", "subset", "choice_or_number") and not self.choices:
             raise ValueError(f"{self.key}: a {self.kind} needs choices")
 
     @property
@@ -144,6 +146,9 @@ class Setting:
             return tab.string(name, default, required=req)
         if k == "choice":
             return tab.string(name, default, choices=self.choices, required=req)
+        if k == "choice_or_number":
+            return tab.choice_or_number(name, default, choices=self.choices,
+                                        bounds=self.bounds)
         if k == "vector":
             return tab.vector(name, default, self.length, bounds=self.bounds,
                               choices=self.choices, required=req)
@@ -182,6 +187,9 @@ class Setting:
     def range_text(self) -> str:
         if self.kind in ("choice", "subset"):
             text = ", ".join(_toml(c).strip('"') for c in self.choices)
+        elif self.kind == "choice_or_number":
+            text = ", ".join(_toml(c).strip('"') for c in self.choices)
+            text += f", or a number {self.bounds.text()}" if self.bounds else ", or a number"
         elif self.kind == "vector" and self.choices:
             text = "each " + " or ".join(_toml(c) for c in self.choices)
         elif self.bounds is not None:
@@ -520,6 +528,15 @@ SCENARIO = Schema("scenario", "Scenario file", (
             "uncertainty propagated along the plan (0: none, the paper's; the EKF's "
             "uncertainty: the open-loop estimate has none, and no margins)", 3.0,
             Bounds(0.0, 10.0)),
+    # What the device feels between a measurement and its command (hneuro.sim.closedloop):
+    # "none" applies each input the instant it is computed (the paper's simulation); a number
+    # [s] holds the previous input that long into each period; "measured" uses each step's own
+    # wall time and counts a step whose work runs past the period as a deadline miss.
+    Setting("controller.latency", "choice_or_number", "s",
+            "measurement-to-command latency: none, measured (each step's own computation, "
+            "deadline misses counted) or a fixed time [s]", "none",
+            Bounds(0.0, 0.2, open_hi=True), choices=LATENCY_MODES,
+            rule="a fixed latency < controller.dt_s"),
     Setting("controller.tunable_lambda", "number", "1",
             "robust-tunable: robust term weighted by exp(−λ h/h_ref)", 5.0, NONNEG),
     Setting("controller.relaxed_weight", "number", "1",

@@ -244,6 +244,25 @@ class Table:
             raise self.error(name, f"must be one of {', '.join(choices)}; got {value!r}")
         return value
 
+    def choice_or_number(self, name: str, default: str | float | None, *,
+                         choices: tuple[str, ...], bounds: Bounds | None = None
+                         ) -> str | float | None:
+        """One of ``choices`` (a string) or a finite number within ``bounds``."""
+        found, value = self._take(name, False)
+        if not found:
+            return default
+        if isinstance(value, str):
+            if value not in choices:
+                raise self.error(name, f"must be one of {', '.join(choices)} or a number; "
+                                 f"got {value!r}")
+            return value
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.error(name, f"must be one of {', '.join(choices)} or a number; "
+                             f"got {value!r}")
+        value = self._finite(name, value)
+        self._within(name, value, bounds)
+        return value
+
     def vector(self, name: str, default: tuple[float, ...] | None, length: int, *,
                bounds: Bounds | None = None, choices: tuple[float, ...] = (),
                required: bool = False) -> tuple[float, ...] | None:

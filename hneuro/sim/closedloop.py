@@ -26,7 +26,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
-from hneuro.control.controller import MpcController, place_obstacle
+from hneuro.control.controller import Decision, MpcController, place_obstacle
 from hneuro.control.ekf import FilterState, PersonEstimator
 from hneuro.control.estimator import ActivationFatigueEstimator
 from hneuro.control.margins import Margins
@@ -49,13 +49,14 @@ from hneuro.io.subject import Subject
 from hneuro.model.layout import MU, A, Q, fatigue_of, pack_state
 from hneuro.model.obstacle import ObstacleShape
 from hneuro.model.people import People
-from hneuro.model.plant import Plant, PlantDiverged
+from hneuro.model.plant import Plant, PlantDiverged, PlantStep
 from hneuro.model.system import Neuroprosthesis
 from hneuro.sim.recorder import RunResult, SwingRecorder
 from hneuro.sim.sensing import Sensor
 from hneuro.sim.theorems import OmegaMeter
 
-__all__ = ["ClosedLoop", "RunResult", "SwingStart", "run", "structure_key"]
+__all__ = ["ClosedLoop", "RunResult", "StepTiming", "SwingStart", "apply_period", "run",
+           "step_timing", "structure_key"]
 
 # The QPs' matrices are small (N·nu ≈ 120 rows), so BLAS threads only contend: with another
 # process on this 2-core machine, OpenBLAS's two threads made the RTI preparation 5× slower
@@ -65,7 +66,7 @@ BLAS_THREADS = 1
 STOP_TOLERANCE_M2 = 1e-4  # the paper's stopping rule ‖z − z_d‖² ≤ 1e-4, at the landing point
 # [controller] keys a built controller takes as parameters (the rest shape its OCP or solver)
 PARAMETER_CONTROLLER_KEYS = ("safety", "fatigue_cbf", "gamma_obstacle", "gamma_fatigue",
-                             "observer_time_constant_s", "margin_kappa")
+                             "observer_time_constant_s", "margin_kappa", "latency")
 
 
 def structure_key(scenario: Scenario) -> str:
@@ -101,6 +102,19 @@ class SwingStart:
     a_hat: np.ndarray  # (6,) the estimator's
     mu_hat: np.ndarray  # (4,)
     filter: FilterState | None = None  # the EKF's, when it estimates (hneuro.control.ekf)
+
+
+@dataclass(frozen=True)
+class StepTiming:
+    """One step's timing [s]: the device's measured ``latency`` (measurement → command) and
+    ``cycle`` (the period's whole work), the latency the plant felt (``applied``; the whole
+    period when the command ``missed`` it) and how late the next step's work begins."""
+
+    latency: float
+    cycle: float
+    applied: float
+    missed: bool
+    late_by_next: float
 
 
 class ClosedLoop:
@@ -158,6 +172,7 @@ class ClosedLoop:
         self.omega = OmegaMeter(self.system.leg, model, desc.n_sub, c.alpha,
                                 true_leg=self.system.leg)
         self._structure = structure_key(sc)
+        self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # observer's step
         self.configure(sc)
 
     # ------------------------------------------------------------ configure
@@ -243,16 +258,17 @@ class ClosedLoop:
             s0[A], s0[MU] = start.a, start.mu
         plant.reset(s0)
         self.sensor.reset(s0)
+        believed = s0.copy()  # what the controller expects at toe-off
+        if start is not None:
+            believed[A], believed[MU] = start.a_hat, start.mu_hat
         if self.filtering:
-            believed = s0.copy()
-            if start is not None:
-                believed[A], believed[MU] = start.a_hat, start.mu_hat
             self.ekf.reset(believed, None if start is None else start.filter)
-        elif start is None:
-            self.open_loop.reset(s0[A], s0[MU])
         else:
-            self.open_loop.reset(start.a_hat, start.mu_hat)
-        return plant, SwingRecorder(self, s0, dist, peak_qdd)
+            self.open_loop.reset(believed[A], believed[MU])
+        self._last = None  # the observer's previous step
+        # the first plan, before toe-off (a session: in the rest): not inside step 0
+        start_time = ctl.start(believed)
+        return plant, SwingRecorder(self, s0, dist, peak_qdd, start_time)
 
     @_one_blas_thread
     def run(self, *, start: SwingStart | None = None, progress: bool | None = None,
@@ -260,6 +276,12 @@ class ClosedLoop:
         """One swing of the configured scenario. ``on_step(k, state, decision, toe_prediction)``
         is called after each solve (for live views). ``start``: a and μ at toe-off, true and
         estimated (default: the reference's a and the scenario's μ(t₀), known exactly).
+
+        Each step is the device's period: measure, :meth:`decide` (the command), then
+        :meth:`after_command` (the work for the next step) — both timed — and the plant runs
+        the period. With ``[controller] latency`` the plant gets the previous input for the
+        latency into the period (:func:`apply_period`). The first plan is prepared before toe-off
+        (:meth:`MpcController.start`), its time reported apart (``start_time_s``).
 
         If the plant's state becomes non-finite the swing stops there: the result holds the
         trajectory so far, ``run_summary.status == "diverged"`` and ``run_summary.error`` says
@@ -275,38 +297,33 @@ class ClosedLoop:
                    unit="step", disable=(None if progress is None else not progress),
                    leave=False)
         halved_before = ctl.solver.counters()["halved_steps"]
-        last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        u_prev = plant.state[A].copy()  # in stance the device drove the initial activations
+        late_by = 0.0  # [s] how late this step's work starts (the last ones overran)
         for k in range(n_max):
             s = plant.state.copy()  # the truth
-            s_ctl = self._belief()  # what the controller knows of it
-            # the last step's model error, seen in this measurement
-            bias = (self.observer.update(*last, s_ctl)
-                    if last is not None and self.observer.enabled else None)
-            d = ctl.step(k, s_ctl)
-            p_k = ctl.parameters(k)[0].copy()  # the step's own parameter row
-            last = (s_ctl, d.u, p_k)  # what the model predicted the step from
-            if bias is not None:  # in the plans from step k + 1 on, set after step k: RTI
-                # prepared step k's QP while the plant moved, and a bias set before it would
-                # redo that preparation after the measurement, inside the feedback
-                ctl.set_accel_bias(k + 1, bias)
+            q, dq, late = self.sensor.measure()
+            u_held = ctl.held_input()  # what the device applies if this command comes late
+            t0 = time.perf_counter()
+            s_ctl, d = self.decide(k, q, dq, late)
+            t_command = time.perf_counter()
+            p_k = self.after_command(k, s_ctl, d)
+            t_done = time.perf_counter()
+            timing = step_timing(self.scenario.controller.latency, ctl.dt, t_command - t0,
+                                 t_done - t0, late_by)
+            late_by = timing.late_by_next
             X = d.solution.X if d.solution is not None else None
-            if self.filtering:  # the estimate and its margins, for the plans from k + 1 on
-                self._adapt(k, d, X)
             toe_pred = np.asarray(self._fk_nodes(X[:, Q].T)).T if X is not None else None
-            rec.step(k * ctl.dt, s, s_ctl, d, toe_pred)
+            rec.step(k * ctl.dt, s, s_ctl, d, toe_pred, timing)
             if on_step is not None:
                 on_step(k, s, d, toe_pred)
             try:
-                step = plant.step(d.u, ctl.dt)
+                step = apply_period(plant, d.u, u_prev if u_held is None or not timing.missed
+                                    else u_held, timing, ctl.dt)
             except PlantDiverged as exc:
                 error = f"{exc} at control step {k}; the run stopped there"
                 break
+            u_prev = d.u
             self.sensor.record(step.samples)
-            if self.filtering:
-                self.ekf.advance(d.u, p_k)
-            else:
-                self.open_loop.advance(d.u, ctl.dt)
-            ctl.prepare(k + 1)  # RTI: the next linearization while the plant moves
             # ω: the controller's nominal model run from what it believed at the step's start
             self.omega.update(s_ctl, d.u, p_k, step.samples)
             rec.samples(step)
@@ -319,9 +336,37 @@ class ClosedLoop:
         bar.close()
         wall = time.perf_counter() - wall0
         s_end = plant.state.copy()
-        rec.step(len(rec.rows) * ctl.dt, s_end, self._belief(), None)  # the state after
+        rec.step(len(rec.rows) * ctl.dt, s_end, self._belief(*self.sensor.measure()), None)
         return rec.result(s_end, reached=reached, error=error, wall_time_s=wall,
                           halved_steps=ctl.solver.counters()["halved_steps"] - halved_before)
+
+    # ------------------------------------------------------------ the device's work
+    def decide(self, k: int, q: np.ndarray, dq: np.ndarray,
+               late: np.ndarray | None = None) -> tuple[np.ndarray, Decision]:
+        """From step k's measurement (q [rad], q̇ [rad/s]; ``late``: the whole delayed true
+        state, read only with ``[sensing] full_state``) to its command: the estimator's
+        update and the solver's feedback — the latency a device feels. Returns the belief the
+        controller worked from and its decision (``d.u`` within bounds)."""
+        s_ctl = self._belief(q, dq, late)
+        return s_ctl, self.controller.step(k, s_ctl)
+
+    def after_command(self, k: int, s_ctl: np.ndarray, d: Decision) -> np.ndarray:
+        """The work after step k's command has left, before the next measurement: the bias
+        observer (its estimate in the plans from k + 1 on: RTI prepares step k + 1 next), the
+        estimator's numbers and margins, its prediction over the period, and the next RTI
+        preparation. Returns step k's own parameter row (what the model predicted from)."""
+        ctl = self.controller
+        p_k = ctl.parameters(k)[0].copy()
+        if self._last is not None and self.observer.enabled:
+            ctl.set_accel_bias(k + 1, self.observer.update(*self._last, s_ctl))
+        self._last = (s_ctl, d.u, p_k)
+        if self.filtering:
+            self._adapt(k, d, d.solution.X if d.solution is not None else None)
+            self.ekf.advance(d.u, p_k)
+        else:
+            self.open_loop.advance(d.u, ctl.dt)
+        ctl.prepare(k + 1)  # RTI: the next linearization while the plant moves
+        return p_k
 
     def _adapt(self, k: int, d, X: np.ndarray | None) -> None:
         """After step k's solve: the EKF's numbers become the model of the plans from k + 1 on
@@ -337,12 +382,13 @@ class ClosedLoop:
             if backoff is not None:  # else the margins set at the steps before stay
                 ctl.set_margins(k + 1, *backoff)
 
-    def _belief(self) -> np.ndarray:
+    def _belief(self, q: np.ndarray, dq: np.ndarray, late: np.ndarray | None) -> np.ndarray:
         """The state the controller works from: the measured q, q̇ (late, noisy) and its
-        estimates of a and μ — or, with ``[sensing] full_state``, the measured a and μ. The
-        EKF takes the measurement in first."""
-        q, dq, late = self.sensor.measure()
+        estimates of a and μ — or, with ``[sensing] full_state``, the measured a and μ (from
+        ``late``, the delayed true state). The EKF takes the measurement in first."""
         if self.scenario.sensing.full_state:
+            if late is None:
+                raise ValueError("[sensing] full_state needs the measured a and μ")
             return pack_state(q, dq, late[A], late[MU])
         if self.filtering:
             self.ekf.update(q, dq)
@@ -361,6 +407,43 @@ class ClosedLoop:
         if self.obstacle is None:
             return np.full(len(np.atleast_2d(points)), np.inf)
         return self.obstacle.clearance(points)
+
+
+def step_timing(mode: str | float, dt: float, latency: float, cycle: float,
+                late_by: float) -> StepTiming:
+    """A step's timing under ``[controller] latency = mode`` ("none", "measured" or a fixed
+    time [s]), control step ``dt`` [s]: the measured ``latency`` [s] (measurement → command)
+    and ``cycle`` [s] (the period's whole work), and ``late_by`` [s], how late the step's
+    work began because the steps before overran (measured mode only).
+
+    Measured: the plant feels ``late_by + latency``; at or past the period the command missed
+    it, and whatever of ``late_by + cycle`` runs past the period delays the next step."""
+    if mode == "none":
+        return StepTiming(latency, cycle, 0.0, False, 0.0)
+    if mode == "measured":
+        felt = late_by + latency
+        missed = felt >= dt
+        return StepTiming(latency, cycle, dt if missed else felt, missed,
+                          max(0.0, late_by + cycle - dt))
+    return StepTiming(latency, cycle, float(mode), False, 0.0)
+
+
+def apply_period(plant: Plant, u: np.ndarray, u_before: np.ndarray, timing: StepTiming,
+                 dt: float) -> PlantStep:
+    """One period ``dt`` [s] on the plant: ``u_before`` for the latency the plant feels
+    (``timing.applied``, resolved to the plant's integration step), then the new command
+    ``u``; on a deadline miss ``u_before`` (then the last plan's next input) for the whole
+    period. The samples of both parts, as one :class:`PlantStep`."""
+    n = int(round(timing.applied / plant.dt_int))
+    if timing.missed or n >= int(round(dt / plant.dt_int)):
+        return plant.step(u_before, dt)
+    if n == 0:
+        return plant.step(u, dt)
+    first = plant.step(u_before, n * plant.dt_int)
+    rest = plant.step(u, dt - n * plant.dt_int)
+    return PlantStep(rest.state, np.concatenate([first.times, rest.times[1:]]),
+                     np.vstack([first.samples, rest.samples[1:]]),
+                     first.saturated or rest.saturated)
 
 
 def run(subject: Subject, scenario: Scenario | None = None, *, progress: bool | None = None,

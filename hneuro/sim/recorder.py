@@ -23,6 +23,7 @@ from hneuro.io.names import ANKLE_MUSCLES, ESTIMATED_PARAMETERS, ESTIMATED_QUANT
 from hneuro.io.runfolder import (
     Gammas,
     Obstacle,
+    Quantiles,
     RunSummary,
     Stats,
     Theorems,
@@ -87,8 +88,10 @@ class SwingRecorder:
     ``s0``), turned into a :class:`RunResult` by :meth:`result`."""
 
     def __init__(self, loop: Any, s0: np.ndarray, disturbance: Disturbance,
-                 peak_qdd: float):
+                 peak_qdd: float, start_time_s: float = 0.0):
         self.loop = loop
+        self.start_time_s = start_time_s  # the first plan's work, before toe-off [s]
+        self.timings: list[Any] = []  # the closed loop's StepTiming per step
         self.disturbance, self.peak_qdd = disturbance, peak_qdd
         self.rows: list[tuple[float, ...]] = []  # TrajectoryStep.values(), one per step
         self.decisions: list[Decision] = []
@@ -103,9 +106,10 @@ class SwingRecorder:
                           if loop.filtering else None)
 
     def step(self, t: float, s: np.ndarray, s_ctl: np.ndarray, d: Decision | None,
-             toe_pred: np.ndarray | None = None) -> None:
-        """Control step at time t [s]: the true state s, the controller's belief s_ctl and its
-        decision d (None: the final state, after the last step)."""
+             toe_pred: np.ndarray | None = None, timing: Any = None) -> None:
+        """Control step at time t [s]: the true state s, the controller's belief s_ctl, its
+        decision d (None: the final state, after the last step) and the step's
+        :class:`~hneuro.sim.closedloop.StepTiming`."""
         loop = self.loop
         z = loop.plant_system.leg.fk(s[Q])
         g = loop.controller.grid
@@ -113,9 +117,11 @@ class SwingRecorder:
         est = _estimate(loop, s, self.truth_log, self.z_scores)
         self.rows.append(_trajectory_step(t, s, z, zd, d, loop.barriers(z, s),
                                           loop.clearance(z)[0], s_ctl,
-                                          loop.system.leg.fk(s_ctl[Q]), est).values())
+                                          loop.system.leg.fk(s_ctl[Q]), est,
+                                          timing).values())
         if d is None:
             return
+        self.timings.append(timing)
         self.decisions.append(d)
         self.predicted.append(toe_pred)
         sys = loop.system
@@ -220,7 +226,19 @@ class SwingRecorder:
             estimator=sc.estimator.kind,
             margin_kappa=float(sc.controller.margin_kappa) if loop.filtering else 0.0,
             **self._estimate_summary(cols),
+            **self._timing_summary(),
         )
+
+    def _timing_summary(self) -> dict:
+        """The device's timing over the steps (:class:`RunSummary`'s latency entries)."""
+        mode = self.loop.scenario.controller.latency
+        tm = [t for t in self.timings if t is not None]
+        return {"latency_mode": mode if isinstance(mode, str) else "fixed",
+                "latency_s": Quantiles.of([t.latency for t in tm]),
+                "applied_latency_s": Quantiles.of([t.applied for t in tm]),
+                "cycle_s": Quantiles.of([t.cycle for t in tm]),
+                "deadline_misses": int(sum(t.missed for t in tm)),
+                "start_time_s": float(self.start_time_s)}
 
     def _estimate_summary(self, cols: dict[str, np.ndarray]) -> dict:
         """The EKF's coverage, worst normalised error and final estimates (none open loop)."""
@@ -254,7 +272,8 @@ def _estimate(loop: Any, s: np.ndarray, truth_log: np.ndarray | None,
 
 def _trajectory_step(t: float, s: np.ndarray, z: np.ndarray, zd: np.ndarray,
                      d: Decision | None, h: np.ndarray, clearance: float, s_ctl: np.ndarray,
-                     z_model: np.ndarray, estimate: tuple | None = None) -> TrajectoryStep:
+                     z_model: np.ndarray, estimate: tuple | None = None,
+                     timing: Any = None) -> TrajectoryStep:
     """One row of ``trajectory.csv``: the true state s at time t [s], the true toe z and its
     reference zd [m], barriers h, clearance [m], and what the controller believed: s_ctl,
     toe z_model [m], the EKF's ``estimate`` (:func:`_estimate`); d None: the final state, no
@@ -270,7 +289,11 @@ def _trajectory_step(t: float, s: np.ndarray, z: np.ndarray, zd: np.ndarray,
         feedback_time_s=None if d is None else d.feedback_time_s,
         iterations=None if d is None else d.iterations,
         fallback=None if d is None else float(d.fallback),
-        slack_active=None if d is None else float(d.slack_active))
+        slack_active=None if d is None else float(d.slack_active),
+        latency_s=None if timing is None else timing.latency,
+        cycle_s=None if timing is None else timing.cycle,
+        applied_latency_s=None if timing is None else timing.applied,
+        deadline_miss=None if timing is None else float(timing.missed))
 
 
 def _obstacle_record(obstacle: ObstacleShape | None) -> Obstacle | None:

@@ -241,7 +241,8 @@ def test_trajectory_columns_are_the_schema_in_order():
     assert list(TRAJECTORY_COLUMNS[n_old:]) == ["x_toe_model", "z_toe_model"] + [
         f"mu_hat_{m}" for m in FES_MUSCLES] + [f"a_hat_{a}" for a in ACTUATORS] + [
         f"mu_std_{m}" for m in FES_MUSCLES] + [f"theta_hat_{p}" for p in ESTIMATED_PARAMETERS] + [
-        f"theta_std_{p}" for p in ESTIMATED_PARAMETERS]
+        f"theta_std_{p}" for p in ESTIMATED_PARAMETERS] + [
+        "latency_s", "cycle_s", "applied_latency_s", "deadline_miss"]
     assert not set(TRAJECTORY_COLUMNS[n_old:]) & set(REQUIRED_COLUMNS)  # old folders read
     assert [c for c in TRAJECTORY_COLUMNS if c.startswith("q_")] == [f"q_{j}" for j in JOINTS]
     assert [c for c in TRAJECTORY_COLUMNS if c.startswith("mu_") and "hat" not in c

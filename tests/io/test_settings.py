@@ -317,6 +317,13 @@ def _bad_values(s: Setting) -> list[tuple[object, str]]:
         out.append((3, "non-empty string"))
         if k == "choice":
             out.append(("nope", "must be one of"))
+    elif k == "choice_or_number":
+        out += [("nope", "must be one of"), (True, "must be one of"), ([1.0], "must be one of"),
+                (float("nan"), "finite")]
+        if b is not None and b.lo is not None:
+            out.append((b.lo if b.open_lo else b.lo - 1.0, "must " + b.phrase()))
+        if b is not None and b.hi is not None:
+            out.append((b.hi if b.open_hi else b.hi + 1.0, "must " + b.phrase()))
     elif k == "vector":
         out += [([1.0], f"list of {s.length} numbers"), ([float("nan")] * s.length, "finite")]
         if s.choices:

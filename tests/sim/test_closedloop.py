@@ -12,7 +12,7 @@ import pytest
 
 from hneuro.cli import main
 from hneuro.io.bundled import subject_path
-from hneuro.io.runfolder import TRAJECTORY_COLUMNS
+from hneuro.io.runfolder import TRAJECTORY_COLUMNS, WALL_CLOCK_COLUMNS
 from hneuro.io.scenario import load_scenario, override
 from hneuro.sim.closedloop import ClosedLoop, structure_key
 from hneuro.solvers.qp_common import QpOutcome
@@ -22,7 +22,7 @@ IPOPT = override(load_scenario("paper"), {"controller.horizon": 10})  # the defa
 RTI = override(IPOPT, {"controller.solver": "rti"})
 ROBUST = {"controller.safety": "robust"}
 CALM = {"controller.safety": "robust", "disturbance.enabled": False}
-TIMING = ("solve_time_s", "preparation_time_s", "feedback_time_s")
+TIMING = WALL_CLOCK_COLUMNS
 
 
 @pytest.fixture(scope="module")

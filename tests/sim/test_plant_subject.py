@@ -12,12 +12,13 @@ import pytest
 import hneuro
 from hneuro.cli import main
 from hneuro.io.names import ACTUATORS
+from hneuro.io.runfolder import WALL_CLOCK_COLUMNS
 from hneuro.io.scenario import load_scenario, override
 from hneuro.model.layout import Q
 from hneuro.sim.closedloop import ClosedLoop
 
 SC = override(load_scenario("paper"), {"controller.horizon": 5, "controller.solver": "rti"})
-TIMING = ("solve_time_s", "preparation_time_s", "feedback_time_s")
+TIMING = WALL_CLOCK_COLUMNS
 
 
 def _loop(subject, scenario=SC, **kw) -> ClosedLoop:

@@ -1,0 +1,121 @@
+"""The device's timing in the loop ([controller] latency): the previous input held for the
+latency into each period, deadline misses applying the last plan's next input, and the first
+plan prepared before toe-off."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from hneuro.io.errors import ConfigError
+from hneuro.io.scenario import load_scenario, override
+from hneuro.model.plant import Plant
+from hneuro.sim.closedloop import ClosedLoop, StepTiming, apply_period, step_timing
+
+# the paper's idealized loop at N = 10, RTI: cheap, and deterministic without latency
+PAPER = override(load_scenario("paper"), {"controller.horizon": 10, "controller.solver": "rti"})
+
+
+@pytest.fixture(scope="module")
+def loop(example_subject):
+    return ClosedLoop(example_subject, PAPER)
+
+
+def _swing(loop, settings):
+    loop.configure(override(PAPER, settings))
+    return loop.run(progress=False)
+
+
+def test_fixed_and_measured_latency_are_set_with_their_limits():
+    assert override(PAPER, {"controller.latency": 0.004}).controller.latency == 0.004
+    assert override(PAPER, {"controller.latency": "measured"}).controller.latency == "measured"
+    with pytest.raises(ConfigError, match="not shorter than the control step"):
+        override(PAPER, {"controller.latency": 0.02})
+    with pytest.raises(ConfigError, match="none, measured or a number"):
+        override(PAPER, {"controller.latency": "late"})
+
+
+def test_step_timing_modes():
+    dt = 0.02
+    assert step_timing("none", dt, 0.005, 0.009, 0.0) == StepTiming(0.005, 0.009, 0.0, False, 0.0)
+    assert step_timing(0.004, dt, 0.005, 0.009, 0.0).applied == 0.004
+    on_time = step_timing("measured", dt, 0.005, 0.026, 0.0)  # the work overran by 6 ms
+    assert not on_time.missed and on_time.applied == 0.005
+    assert on_time.late_by_next == pytest.approx(0.006)
+    # the next step starts 6 ms late: with 15 ms of latency its command misses the period
+    late = step_timing("measured", dt, 0.015, 0.016, on_time.late_by_next)
+    assert late.missed and late.applied == dt
+    assert late.late_by_next == pytest.approx(0.002)
+
+
+def test_apply_period_holds_the_previous_input_for_the_latency(example_system):
+    s0 = np.zeros(16)
+    s0[6:12], s0[12:] = 0.1, 1.0
+    u_old, u_new = np.full(6, 0.1), np.array([0.6, 0.0, 0.0, -0.6, 0.3, 0.3])
+    timed = Plant(example_system, dt_int=1e-3)
+    timed.reset(s0)
+    step = apply_period(timed, u_new, u_old, StepTiming(0.0, 0.0, 0.004, False, 0.0), 0.02)
+    by_hand = Plant(example_system, dt_int=1e-3)
+    by_hand.reset(s0)
+    first = by_hand.step(u_old, 0.004)
+    rest = by_hand.step(u_new, 0.016)
+    assert len(step.times) == 21 and step.times[-1] == pytest.approx(0.02)
+    np.testing.assert_array_equal(step.samples[:5], first.samples)
+    np.testing.assert_array_equal(step.state, rest.state)
+    instant = Plant(example_system, dt_int=1e-3)
+    instant.reset(s0)
+    assert not np.allclose(instant.step(u_new, 0.02).state, step.state)  # the latency acts
+    missed = Plant(example_system, dt_int=1e-3)
+    missed.reset(s0)
+    held = apply_period(missed, u_new, u_old, StepTiming(0.0, 0.0, 0.02, True, 0.0), 0.02)
+    only_old = Plant(example_system, dt_int=1e-3)
+    only_old.reset(s0)
+    np.testing.assert_array_equal(held.state, only_old.step(u_old, 0.02).state)
+
+
+def test_a_fixed_latency_is_what_the_plant_feels(loop):
+    none = _swing(loop, {})
+    fixed = _swing(loop, {"controller.latency": 0.006})
+    s = fixed.summary
+    assert s["latency_mode"] == "fixed" and s["deadline_misses"] == 0
+    assert np.all(fixed["applied_latency_s"][:-1] == 0.006)
+    assert np.all(none["applied_latency_s"][:-1] == 0.0)
+    assert none.summary["latency_mode"] == "none"
+    # both record what the device computed, measurement to command and the whole period
+    assert np.all(fixed["latency_s"][:-1] > 0) and np.all(
+        fixed["cycle_s"][:-1] >= fixed["latency_s"][:-1])
+    n = min(len(none["x_toe"]), len(fixed["x_toe"]))
+    gap = np.hypot(none["x_toe"][:n] - fixed["x_toe"][:n], none["z_toe"][:n] - fixed["z_toe"][:n])
+    assert gap.max() > 1e-6  # 6 ms of the old input each period moves the toe
+
+
+def test_a_late_command_is_a_deadline_miss_and_the_plant_gets_the_plan(loop, monkeypatch):
+    ctl = loop.controller
+    step = ctl.step
+    held: dict[int, np.ndarray] = {}
+
+    def slow(k, s):
+        if k == 3:  # the device is 30 ms late with this command: past the 20 ms period
+            held[k] = ctl.held_input()
+            time.sleep(0.03)
+        return step(k, s)
+
+    monkeypatch.setattr(ctl, "step", slow)
+    r = _swing(loop, {"controller.latency": "measured"})
+    assert r["deadline_miss"][3] == 1.0 and r["applied_latency_s"][3] == pytest.approx(0.02)
+    assert r.summary["deadline_misses"] >= 1
+    assert r.summary["latency_s"]["max"] >= 0.03
+    # the miss came from the plan before step 3's: its next input, not step 3's command
+    assert held[3] is not None and not np.allclose(held[3], [r[f"u_{n}"][3] for n in
+                                                             ("hm", "kf", "ke", "km", "pf",
+                                                              "df")])
+
+
+def test_the_first_plan_is_prepared_before_toe_off(loop):
+    r = _swing(loop, {})
+    s = r.summary
+    # RTI's ten initial SQP iterations ran before step 0 (its preparation counted them when
+    # they ran inside it): step 0 reuses the prepared plan like every later step
+    assert s["start_time_s"] > 3 * r["preparation_time_s"][0] > 0.0
