@@ -247,10 +247,18 @@ class ClosedLoop:
 
     def _begin(self, start: SwingStart | None) -> tuple[Plant, SwingRecorder]:
         """Reset everything a swing could leave behind; the plant at toe-off."""
-        ctl, sc = self.controller, self.scenario
-        ctl.reset()
+        plant, s0, dist, peak_qdd = self.begin_plant(start)
+        start_time = self.begin_controller(start)
+        return plant, SwingRecorder(self, s0, dist, peak_qdd, start_time)
+
+    def begin_plant(self, start: SwingStart | None = None
+                    ) -> tuple[Plant, np.ndarray, Disturbance, float]:
+        """The person's side of a swing's start (what a device simulates): the plant at
+        toe-off with this swing's disturbance, the sensor and the ω meter reset. Returns the
+        plant, its state at toe-off, the disturbance and the reference's peak |q̈_d|
+        (:meth:`plant_disturbance`). ``start`` as for :meth:`run`."""
+        sc = self.scenario
         self.omega.reset()
-        self.observer.reset()
         dist, peak_qdd = self.plant_disturbance()
         plant = Plant(self.plant_system, dist, dt_int=sc.plant_dt_s, fes_delay_s=sc.fes_delay_s)
         s0 = self.initial_state()
@@ -258,7 +266,17 @@ class ClosedLoop:
             s0[A], s0[MU] = start.a, start.mu
         plant.reset(s0)
         self.sensor.reset(s0)
-        believed = s0.copy()  # what the controller expects at toe-off
+        return plant, s0, dist, peak_qdd
+
+    def begin_controller(self, start: SwingStart | None = None) -> float:
+        """The controller's side of a swing's start (what a server does before toe-off): the
+        controller, observer and estimator reset to what it believes at toe-off, and the first
+        plan prepared (:meth:`MpcController.start`, not inside step 0). Returns that
+        preparation's time [s]. ``start`` as for :meth:`run`."""
+        ctl = self.controller
+        ctl.reset()
+        self.observer.reset()
+        believed = self.initial_state()  # what the controller expects at toe-off
         if start is not None:
             believed[A], believed[MU] = start.a_hat, start.mu_hat
         if self.filtering:
@@ -266,9 +284,7 @@ class ClosedLoop:
         else:
             self.open_loop.reset(believed[A], believed[MU])
         self._last = None  # the observer's previous step
-        # the first plan, before toe-off (a session: in the rest): not inside step 0
-        start_time = ctl.start(believed)
-        return plant, SwingRecorder(self, s0, dist, peak_qdd, start_time)
+        return ctl.start(believed)
 
     @_one_blas_thread
     def run(self, *, start: SwingStart | None = None, progress: bool | None = None,
