@@ -327,8 +327,7 @@ class ClosedLoop:
             timing = step_timing(self.scenario.controller.latency, ctl.dt, t_command - t0,
                                  t_done - t0, late_by)
             late_by = timing.late_by_next
-            X = d.solution.X if d.solution is not None else None
-            toe_pred = np.asarray(self._fk_nodes(X[:, Q].T)).T if X is not None else None
+            toe_pred = self.predicted_toe(d)
             rec.step(k * ctl.dt, s, s_ctl, d, toe_pred, timing)
             if on_step is not None:
                 on_step(k, s, d, toe_pred)
@@ -365,6 +364,12 @@ class ClosedLoop:
         controller worked from and its decision (``d.u`` within bounds)."""
         s_ctl = self._belief(q, dq, late)
         return s_ctl, self.controller.step(k, s_ctl)
+
+    def predicted_toe(self, d: Decision) -> np.ndarray | None:
+        """The toe path (N + 1, 2) [m] of decision d's plan on the controller's leg (None
+        without a plan)."""
+        X = d.solution.X if d.solution is not None else None
+        return np.asarray(self._fk_nodes(X[:, Q].T)).T if X is not None else None
 
     def after_command(self, k: int, s_ctl: np.ndarray, d: Decision) -> np.ndarray:
         """The work after step k's command has left, before the next measurement: the bias
