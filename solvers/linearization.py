@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import casadi as cs
 import numpy as np
 
+from .buffered import BufferedFunction
 from .codegen import compile_function
 from .description import FloatArray
 from .transcription import Transcription
@@ -115,7 +116,8 @@ class Linearizer:
         rN = d.terminal_residual(x, p)
         self._term = cs.Function("lin_term", [x, p],
                                  [cs.densify(rN), cs.densify(cs.jacobian(rN, x))])
-        self._term = self._term.expand()
+        # through buffers: the DM call took 0.11 ms a step, 10x its evaluation
+        self._term = BufferedFunction(self._term.expand())
 
     def __call__(self, X: FloatArray, U: FloatArray, P: FloatArray) -> Linearization:
         """Linearize about X (N+1,nx), U (N,nu) with parameters P (N,np)."""
@@ -126,7 +128,7 @@ class Linearizer:
             self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]  # _BUFFER
         self._trigger()
         A, B, dd, r, Jx, Ju, c, Cx, Cu = self._out
-        rN, JN = (o.full() for o in self._term(X[-1], P[-1]))
+        rN, JN = self._term(X[-1], P[-1])
         return Linearization(
             A=_blocks(A, N, nx, nx),
             B=_blocks(B, N, nx, nu),

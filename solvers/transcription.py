@@ -20,6 +20,7 @@ from typing import Any
 import casadi as cs
 import numpy as np
 
+from .buffered import BufferedFunction
 from .description import FloatArray, Guess, IntArray, OcpDescription, rk4_step, rk4_substep
 
 
@@ -91,6 +92,7 @@ class Transcription:
         self.rows = build_row_map(desc)
         d = desc
         self.F = rk4_step(d)
+        self._F_buffered = BufferedFunction(self.F)  # integrate's, without DM conversions
         self.substep = rk4_substep(d)
         x, u, p = cs.SX.sym("x", d.nx), cs.SX.sym("u", d.nu), cs.SX.sym("p", d.np_)
         x_end, X_sub = self.F(x, u, p)
@@ -142,7 +144,7 @@ class Transcription:
 
     def integrate(self, x: FloatArray, u: FloatArray, p: FloatArray) -> FloatArray:
         """x_end (nx,) of one interval from x with input u and parameters p."""
-        x_end: FloatArray = self.F(x, u, p)[0].full().reshape(-1)
+        x_end: FloatArray = self._F_buffered(x, u, p)[0].reshape(-1)
         return x_end
 
     def first_plan(

@@ -18,6 +18,8 @@ from collections.abc import Callable
 import casadi as cs
 import numpy as np
 
+from hneuro.solvers.buffered import BufferedFunction
+
 
 class ExtendedKalmanFilter:
     """Mean ``z`` (n,) and covariance ``P`` (n, n) of a state measured as ``H z`` + noise.
@@ -29,6 +31,9 @@ class ExtendedKalmanFilter:
     def __init__(self, step: cs.Function, H: np.ndarray,
                  project: Callable[[np.ndarray], np.ndarray] | None = None):
         self.step = step
+        # through numpy buffers: the same values as ``step``'s ordinary call, without its DM
+        # conversions (0.06 instead of 0.21 ms a call on the leg: experiments/tail_speed)
+        self._step = BufferedFunction(step)
         self.H = np.asarray(H, float)
         self.project = project or (lambda z: z)
         n = self.H.shape[1]
@@ -42,9 +47,8 @@ class ExtendedKalmanFilter:
 
     def predict(self, Q: np.ndarray, *inputs) -> np.ndarray:
         """Advance one step with process noise covariance ``Q`` (n, n); returns Φ."""
-        z_next, Phi = self.step(self.z, *inputs)
-        z_next = np.asarray(z_next).ravel()
-        Phi = np.asarray(Phi)
+        z_next, Phi = self._step(self.z, *inputs)
+        z_next = z_next.ravel()
         if not (np.all(np.isfinite(z_next)) and np.all(np.isfinite(Phi))):
             return Phi  # a step the model cannot take teaches nothing; keep the estimate
         self.z = self.project(z_next)

@@ -32,6 +32,7 @@ from hneuro.io.names import ANKLE_MUSCLES
 from hneuro.model.layout import MU, MUSCLE, Q
 from hneuro.model.obstacle import ObstacleShape
 from hneuro.model.system import Neuroprosthesis
+from hneuro.solvers.buffered import BufferedFunction
 
 _MU_ROWS = [MU.start + MUSCLE[m] for m in ANKLE_MUSCLES]
 
@@ -42,9 +43,13 @@ class Margins:
     def __init__(self, system: Neuroprosthesis, estimator: PersonEstimator, N: int):
         self.estimator, self.N = estimator, int(N)
         leg = system.leg.casadi()
-        self._fk = leg["fk"].map(self.N + 1)
-        self._J = leg["J"].map(self.N + 1)
-        self._Phi = estimator.step.map(self.N)  # the filter's Jacobians along a plan
+        # Called through numpy buffers (the same values as the ordinary calls): converting the
+        # 20 sparse Jacobians' DM to numpy took as long as evaluating them (1.2 of 2.45 ms per
+        # step at N = 20: experiments/tail_speed).
+        self._fk = BufferedFunction(leg["fk"].map(self.N + 1))
+        self._J = BufferedFunction(leg["J"].map(self.N + 1))
+        # the filter's Jacobians along a plan
+        self._Phi = BufferedFunction(estimator.step.map(self.N))
 
     def propagate(self, X: np.ndarray, U: np.ndarray, P: np.ndarray) -> np.ndarray:
         """Σⱼ (N + 1, NZ, NZ) at the plan's nodes: X (N + 1, NS), U (N, ≥ NA), P (N, np)."""
@@ -70,8 +75,9 @@ class Margins:
         sig_mu = np.sqrt(np.maximum(Sigma[:, _MU_ROWS, _MU_ROWS], 0.0))  # (N+1, 2)
         sig_toe = np.zeros(len(X))
         if obstacle is not None:
-            z = np.asarray(self._fk(X[:, Q].T)).T  # (N+1, 2)
-            J = np.asarray(self._J(X[:, Q].T)).reshape(2, len(X), 3).transpose(1, 0, 2)
+            Xq = X[:, Q].T
+            z = self._fk(Xq)[0].T  # (N+1, 2)
+            J = self._J(Xq)[0].reshape(2, len(X), 3).transpose(1, 0, 2)
             S = obstacle.shape_matrix()
             g = (z - obstacle.center_array) @ S.T
             n = g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-12)
