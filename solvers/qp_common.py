@@ -233,9 +233,12 @@ class StagewiseQp(ReusableQp):
         stage gradients (N, nx+nu) over (dx_k, du_k) and the terminal one (nx,); the
         regularization on the diagonal (the slacks' linear cost is the subclass's)."""
         J = np.concatenate([lin.Jx, lin.Ju], axis=2)  # (N, nr, nx+nu)
-        Hs = np.einsum("kri,krj->kij", J, J) + self.reg * np.eye(J.shape[2])
+        Jt = J.transpose(0, 2, 1)
+        # batched matmul, not einsum: 0.24 -> 0.05 ms at N = 20 (experiments/tail_speed); the
+        # sums run in BLAS's order, so the values differ from einsum's in the last bits
+        Hs = Jt @ J + self.reg * np.eye(J.shape[2])
         HN = lin.JN.T @ lin.JN + self.reg * np.eye(lin.JN.shape[1])
-        gs = np.einsum("kri,kr->ki", J, lin.r)
+        gs = (Jt @ lin.r[:, :, None])[:, :, 0]
         return [Hs, self._H_slack, HN[None]], gs, lin.JN.T @ lin.rN
 
     def step(self, out: QpOutcome, dx0: FloatArray) -> QpStep:

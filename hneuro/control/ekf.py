@@ -123,7 +123,12 @@ def transition_function(integrator: cs.Function, layout: ParamLayout, W: np.ndar
         u_eff[j] = w_mean[i]
     x_end = integrator(x, u_eff, cs.vertcat(p[:sub.start], theta))[0]
     z_next = cs.vertcat(x_end, w_end, th, z[LAG])
-    return cs.Function("ekf_step", [z, u, p], [z_next, cs.jacobian(z_next, z)],
+    # Φ by reverse mode (one adjoint sweep per state the step moves): 90k instructions with
+    # z_next against 287k by casadi's default choice, forward mode over z's 31 directions, so
+    # 25 instead of 60 µs per Jacobian, ×21 per step with the margins (experiments/tail_speed).
+    # The same derivative; its rounding differs in the last bits.
+    Phi = cs.jacobian(z_next, z, {"helper_options": {"ad_weight": 1.0, "ad_weight_sp": 1.0}})
+    return cs.Function("ekf_step", [z, u, p], [z_next, Phi],
                        ["z", "u", "p"], ["z_next", "Phi"])
 
 
@@ -314,10 +319,12 @@ class PersonEstimator:
             w = u + (w - u) * decay
         return Z
 
-    def transitions(self, mapped: cs.Function, Z: np.ndarray, U: np.ndarray,
+    def transitions(self, mapped, Z: np.ndarray, U: np.ndarray,
                     P: np.ndarray) -> np.ndarray:
         """Φ at each of n plan nodes through ``mapped`` (:attr:`step` mapped over n, built once
-        by its caller): Z (n, NZ), U (n, NA), P (n, np) -> (n, NZ, NZ)."""
+        by its caller: a casadi Function or a
+        :class:`~hneuro.solvers.buffered.BufferedFunction` of one): Z (n, NZ), U (n, NA),
+        P (n, np) -> (n, NZ, NZ)."""
         n = len(Z)
         _, Phi = mapped(Z.T, U.T, self.row(P).T)
         return np.asarray(Phi).reshape(NZ, n, NZ).transpose(1, 0, 2)
