@@ -337,6 +337,66 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _cmd_serve(args) -> int:
+    import logging
+    import signal
+
+    from hneuro.device.endpoint import check_endpoint
+    from hneuro.device.server import ControllerServer, serve
+    from hneuro.io.subject import load_subject
+    from hneuro.sim.closedloop import ClosedLoop
+
+    endpoint = check_endpoint(args.bind, option="--bind", allow_remote=args.allow_remote)
+    subject = load_subject(args.subject)
+    scenario = _scenario(args)
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
+                        format="hneuro serve: %(levelname)s: %(message)s")
+    _say_building(subject.name, scenario)
+    server = ControllerServer(ClosedLoop(subject, scenario))
+    stopping = []
+    signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
+    serve(server, endpoint, stop=lambda: bool(stopping),
+          on_bound=lambda e: print(f"serving {subject.name} on {e} (protocol "
+                                   f"{_protocol_version()}); Ctrl-C stops", flush=True))
+    print(f"served {server.swings} swing(s), refused {server.refusals} message(s)")
+    return 0
+
+
+def _protocol_version() -> int:
+    from hneuro.device.protocol import PROTOCOL_VERSION
+
+    return PROTOCOL_VERSION
+
+
+def _cmd_device_sim(args) -> int:
+    from hneuro.device.devicesim import DEVICE_FILE, fly
+    from hneuro.device.endpoint import check_endpoint
+    from hneuro.io.subject import load_subject
+    from hneuro.sim.closedloop import ClosedLoop
+
+    endpoint = check_endpoint(args.connect, option="--connect", allow_remote=args.allow_remote)
+    subject = load_subject(args.subject)
+    scenario = _scenario(args)
+    plant = load_subject(args.plant_subject) if args.plant_subject else None
+    print(f"building the device's plant for {(plant or subject).name} …", flush=True)
+    loop = ClosedLoop(subject, scenario, plant_subject=plant)
+    print(f"connecting to {endpoint} …", flush=True)
+    run = fly(loop, endpoint, say=lambda line: print(line, flush=True),
+              timeout_s=args.timeout)
+    out = run.save(args.out)
+    d = run.summary
+    lat = d["latency_s"]
+    ms = [("—" if lat[k] is None else f"{1e3 * lat[k]:.2f}") for k in ("p50", "p99", "max")]
+    print(f"{d['periods']} periods, {d['commands']} commands, {d['deadline_misses']} deadline "
+          f"miss(es), {d['refused']} refused; latency p50 {ms[0]} ms, p99 {ms[1]} ms, max "
+          f"{ms[2]} ms")
+    print(f"wrote {out} (summary.json, trajectory.csv, {DEVICE_FILE}, …)")
+    if d["watchdog"]["tripped"]:
+        print(f"hneuro: error: {d['watchdog']['message']}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def _cmd_examples(args) -> int:
     from hneuro.io.bundled import bundled
 
@@ -581,6 +641,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 help="what to do; hneuro COMMAND -h lists its options")
     _file_commands(sub)
     _loop_commands(sub)
+    _device_commands(sub)
     _calibration_commands(sub)
     _study_commands(sub)
     _output_commands(sub)
@@ -638,6 +699,59 @@ def _loop_commands(sub) -> None:
                            previous=_is_session),
                 help="session folder (session.json, steps.csv, steps/NNN/)", required=True)
     p.set_defaults(func=_cmd_walk)
+
+
+def _device_commands(sub) -> None:
+    """The controller behind a socket, and a simulated device that talks to it."""
+    from hneuro.device.protocol import DEFAULT_ENDPOINT
+
+    remote = ("allow an endpoint that is not loopback (127.0.0.1): the controller is then "
+              "reachable from other machines, unauthenticated")
+    p = sub.add_parser("serve", help="run the controller as a ZeroMQ server a device's loop "
+                                     "talks to (docs/device.md)")
+    _scenario_arguments(p, plant=False)
+    p.add_argument("--bind", default=DEFAULT_ENDPOINT, metavar="ENDPOINT",
+                   help=f"where to listen (default {DEFAULT_ENDPOINT}; tcp://127.0.0.1:* "
+                        "picks a free port and prints it)")
+    p.add_argument("--allow-remote", action="store_true", help=remote)
+    p.set_defaults(func=_cmd_serve)
+
+    p = sub.add_parser("device-sim", help="a simulated device: one swing against hneuro serve "
+                                          "in wall-clock time; a run folder plus device.csv")
+    _scenario_arguments(p, plant=True)
+    p.add_argument("--connect", default=DEFAULT_ENDPOINT, metavar="ENDPOINT",
+                   help=f"the server's endpoint (default {DEFAULT_ENDPOINT})")
+    p.add_argument("--allow-remote", action="store_true", help=remote)
+    p.add_argument("--timeout", type=float, default=60.0, metavar="SECONDS",
+                   help="how long to wait for the server's handshake (default 60 s)")
+    _out_folder(p, _Output("--out", "out", folder=True, kind="run folder", previous=_is_run),
+                help="run folder (summary.json, trajectory.csv, device.csv, ...)", required=True)
+    p.set_defaults(func=_cmd_device_sim)
+
+
+def _scenario_arguments(p: argparse.ArgumentParser, *, plant: bool) -> None:
+    """SUBJECT and the scenario's options of ``serve`` and ``device-sim`` (both sides must give
+    the same)."""
+    p.add_argument("subject", metavar="SUBJECT", help=_SUBJECT_HELP)
+    p.add_argument("--scenario", default=None, metavar="SCENARIO",
+                   help="scenario TOML file or bundled name (default: the device's loop); "
+                        "serve and device-sim must be given the same")
+    if plant:
+        p.add_argument("--plant-subject", default=None, metavar="PERSON",
+                       help="the person the plant simulates (default SUBJECT); a scenario "
+                            "[mismatch] applies to it")
+    p.add_argument("--safety", choices=SAFETY_FORMS, default=None,
+                   help="safety form (default: the scenario's [controller] safety)")
+    p.add_argument("--no-fatigue-cbf", action="store_true",
+                   help="drop the fatigue ZCBFs (μ_pf, μ_df ≥ μ₀) from the MPC")
+    p.add_argument("--solver", choices=SOLVERS, default=None, help=_solver_help(None))
+    p.add_argument("--no-disturbance", action="store_true",
+                   help="switch the scenario's disturbance off")
+    p.add_argument("--seed", type=int, default=None, metavar="SEED",
+                   help="draw random disturbance phases from this seed")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="set any scenario key (hneuro schema scenario), e.g. --set "
+                        "controller.latency=0.005; repeatable")
 
 
 def _calibration_commands(sub) -> None:

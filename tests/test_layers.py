@@ -1,6 +1,7 @@
 """The layer order, checked on the source: each stage imports only the stages before it.
 
     hneuro.io → hneuro.model → hneuro.control → hneuro.sim → hneuro.campaign
+                                                           ↘ hneuro.device (serve, device-sim)
                           ↘ hneuro.identification (a fit to a recording) ↗
                                                            ↘ hneuro.studies (the paper, the bench)
     hneuro.solvers: generic, imports nothing else of hneuro (the control stage uses it)
@@ -39,6 +40,9 @@ ALLOWED = {
 }
 # a campaign's identified model calibrates (sim) and identifies the trial's person
 ALLOWED["hneuro.campaign"] |= {"hneuro.identification"}
+# the controller behind a socket and a simulated device: beside the campaigns, above sim
+ALLOWED["hneuro.device"] = {f"hneuro.{s}" for s in ORDER[:4]} | {"hneuro.device",
+                                                                "hneuro.solvers"}
 HEAVY = ("pinocchio", "casadi", "proxsuite")
 
 
