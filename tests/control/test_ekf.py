@@ -181,3 +181,25 @@ def test_an_identifications_standard_errors_set_the_prior(tmp_path, example_syst
     with pytest.raises(ConfigError) as err:
         prior_std(replace(spec, identification=str(path)), example_system.numbers)
     assert err.value.key == "estimates"
+
+
+def test_the_transition_jacobian_is_the_derivative_of_the_step(loop):
+    """Φ (built by reverse mode) against central differences of z_next, at the filter's
+    start on the loop's first step, through the Function the filter calls."""
+    ekf = loop.ekf
+    loop._begin(None)
+    z = ekf.filter.z.copy()
+    u = np.clip(loop.controller.reference_guess(0, z[:16])[1][0, :6], ekf.system.u_min,
+                ekf.system.u_max)
+    p = ekf.row(loop.controller.parameters(0)[0])
+    z_next, Phi = (np.asarray(v) for v in ekf.step(z, u, p))
+    h = 1e-6
+    fd = np.empty((NZ, NZ))
+    for j in range(NZ):
+        e = np.zeros(NZ)
+        e[j] = h
+        fd[:, j] = (np.asarray(ekf.step(z + e, u, p)[0]).ravel()
+                    - np.asarray(ekf.step(z - e, u, p)[0]).ravel()) / (2 * h)
+    scale = np.maximum(np.abs(Phi), 1.0)
+    assert np.all(np.abs(Phi - fd) <= 1e-5 * scale), np.max(np.abs(Phi - fd) / scale)
+    assert np.all(np.isfinite(z_next))
