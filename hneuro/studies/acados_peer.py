@@ -31,6 +31,14 @@ express; so the slacks are extra inputs σ_k (one per soft row), the rows read c
 c − σ ≤ uc) as hard rows, and σ gets the L1 weights as a soft bound σ = 0 with zl = zu = w
 (σ < 0 only tightens the rows and costs, so the optimum has σ ≥ 0: the same NLP as ours).
 Time steps are 1 so acados's per-stage cost scaling leaves the cost as it is.
+
+Its QP solver runs to our RTI's targets (solvers/qp_hpipm.py): HPIPM to the same KKT residual
+target on all four residuals (``HPIPM_TOL``) with the same iteration cap (``HPIPM_MAX_ITER``),
+in acados's default mode (:data:`HPIPM_MODE`; ours runs HPIPM's robust mode, which broke
+acados's partial condensing). Each solve records acados's own ``time_tot`` (its C timer, without the
+Python wrapper's per-stage ``set``/``get`` calls) of the preparation and of the feedback phase
+beside the wall times measured around the wrapper's calls (``SolveStats.extra`` and
+:attr:`AcadosRtiSolver.solve_log`).
 """
 
 from __future__ import annotations
@@ -53,6 +61,7 @@ import numpy as np
 
 from hneuro.solvers.codegen import cache_dir
 from hneuro.solvers.description import FloatArray, Guess, OcpDescription
+from hneuro.solvers.qp_hpipm import HPIPM_MAX_ITER, HPIPM_TOL
 from hneuro.solvers.result import OcpSolution, SolveStats
 from hneuro.solvers.transcription import Transcription, shift_trajectory
 
@@ -66,6 +75,12 @@ LIBS = ("libblasfeo.so", "libhpipm.so", "libqpOASES_e.so.3.1", "libacados.so")
 CONDENSING = {"full": "FULL_CONDENSING_HPIPM", "partial": "PARTIAL_CONDENSING_HPIPM"}
 #: Same flags as the project's compiled casadi functions (solvers/codegen.py).
 COMPILE_FLAGS = "-O3 -march=native"
+#: acados's HPIPM mode: its default. Our RTI runs HPIPM's "robust" mode (solvers/qp_hpipm.py);
+#: acados's "ROBUST" with partial condensing at N = 20 (tolerance 1e-8, cap 150) ran 33 of the
+#: swing's ~35 feedback QPs to the cap and failed 27 steps (NaN, status 3; the same with its
+#: infinite bounds at 1e6 or 1e10 instead of BIG), where "BALANCE" failed none, 13 iterations
+#: median (experiments/bench/notes.md).
+HPIPM_MODE = "BALANCE"
 
 
 class AcadosUnavailable(RuntimeError):
@@ -182,11 +197,18 @@ class AcadosRtiSolver:
     solve after :meth:`reset`, and the solve after a failed QP, start from ``guess`` with
     ``init_sqp_iters`` / ``restart_sqp_iters`` full SQP-RTI iterations (as our RTI does);
     their time counts as preparation.
+
+    The QP: HPIPM with our RTI's tolerance ``qp_tol`` (all four residuals) and iteration cap
+    ``qp_iter_max``, in mode ``hpipm_mode``. Per solve, :attr:`solve_log` gets acados's own
+    ``time_tot`` [s] of the step's preparation (its SQP iterations and preparation phase,
+    summed) and feedback phase, their sum and the feedback's QP iterations (also in
+    ``SolveStats.extra``).
     """
 
     def __init__(self, desc: OcpDescription, *, condensing: str = "full",
                  cond_N: int | None = None, init_sqp_iters: int = 10,
-                 restart_sqp_iters: int = 1, qp_iter_max: int = 50, qp_tol: float = 1e-6,
+                 restart_sqp_iters: int = 1, qp_iter_max: int = HPIPM_MAX_ITER,
+                 qp_tol: float = HPIPM_TOL, hpipm_mode: str = HPIPM_MODE,
                  code_dir: str | Path | None = None, verbose: bool = False) -> None:
         if condensing not in CONDENSING:
             raise ValueError(f"condensing must be one of {tuple(CONDENSING)}, got {condensing!r}")
@@ -199,7 +221,10 @@ class AcadosRtiSolver:
         self.init_sqp_iters, self.restart_sqp_iters = int(init_sqp_iters), int(restart_sqp_iters)
         self.nu, self.ns, self.N = desc.nu, desc.n_soft, desc.N
         self.qp_tol = float(qp_tol)
-        ocp = self._ocp(at, qp_iter_max)
+        self.qp_iter_max, self.hpipm_mode = int(qp_iter_max), str(hpipm_mode)
+        #: one entry per :meth:`solve`: acados's own times [s] and the QP's iterations
+        self.solve_log: list[dict[str, float]] = []
+        ocp = self._ocp(at, self.qp_iter_max)
         self.solver = self._build(at, ocp, code_dir, verbose)
         self.reset()
 
@@ -254,7 +279,8 @@ class AcadosRtiSolver:
         if self.condensing == "partial":
             so.qp_solver_cond_N = self.cond_N
         so.qp_solver_iter_max = qp_iter_max
-        so.qp_tol = self.qp_tol  # HPIPM's four tolerances; ours (ProxQP eps_abs) is 1e-6
+        so.qp_tol = self.qp_tol  # HPIPM's four tolerances, as ours (res_g/b/d/m_max)
+        so.hpipm_mode = self.hpipm_mode
         so.tf = float(d.N)  # time steps 1: acados scales each stage cost by its time step
         so.print_level = 0
         so.ext_fun_compile_flags = COMPILE_FLAGS
@@ -353,6 +379,9 @@ class AcadosRtiSolver:
         self._restart = False
         self._prepared_P: FloatArray | None = None
         self._prep_time = 0.0
+        self._prep_own = 0.0  # acados's time_tot [s] of the prepared step's preparation
+        self._init_own = self._fb_own = 0.0  # of the last initialization, feedback [s]
+        self.start_time_tot_s = 0.0  # acados's own time of the last start [s]
         self._needs_shift = False
 
     def _set_iterate(self, X: FloatArray, U: FloatArray) -> None:
@@ -379,6 +408,10 @@ class AcadosRtiSolver:
         self.solver.options_set("rti_phase", phase)
         return int(self.solver.solve())
 
+    def _time_tot(self) -> float:
+        """acados's own time [s] of its last ``solve`` call (one phase, or one SQP iteration)."""
+        return float(np.ravel(self.solver.get_stats("time_tot"))[0])
+
     def initialize(self, x0: FloatArray, P: FloatArray, guess: Guess | None,
                    sqp_iters: int) -> int:
         """Iterate from ``guess`` (or a rollout with u = clip(0)): ``sqp_iters`` full SQP-RTI
@@ -389,13 +422,31 @@ class AcadosRtiSolver:
         self._set_params(P)
         self._set_x0(x0)
         status = 0
+        self._init_own = 0.0  # acados's own time of these iterations [s]
         for _ in range(sqp_iters):
             status = self._rti(0)
+            self._init_own += self._time_tot()
             if status != 0:
                 break
         self.X, self.U = self._get_iterate()
         self._needs_shift = False
         return status
+
+    def start(self, x0: Any, P: Any, guess: Guess | None = None) -> float:
+        """The first plan before the state is measured (the OcpSolver protocol), as our RTI's:
+        ``init_sqp_iters`` SQP-RTI iterations from ``guess`` for the expected x0 and P, then
+        the preparation phase for P, so that the first :meth:`solve` for P is a feedback only
+        (its preparation times are this preparation's, as for a step prepared in advance).
+        Returns the wall time [s]; acados's own time of it is ``self.start_time_tot_s``."""
+        t0 = time.perf_counter()
+        x, Pc = self._desc.check_x0(x0), self._desc.check_P(P)
+        if self.initialize(x, Pc, guess, self.init_sqp_iters) == 0:
+            self.prepare(Pc, shift=False)
+            self.start_time_tot_s = self._init_own + self._prep_own
+        else:  # no plan: the first solve initializes again, as after reset
+            self.X = self.U = None
+            self.start_time_tot_s = self._init_own
+        return time.perf_counter() - t0
 
     def prepare(self, P: Any, shift: bool | None = None) -> float:
         if self.X is None or self._restart:
@@ -410,15 +461,18 @@ class AcadosRtiSolver:
         self._needs_shift = False
         self._set_params(Pc)
         self._rti(1)
+        self._prep_own = self._time_tot()
         self._prepared_P = Pc.copy()
         self._prep_time = time.perf_counter() - t0
         return self._prep_time
 
     def feedback(self, x0: Any) -> tuple[int, float]:
-        """acados's feedback phase for the measured x0: (status, wall time [s])."""
+        """acados's feedback phase for the measured x0: (status, wall time [s]); its own
+        time_tot in ``self._fb_own``."""
         t0 = time.perf_counter()
         self._set_x0(self._desc.check_x0(x0))
         status = self._rti(2)
+        self._fb_own = self._time_tot()
         self._prepared_P = None
         self._needs_shift = True
         return status, time.perf_counter() - t0
@@ -436,11 +490,18 @@ class AcadosRtiSolver:
             self._restart = False
             self.initialize(x, Pc, guess, iters)
             prep = time.perf_counter() - t0 + self.prepare(Pc, shift=False)
+            prep_own = self._init_own + self._prep_own
         elif self._prepared_P is not None and np.array_equal(self._prepared_P, Pc):
-            prep = self._prep_time
+            prep, prep_own = self._prep_time, self._prep_own
         else:
             prep = self.prepare(Pc)
+            prep_own = self._prep_own
         status, fb = self.feedback(x)
+        qp_iter = np.ravel(self.solver.get_stats("qp_iter"))
+        own = {"time_tot_s": prep_own + self._fb_own, "time_tot_preparation_s": prep_own,
+               "time_tot_feedback_s": self._fb_own,
+               "qp_iter": float(qp_iter[-1]) if qp_iter.size else 0.0}
+        self.solve_log.append(own)
         X, UU = self._get_iterate()
         X[0] = x
         U = np.clip(UU[:, :self.nu], d.u_lb, d.u_ub)
@@ -450,10 +511,8 @@ class AcadosRtiSolver:
             self.X, self.U = X, UU
         self._restart = not ok
         stats = SolveStats(status=f"acados status {status}", success=ok,
-                           iterations=int(self.solver.get_stats("qp_iter")[-1])
-                           if ok else 0,
-                           preparation_time_s=prep, feedback_time_s=fb,
-                           extra={"time_tot_s": float(self.solver.get_stats("time_tot")[0])})
+                           iterations=int(own["qp_iter"]) if ok else 0,
+                           preparation_time_s=prep, feedback_time_s=fb, extra=dict(own))
         tr = self.tr
         return OcpSolution(X, U, S, stats, lambda: tr.total_cost(X, U, S, Pc))
 

@@ -1,16 +1,23 @@
-"""``hneuro bench``: per-step cost of Ipopt and RTI on the paper scenario, and a peer.
+"""``hneuro bench``: per-step cost of Ipopt and RTI on the paper scenario, the device's loop, peers.
 
-One process, one machine: for each horizon N the disturbed paper swing (robust ZCBFs) is run with
-Ipopt and with RTI; the table gives median and p95 per-step time, the real-time factor (per-step
-time / control step), the closed-loop outcome, and the largest toe-path gap between the two. The
-peer is do-mpc (optional ``bench`` extra) solving the very same OCP — same casadi dynamics (the
-RK4 interval map), stage and terminal costs and sub-step barrier rows with linear soft-constraint
-penalties — on the same plant for the first steps of the swing. The second peer is acados
-(:mod:`hneuro.studies.acados_peer`; ``make bench`` installs it into ``.venv/acados``): SQP-RTI with
-HPIPM on the same OCP, full and partial condensing, the whole disturbed swing at every N like
-ours, preparation and feedback timed apart. On the first step of each N the peers' solutions
-are cross-checked against our Ipopt's (u₀ and the predicted toe path). Speed is measured here,
-never in the test suite.
+One process, one machine: for each horizon N the disturbed paper swing (``scenarios/paper.toml``,
+the idealized loop) is run with Ipopt and with RTI; the tables give the median, p99 and largest
+per-step time (bench.json also keeps the p95), the real-time factor (median per-step time /
+control step), the closed-loop outcome, and the largest toe-path gap between the two. The
+device row runs the default scenario — the device's loop: late noisy sensing, the EKF, margins,
+RTI on HPIPM — and times what the device computes per period (``cycle_s``: the estimator, the
+solver's feedback and preparation, the margins) and between a measurement and its command
+(``latency_s``).
+
+The peer is do-mpc (optional ``bench`` extra) solving the very same OCP — same casadi dynamics
+(the RK4 interval map), stage and terminal costs and sub-step barrier rows with linear
+soft-constraint penalties — on the same plant for the first steps of the swing. The second peer
+is acados (:mod:`hneuro.studies.acados_peer`; ``make bench`` installs it into ``.venv/acados``):
+SQP-RTI with HPIPM on the same OCP, full and partial condensing, the whole disturbed swing at
+every N like ours, preparation and feedback timed apart, its QPs at our RTI's tolerance and
+iteration cap, timed both through its Python wrapper and by its own ``time_tot``. On the first
+step of each N the peers' solutions are cross-checked against our Ipopt's (u₀ and the predicted
+toe path). Speed is measured here, never in the test suite.
 """
 
 from __future__ import annotations
@@ -34,7 +41,7 @@ import numpy as np
 
 from hneuro.io.atomic import write_text_atomic
 from hneuro.io.bundled import subject_path
-from hneuro.io.scenario import NO_DISTURBANCE, Scenario, override
+from hneuro.io.scenario import NO_DISTURBANCE, Scenario, load_scenario, override
 from hneuro.io.subject import load_subject
 from hneuro.model.layout import Q
 from hneuro.model.plant import Plant
@@ -60,9 +67,18 @@ ACADOS_FULL_MAX_N = 40
 RUNS = (("ipopt", "ipopt", None), ("rti", "rti", "hpipm"), ("rti-condensed", "rti", "condensed"))
 
 
+#: The per-step statistics of bench.json's records, in ms: key -> percentile.
+STATS = (("median_ms", 50), ("p95_ms", 95), ("p99_ms", 99), ("max_ms", 100))
+
+
 def _stats_ms(x) -> dict[str, float]:
+    """Median, p95, p99 and largest of per-step times ``x`` [s], in ms (numpy's linear
+    interpolation between order statistics: a swing of ~35 steps has its p99 between its two
+    slowest); NaN for no steps."""
     x = 1e3 * np.asarray(x, float)
-    return {"median_ms": float(np.median(x)), "p95_ms": float(np.percentile(x, 95))}
+    if x.size == 0:
+        return {key: float("nan") for key, _ in STATS}
+    return {key: float(np.percentile(x, q)) for key, q in STATS}
 
 
 def _toe(result) -> np.ndarray:
@@ -268,6 +284,7 @@ def peer_acados(loop: ClosedLoop, condensing: str, ref: dict, log=print) -> dict
     ctl.solver = peer
     try:
         loop.run(progress=False)  # warm-up
+        peer.solve_log.clear()
         r = loop.run(progress=False)
     finally:
         ctl._built[key] = (ctl.problem, ours)
@@ -283,13 +300,44 @@ def peer_acados(loop: ClosedLoop, condensing: str, ref: dict, log=print) -> dict
         "iterations_median": s["iterations"]["median"],
         "feedback": _stats_ms(r["feedback_time_s"][:-1]),
         "preparation": _stats_ms(r["preparation_time_s"][:-1]),
+        **acados_own_times(peer.solve_log, len(step_t), peer.qp_iter_max),
+        **({"start_ms": 1e3 * float(s["start_time_s"]),
+            "own_start_time_tot_ms": 1e3 * peer.start_time_tot_s} if "start_time_s" in s else {}),
+        "qp_tol": peer.qp_tol, "qp_iter_max": peer.qp_iter_max, "hpipm_mode": peer.hpipm_mode,
         "first_step_vs_ipopt": check, "build_s": build_s}}
+
+
+def acados_own_times(log: list[dict], n_steps: int, qp_iter_max: int) -> dict[str, Any]:
+    """An acados row's fields from its solver's per-solve log (one entry per control step):
+    acados's own ``time_tot`` per step, of the preparation and of the feedback ([ms]
+    statistics), and how many feedback QPs ran to the iteration cap. ``n_steps``: the steps
+    the swing solved (ValueError if the log has another count: the times would not be the
+    swing's)."""
+    if len(log) != n_steps:
+        raise ValueError(f"acados logged {len(log)} solves for {n_steps} control steps")
+    return {"own_time_tot": {
+        "per_step": _stats_ms([e["time_tot_s"] for e in log]),
+        "preparation": _stats_ms([e["time_tot_preparation_s"] for e in log]),
+        "feedback": _stats_ms([e["time_tot_feedback_s"] for e in log])},
+        "qp_iter_cap_reached": int(sum(e["qp_iter"] >= qp_iter_max for e in log))}
+
+
+#: The scenario of the bench's paper rows (Ipopt, RTI, the peers): the paper's idealized loop.
+BENCH_SCENARIO = "paper"
 
 
 def _bench_scenario(N: int, solver: str = "ipopt", qp: str | None = None) -> Scenario:
     """The paper's scenario at horizon N with ``solver`` (RTI on the QP solver ``qp``)."""
-    return override(Scenario(), {"controller.horizon": N, "controller.solver": solver,
-                                 **({"controller.rti_qp": qp} if qp else {})})
+    return override(load_scenario(BENCH_SCENARIO),
+                    {"controller.horizon": N, "controller.solver": solver,
+                     **({"controller.rti_qp": qp} if qp else {})})
+
+
+def device_scenario(N: int) -> Scenario:
+    """The device row's scenario: the default (the device's loop) at horizon N, nothing else
+    changed — its solver, QP solver, safety form, sensing, estimator and margins are the
+    defaults'."""
+    return override(Scenario(), {"controller.horizon": N})
 
 
 def acados_rows(N: int, ref: dict) -> dict[str, dict]:
@@ -385,12 +433,22 @@ class OurRun:
 
 def _bench_header(horizons, peer: bool, peer_steps: int) -> dict[str, Any]:
     """``bench.json``'s first fields: the machine with the load at the start, the settings."""
-    base = Scenario().controller
+    base = load_scenario(BENCH_SCENARIO).controller
     return {
         "machine": machine_info() | {"start": moment()},
-        "settings": {"subject": "example", "scenario": "paper (default)", "safety": base.safety,
+        "settings": {"subject": "example", "scenario": BENCH_SCENARIO, "safety": base.safety,
                      "dt_s": base.dt_s, "horizons": [int(n) for n in horizons], "peer": peer,
-                     "peer_steps": peer_steps}}
+                     "peer_steps": peer_steps, "device": device_settings(device_scenario(20))}}
+
+
+def device_settings(sc: Scenario) -> dict[str, Any]:
+    """What the device row's loop is (bench.json ``settings.device``; not its horizon)."""
+    c, sen = sc.controller, sc.sensing
+    return {"scenario": "default", "solver": c.solver, "qp": c.rti_qp, "safety": c.safety,
+            "estimator": sc.estimator.kind, "margin_kappa": c.margin_kappa,
+            "sensing": {"q_noise_rad": sen.q_noise_rad, "dq_noise_rad_s": sen.dq_noise_rad_s,
+                        "delay_s": sen.delay_s},
+            "disturbed": sc.disturbance.enabled}
 
 
 def _acados_available(results: dict, log) -> bool:
@@ -416,7 +474,53 @@ def _swing_row(solver: str, N: int, dt_s: float, r: RunResult) -> dict[str, Any]
             "reached_target": s["reached_target"], "solver_failures": s["solver_failures"],
             "iterations_median": s["iterations"]["median"],
             "feedback": _stats_ms(r["feedback_time_s"][:-1]),
-            "preparation": _stats_ms(r["preparation_time_s"][:-1])}
+            "preparation": _stats_ms(r["preparation_time_s"][:-1]),
+            # the first plan, before toe-off, where the run prepares it there (not a step)
+            **({"start_ms": 1e3 * float(s["start_time_s"])} if "start_time_s" in s else {})}
+
+
+def device_row(N: int, dt_s: float, r: RunResult) -> dict[str, Any]:
+    """The device row of ``bench.json`` from a measured swing of :func:`device_scenario`: per
+    step [ms] the device's whole work of the period (``cycle``, also ``per_step``), the latency
+    from a measurement to its command (``latency``), the solver's part (``solve``, with its
+    preparation and feedback), how many steps' cycle ran past the control step ``dt_s`` [s] and
+    past half of it, the first step apart, the first plan's time before toe-off where the run
+    reports it (``start_time_s``) and the swing's outcome. The last entry of a swing's columns
+    (the final state's) has no step."""
+    try:
+        cycle = np.asarray(r["cycle_s"][:-1], float)
+        latency = np.asarray(r["latency_s"][:-1], float)
+    except KeyError as exc:
+        raise RuntimeError(f"the device row needs the run's {exc} column (the device's timing "
+                           "per step), which this hneuro's runs do not record") from exc
+    step_t = np.asarray(r["solve_time_s"][:-1], float)
+    s = r.summary
+    return {"N": N, "steps": int(cycle.size), "per_step": _stats_ms(cycle),
+            "cycle": _stats_ms(cycle), "latency": _stats_ms(latency), "solve": _stats_ms(step_t),
+            "preparation": _stats_ms(r["preparation_time_s"][:-1]),
+            "feedback": _stats_ms(r["feedback_time_s"][:-1]),
+            "cycle_over_period": int(np.sum(cycle > dt_s)),
+            "cycle_over_half_period": int(np.sum(cycle > 0.5 * dt_s)),
+            "first_step": {"cycle_ms": 1e3 * float(cycle[0]) if cycle.size else float("nan"),
+                           "latency_ms": 1e3 * float(latency[0]) if latency.size
+                           else float("nan")},
+            "real_time_factor": float(np.median(cycle) / dt_s) if cycle.size else float("nan"),
+            **({"start_ms": 1e3 * float(s["start_time_s"])} if "start_time_s" in s else {}),
+            **{k: s[k] for k in ("latency_mode", "deadline_misses") if k in s},
+            "collided": s["collided"], "min_clearance_mm": 1e3 * s["min_clearance_m"],
+            "reached_target": s["reached_target"], "solver_failures": s["solver_failures"],
+            "iterations_median": s["iterations"]["median"]}
+
+
+def _run_device(subject, N: int, log) -> dict[str, Any]:
+    """The device row at horizon N: one warm-up swing, one measured (:func:`device_row`)."""
+    sc = device_scenario(N)
+    loop = ClosedLoop(subject, sc)
+    loop.run(progress=False)  # warm-up: compiled code loaded, caches filled
+    r = loop.run(progress=False)
+    row = device_row(N, sc.controller.dt_s, r)
+    log(_fmt_device(row))
+    return row
 
 
 def _run_ours(subject, N: int, log) -> dict[str, OurRun]:
@@ -550,9 +654,11 @@ def _run_bench(out_dir: str | Path, horizons, peer: bool, peer_steps: int, log) 
     results = _bench_header(horizons, peer, peer_steps)
     t_start = time.perf_counter()
     acados_ok = _acados_available(results, log) if peer else False
+    device: list[dict[str, Any]] = []
     for N in horizons:
         runs = _run_ours(subject, N, log)
         rows += [run.row for run in runs.values()]
+        device.append(_run_device(subject, N, log))
         _compare_rti_with_ipopt(runs, N, log)
         # the peers' first-step reference: the acados peer's at every N, do-mpc's at N = 20
         ref = first_step_ipopt(runs["ipopt"].loop) if peer and (acados_ok or N == 20) else None
@@ -563,6 +669,7 @@ def _run_bench(out_dir: str | Path, horizons, peer: bool, peer_steps: int, log) 
             if res is not None:
                 results["peer_do_mpc_N20"] = res
     results["rows"] = rows
+    results["device_rows"] = device
     results["growth"] = _growth(rows, log)
     results["machine"]["end"] = moment()
     results["machine"]["wall_time_s"] = round(time.perf_counter() - t_start, 1)
@@ -600,13 +707,22 @@ def _pick(rows: list[dict], N: int, solver: str, variant: str | None) -> dict | 
     return None
 
 
+def _spread(st: dict | None) -> str:
+    """A per-step record as 'median / p99 / max ms'; a bench.json from before p99 and max
+    were recorded gives 'median / p95 ms' (its settings line says so)."""
+    if st is None:
+        return "–"
+    if "p99_ms" not in st:
+        return f"{_ms(st['median_ms'])} / {_ms(st['p95_ms'])} ms"
+    return f"{_ms(st['median_ms'])} / {_ms(st['p99_ms'])} / {_ms(st['max_ms'])} ms"
+
+
 def _cell(row: dict | None, split: bool = False, missing: str = "–") -> str:
-    """'median / p95 ms', with the preparation + feedback medians if ``split`` and the
-    fallbacks (steps whose solve failed) if any."""
+    """'median / p99 / max ms' (:func:`_spread`), with the preparation + feedback medians if
+    ``split`` and the fallbacks (steps whose solve failed) if any."""
     if row is None:
         return missing
-    st = row["per_step"]
-    out = f"{_ms(st['median_ms'])} / {_ms(st['p95_ms'])} ms"
+    out = _spread(row["per_step"])
     if split:
         out += f" ({_ms(row['preparation']['median_ms'])} + {_ms(row['feedback']['median_ms'])})"
     if row["solver_failures"]:
@@ -632,7 +748,8 @@ def _has_acados(results: dict) -> bool:
 
 def speed_table(results: dict) -> str:
     """The per-step table of a bench run (markdown, no trailing newline): per horizon N the
-    median / p95 controller time per step [ms] of each solver over the whole disturbed swing;
+    median / p99 / max controller time per step [ms] of each solver over the whole disturbed
+    swing;
     with the acados peer, its two condensings and our RTI's median over acados partial's."""
     rows = results["rows"]
     acados = _has_acados(results)
@@ -649,6 +766,82 @@ def speed_table(results: dict) -> str:
             ratio = None if part is None else part.get("ours_rti_over_acados")
             cells.append("–" if ratio is None else f"{ratio:.2f}×")
         lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def device_table(results: dict) -> str:
+    """The device rows (markdown, no trailing newline; "" for a bench.json without them): per
+    horizon N, median / p99 / max [ms] of the device's whole work per period (cycle), of the
+    latency from a measurement to its command and of the solver's part, the steps whose
+    cycle ran past the control step and past half of it, the first step's cycle and the
+    swing's outcome."""
+    device = results.get("device_rows")
+    if not device:
+        return ""
+    dt_ms = 1e3 * results.get("settings", {}).get("dt_s", float("nan"))
+    head = ["N", "cycle (the period's work)", "latency (measurement → command)",
+            "solver (prep + feedback)", f"cycles > {dt_ms:g} ms", f"cycles > {dt_ms / 2:g} ms",
+            "first step's cycle", "first plan, before toe-off", "collided",
+            "min clearance [mm]", "fallbacks"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in sorted(device, key=lambda r: r["N"]):
+        solver = (_spread(r["solve"]) + f" ({_ms(r['preparation']['median_ms'])} + "
+                  f"{_ms(r['feedback']['median_ms'])})")
+        lines.append("| " + " | ".join([
+            str(r["N"]), _spread(r["cycle"]), _spread(r["latency"]), solver,
+            f"{r['cycle_over_period']} of {r['steps']}",
+            f"{r['cycle_over_half_period']} of {r['steps']}",
+            f"{_ms(r['first_step']['cycle_ms'])} ms",
+            f"{_ms(r['start_ms'])} ms" if "start_ms" in r else "–",
+            "yes" if r["collided"] else "no",
+            f"{r['min_clearance_mm']:+.2f}", str(r["solver_failures"])]) + " |")
+    return "\n".join(lines)
+
+
+def _device_lines(results: dict) -> list[str]:
+    """The device section's text before its table (markdown lines; none without rows)."""
+    if not results.get("device_rows"):
+        return []
+    d = results.get("settings", {}).get("device")
+    what = ("the default scenario" if not d else
+            f"the default scenario: {d['solver'].upper()} on {d['qp']}, safety form "
+            f"`{d['safety']}`, estimator `{d['estimator']}`, margins κ = {d['margin_kappa']:g}, "
+            f"joint encoders with noise {d['sensing']['q_noise_rad']:g} rad and "
+            f"{d['sensing']['dq_noise_rad_s']:g} rad/s, "
+            f"{1e3 * d['sensing']['delay_s']:g} ms late")
+    return [f"The device's loop ({what}): one disturbed swing per N after a warm-up swing. "
+            "The cycle is everything the device computes per period (the estimator's update "
+            "and prediction, the solver's feedback and next preparation, the margins); the "
+            "latency is the part between a measurement and its command (the estimator's "
+            "update and the solver's feedback). Times are median / p99 / max per step; the "
+            "first step's cycle is also given apart, and the first plan's preparation before "
+            "toe-off, which is not a step's."]
+
+
+def acados_time_table(results: dict) -> str:
+    """acados's two times per row (markdown, no trailing newline; "" without acados rows):
+    per step, median / p99 / max [ms] through its Python wrapper (what the bench's other
+    tables give) and by its own ``time_tot``, the feedback phase's medians of both, and its
+    QP settings (tolerance, iteration cap, how many feedback QPs reached it)."""
+    rows = [r for r in results["rows"] if r["solver"] == "acados"]
+    if not rows:
+        return ""
+    head = ["N", "condensing", "through the Python wrapper (prep + feedback)",
+            "acados's own time_tot (prep + feedback)", "QP tolerance, iteration cap",
+            "QPs at the cap"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in sorted(rows, key=lambda r: (r["N"], r["condensing"])):
+        own = r.get("own_time_tot")
+        wrapper = (_spread(r["per_step"]) + f" ({_ms(r['preparation']['median_ms'])} + "
+                   f"{_ms(r['feedback']['median_ms'])})")
+        mine = "not recorded" if own is None else (
+            _spread(own["per_step"]) + f" ({_ms(own['preparation']['median_ms'])} + "
+            f"{_ms(own['feedback']['median_ms'])})")
+        qp = ("not recorded" if "qp_tol" not in r
+              else f"{r['qp_tol']:g}, {r['qp_iter_max']}")
+        lines.append("| " + " | ".join([
+            str(r["N"]), r["condensing"], wrapper, mine, qp,
+            str(r.get("qp_iter_cap_reached", "–"))]) + " |")
     return "\n".join(lines)
 
 
@@ -705,10 +898,12 @@ def _settings_line(results: dict) -> str:
     if not st:
         return "Settings: not recorded in this bench.json."
     peers = "with the peers" if st["peer"] else "without the peers (`--no-peer`)"
+    spread = ("median / p99 / max" if all("p99_ms" in r["per_step"] for r in results["rows"])
+              else "median / p95 (this bench.json has no p99 or max)")
     return (f"Subject `{st['subject']}`, {st['scenario']} scenario, safety form "
             f"`{st['safety']}`, control step {1e3 * st['dt_s']:g} ms, horizons "
             f"{', '.join(map(str, st['horizons']))}, {peers}. Each row is the whole disturbed "
-            "swing after one warm-up swing; times are median / p95 controller time per step.")
+            f"swing after one warm-up swing; times are {spread} controller time per step.")
 
 
 def _growth_lines(results: dict) -> list[str]:
@@ -726,6 +921,11 @@ def _peer_lines(results: dict) -> list[str]:
         out.append(f"acados: skipped ({ac['skipped']}).")
     checks = [r for r in results["rows"] if r["solver"] == "acados"]
     if checks:
+        out += ["", "acados per step, through its Python wrapper (the per-step table's times: "
+                "the wrapper's per-stage `set` and `get` calls included) and by its own C "
+                "timer, `time_tot` (the preparation's SQP iterations and phase plus the "
+                "feedback phase); its HPIPM at our RTI's QP tolerance and iteration cap:", "",
+                acados_time_table(results)]
         out += ["", "acados's first step against our Ipopt's (tolerances: "
                 f"|Δu₀| ≤ {CROSS_CHECK_U0_TOL:g}, toe path ≤ {CROSS_CHECK_TOE_MM:g} mm):", "",
                 "| N | condensing | max abs Δu₀ | toe path gap [mm] | agrees | Δu₀ to our GN-SQP "
@@ -761,7 +961,11 @@ def bench_report(results: dict) -> str:
              "Generated from `bench.json` by `hneuro.studies.bench.bench_report`; do not edit "
              "(prose goes in notes.md).", "", _settings_line(results), "",
              *machine_lines(results), "", "## Per-step time", "", speed_table(results), "",
-             *_growth_lines(results), "", "## Outcome per row", "", outcome_table(results)]
+             *_growth_lines(results)]
+    if results.get("device_rows"):
+        lines += ["", "## The device's loop", "", *_device_lines(results), "",
+                  device_table(results)]
+    lines += ["", "## Outcome per row", "", outcome_table(results)]
     peers = _peer_lines(results)
     while peers and not peers[0]:  # the section's own blank line is there already
         peers.pop(0)
@@ -773,10 +977,16 @@ def bench_report(results: dict) -> str:
 def docs_speed_block(path: str | Path, source: str = COMMITTED_BENCH) -> str:
     """docs/speed.md's generated block from the bench.json at ``path`` (``source`` is the name
     the opening marker gives it): the markers, the settings, machine and load lines, the
-    per-step table and the growth line. No trailing newline."""
+    per-step table, the growth line, and where the bench.json has them the device rows and
+    acados's two times. No trailing newline."""
     results = json.loads(Path(path).read_text())
     body = [_settings_line(results), "", *machine_lines(results), "", speed_table(results), "",
             *_growth_lines(results)]
+    if results.get("device_rows"):
+        body += ["", *_device_lines(results), "", device_table(results)]
+    if _has_acados(results):
+        body += ["", "acados per step through its Python wrapper and by its own `time_tot`:", "",
+                 acados_time_table(results)]
     return "\n".join([GENERATED_OPEN.format(source=source), *body, GENERATED_CLOSE])
 
 
@@ -805,10 +1015,19 @@ def update_docs_speed(docs: str | Path, path: str | Path, source: str = COMMITTE
 def _fmt(row: dict) -> str:
     step = row["per_step"]
     name = row["solver"] + (f"/{row['qp']}" if "qp" in row else "")
-    return (f"{name:>13} N={row['N']:>3}: per step median {step['median_ms']:8.2f} ms, p95"
-            f" {step['p95_ms']:8.2f} ms, real-time factor "
+    return (f"{name:>13} N={row['N']:>3}: per step median {step['median_ms']:8.2f} ms, p99"
+            f" {step['p99_ms']:8.2f} ms, max {step['max_ms']:8.2f} ms, real-time factor "
             f"{row['real_time_factor']:.3f}; collided={row['collided']} clearance "
             f"{row['min_clearance_mm']:+.2f} mm, failures {row['solver_failures']}")
+
+
+def _fmt_device(row: dict) -> str:
+    c, lat = row["cycle"], row["latency"]
+    return (f"       device N={row['N']:>3}: cycle median {c['median_ms']:8.2f} ms, p99 "
+            f"{c['p99_ms']:8.2f} ms, max {c['max_ms']:8.2f} ms (first step "
+            f"{row['first_step']['cycle_ms']:.1f} ms); latency median {lat['median_ms']:.2f} "
+            f"ms, p99 {lat['p99_ms']:.2f} ms, max {lat['max_ms']:.2f} ms; cycles over the "
+            f"period {row['cycle_over_period']} of {row['steps']}; collided={row['collided']}")
 
 
 if __name__ == "__main__":  # the acados peer's own process: --acados-rows N REF_PICKLE OUT_JSON

@@ -55,6 +55,27 @@ def test_shim_variables_point_into_the_target(tmp_path):
     assert env["LD_LIBRARY_PATH"].split(":")[0] == str(tmp_path / "acados" / "install" / "lib")
 
 
+def test_the_peers_qp_runs_to_the_controllers_rti_qp_targets():
+    """A fair peer: acados's HPIPM gets by default the KKT tolerance (all four residuals) and
+    the iteration cap of the HPIPM QP the controller's RTI builds (checked without acados: on
+    the QP solver options of a toy OCP's RTI made as the controller makes it)."""
+    import inspect
+
+    from hneuro.control.controller import make_solver
+    from hneuro.solvers.qp_hpipm import HPIPM_MAX_ITER, HPIPM_TOL
+    from hneuro.solvers.toys import van_der_pol
+
+    settings = Scenario().controller
+    assert settings.solver == "rti" and settings.rti_qp == "hpipm"
+    ours = make_solver("rti", van_der_pol(x2_min=-0.6), settings, compiled=False)
+    hpipm = ours.qp._opts["hpipm"]
+    peer = inspect.signature(acados_peer.AcadosRtiSolver.__init__).parameters
+    tol = {hpipm[k] for k in ("res_g_max", "res_b_max", "res_d_max", "res_m_max")}
+    assert tol == {peer["qp_tol"].default} == {HPIPM_TOL}
+    assert peer["qp_iter_max"].default == hpipm["iter_max"] == HPIPM_MAX_ITER
+    assert peer["hpipm_mode"].default == acados_peer.HPIPM_MODE  # acados's own (see there)
+
+
 def _require_acados():
     reason = acados_peer.why_unavailable()  # loads nothing (see below)
     if reason:
