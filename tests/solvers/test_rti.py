@@ -8,7 +8,7 @@ import pytest
 from hneuro.solvers.ipopt import IpoptSolver
 from hneuro.solvers.qp_common import SOLVED
 from hneuro.solvers.rti import RtiSolver
-from hneuro.solvers.toys import van_der_pol
+from hneuro.solvers.toys import double_integrator, van_der_pol
 
 X0, P = np.array([1.5, 0.5]), np.array([1.0])
 
@@ -142,18 +142,24 @@ def _prepared(backend, d, X, U):
     return rti
 
 
-def test_hpipm_qp_step_equals_the_condensed_one():
+@pytest.mark.parametrize("toy, dx0", [("vdp", (0.0, 0.0)), ("vdp", (0.05, -0.1)),
+                                      ("di", (0.05, -0.1))])
+def test_hpipm_qp_step_equals_the_condensed_one(toy, dx0):
     """The same QP (soft path rows active, input bounds active) solved in HPIPM's stage form and
-    in the condensed form gives the same step: the backends differ only in how they solve it."""
-    d = van_der_pol(x2_min=-0.6)
+    in the condensed form gives the same step: the backends differ only in how they solve it.
+    With dx_0 ≠ 0 too: HPIPM's QP has no dx_0, whose terms move into stage 0's row bounds and
+    its gradient (the double integrator's residual on the interval's end couples dx_0 with
+    du_0; without a path row: the condensed ProxQP QP did not converge on its soft rows)."""
+    d = van_der_pol(x2_min=-0.6) if toy == "vdp" else double_integrator(p_max=None)
     X = np.tile(X0, (d.N + 1, 1))  # a plan far from optimal: large steps, rows active
     U = np.zeros((d.N, d.nu))
+    dx0 = np.array(dx0)
     steps = {}
     for backend in ("condensed", "hpipm"):
         rti = _prepared(backend, d, X, U)
-        out = rti.qp.solve(np.zeros(d.nx))
+        out = rti.qp.solve(dx0)
         assert out.ok, out.status
-        steps[backend] = rti.qp.step(out, np.zeros(d.nx))
+        steps[backend] = rti.qp.step(out, dx0)
     a, b = steps["condensed"], steps["hpipm"]
     assert np.abs(a.dU).max() > 0.1  # a real step, not a fixed point
     np.testing.assert_allclose(b.dU, a.dU, atol=1e-6)
