@@ -72,6 +72,7 @@ nav:
       - Reading the figures: figures.md
       - Safety forms: safety-forms.md
       - From Python: python.md
+      - The controller behind a socket: device.md
   - Reference:
       - Configuration: configuration.md
       - Python API: api.md

@@ -69,3 +69,20 @@ def test_the_guide_shows_the_declared_schema():
     assert m["block"] == P.schema_markdown(), (
         "docs/device.md's message tables are stale: paste "
         "python -c 'from hneuro.device.protocol import schema_markdown as s; print(s())'")
+
+
+def test_the_guide_lists_device_csv_and_its_client_runs(capsys):
+    """docs/device.md's columns of device.csv, and its minimal client against a real server
+    (tests/test_docs.py checks its output too)."""
+    from hneuro.device.devicesim import DEVICE_COLUMNS
+    from tests.docs_blocks import file_blocks
+
+    text = DOCS.read_text(encoding="utf-8")
+    for name, unit, meaning in DEVICE_COLUMNS:
+        assert f"| `{name}` | {unit} | {meaning} |" in text
+    client = [b for b in file_blocks(DOCS, DOCS.parents[1]) if b.lang == "python"]
+    assert len(client) == 1
+    exec(compile(client[0].code, client[0].where, "exec"), {"__name__": "__docs__"})
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[:2] == ["ready", "started"] and printed[-1] == "out of order: seq 3 after 3"
+    assert [line.split()[:2] for line in printed[2:5]] == [["command", str(k)] for k in (1, 2, 3)]
