@@ -355,7 +355,7 @@ def test_every_folder_command_has_force():
     with_out = {name for name, a in _options() if a.metavar == "FOLDER" and a.option_strings}
     with_force = {name for name, a in _options() if "--force" in a.option_strings}
     assert with_out == with_force == {"run", "walk", "calibrate", "identify",
-                                          "paper", "bench", "campaign", "plot"}
+                                          "paper", "bench", "campaign", "plot", "device-sim"}
 
 
 def _hand_recording(folder: Path, *, excites=("muscles.kf.tau_max_Nm",)) -> Path:
