@@ -139,6 +139,7 @@ class MpcController:
 
         self._build = build
         self._built: dict[Structure, tuple[MpcProblem, OcpSolver]] = {}
+        self._predictors: dict[Structure, object] = {}  # per OCP structure (ahead)
         self.problem, self.solver = self._structure(self._flags(safety or c.safety).structure)
         n_steps = int(np.ceil(scenario.time_limit / self.dt)) + 1
         self.P_all = np.zeros((n_steps + self.N, self.problem.layout.size))
@@ -162,6 +163,8 @@ class MpcController:
         """The OCP and solver of a structure (robust-relaxed's ω, backing rows), built once."""
         if structure not in self._built:
             self._built[structure] = self._build(structure)
+            self._predictors[structure] = self._built[structure][0].predictor()
+        self._predictor = self._predictors[structure]
         return self._built[structure]
 
     # ------------------------------------------------------------ parameters
@@ -321,6 +324,15 @@ class MpcController:
         initial SQP iterations then happen here, not inside step 0. Call it after
         :meth:`reset`; returns its wall time [s]."""
         return self.solver.start(s0, self.parameters(0), self.reference_guess(0, s0))
+
+    def ahead(self, k: int, s: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
+        """The state s (16,) carried forward by the model over h [s] (0 ≤ h < Δt) under the
+        held input u (6,), with step k's parameters: what the plan of a command that takes
+        effect h after its measurement starts from (latency compensation). h = 0: s itself."""
+        if h <= 0.0:
+            return s
+        x = np.asarray(self._predictor(s, u, self.parameters(k)[0], h)).ravel()
+        return x if np.all(np.isfinite(x)) else s
 
     def held_input(self) -> np.ndarray | None:
         """The last plan's next input, within bounds (None before a first plan): what the

@@ -121,6 +121,26 @@ class MpcProblem:
         return cs.Function("rk4", [x, u, p], [x_end, X_sub], ["x", "u", "p"],
                            ["x_end", "X_sub"])
 
+    def predictor(self) -> cs.Function:
+        """The model carried forward over a time h [s] up to an interval under a held
+        actuator input: (x, u (6), p, h) -> x(h), RK4 in the OCP's number of sub-steps (so no
+        coarser than its own; h = Δt is its interval) — latency compensation: where the leg
+        will be when a command computed now takes effect."""
+        desc = self.description
+        n_sub = desc.n_sub
+        x, u, p = cs.SX.sym("x", NS), cs.SX.sym("u", NA), cs.SX.sym("p", self.layout.size)
+        h = cs.SX.sym("h")
+        u_all = cs.vertcat(u, cs.DM.ones(N_BARRIERS)) if self.relaxed else u
+        hs, xk = h / n_sub, x
+        for _ in range(n_sub):
+            k1 = desc.ode(xk, u_all, p, 0.0)
+            k2 = desc.ode(xk + 0.5 * hs * k1, u_all, p, 0.0)
+            k3 = desc.ode(xk + 0.5 * hs * k2, u_all, p, 0.0)
+            k4 = desc.ode(xk + hs * k3, u_all, p, 0.0)
+            xk = xk + (hs / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        return cs.Function("predict", [x, u, p, h], [xk], ["x", "u", "p", "h"],
+                           ["x_h"]).expand()
+
 
 @dataclass(frozen=True)
 class OcpSymbols:

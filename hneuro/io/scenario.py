@@ -189,6 +189,7 @@ class ControllerSettings:
     observer_time_constant_s: float = _CTL["observer_time_constant_s"]  # [s]; 0: no observer
     margin_kappa: float = _CTL["margin_kappa"]  # κ of the estimator's margins; 0: none
     latency: str | float = _CTL["latency"]  # "none" | "measured" | fixed [s]
+    latency_compensation: bool = _CTL["latency_compensation"]  # plan from t + latency
     tunable_lambda: float = _CTL["tunable_lambda"]
     relaxed_weight: float = _CTL["relaxed_weight"]
     robust_slack_weight: float = _CTL["robust_slack_weight"]

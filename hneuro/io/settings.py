@@ -537,6 +537,14 @@ SCENARIO = Schema("scenario", "Scenario file", (
             "deadline misses counted) or a fixed time [s]", "none",
             Bounds(0.0, 0.2, open_hi=True), choices=LATENCY_MODES,
             rule="a fixed latency < controller.dt_s"),
+    # A command computed from a measurement at t reaches the plant at t + latency: the plan
+    # starts from the measured state carried forward over the latency the device expects (the
+    # fixed one; with "measured", the median of the last steps' latencies) under the input the
+    # plant still holds. Without it, 10 ms of latency collided in 47 of 300 mismatched people
+    # against 0 without latency (experiments/latency).
+    Setting("controller.latency_compensation", "boolean", "-",
+            "plan from the measured state predicted over the expected latency (the previous "
+            "input held)", True),
     Setting("controller.tunable_lambda", "number", "1",
             "robust-tunable: robust term weighted by exp(−λ h/h_ref)", 5.0, NONNEG),
     Setting("controller.relaxed_weight", "number", "1",

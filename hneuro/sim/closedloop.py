@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import functools
 import time
+from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -46,7 +47,7 @@ from hneuro.io.scenario import (
     SensingSpec,
 )
 from hneuro.io.subject import Subject
-from hneuro.model.layout import MU, A, Q, fatigue_of, pack_state
+from hneuro.model.layout import MU, NA, A, Q, fatigue_of, pack_state
 from hneuro.model.obstacle import ObstacleShape
 from hneuro.model.people import People
 from hneuro.model.plant import Plant, PlantDiverged, PlantStep
@@ -64,9 +65,11 @@ __all__ = ["ClosedLoop", "RunResult", "StepTiming", "SwingStart", "apply_period"
 # speed as alone. Every swing runs with one BLAS thread (the caller's setting is restored).
 BLAS_THREADS = 1
 STOP_TOLERANCE_M2 = 1e-4  # the paper's stopping rule ‖z − z_d‖² ≤ 1e-4, at the landing point
+LATENCY_WINDOW = 10  # steps whose felt latency a "measured" loop expects (their median)
 # [controller] keys a built controller takes as parameters (the rest shape its OCP or solver)
 PARAMETER_CONTROLLER_KEYS = ("safety", "fatigue_cbf", "gamma_obstacle", "gamma_fatigue",
-                             "observer_time_constant_s", "margin_kappa", "latency")
+                             "observer_time_constant_s", "margin_kappa", "latency",
+                             "latency_compensation")
 
 
 def structure_key(scenario: Scenario) -> str:
@@ -173,6 +176,10 @@ class ClosedLoop:
                                 true_leg=self.system.leg)
         self._structure = structure_key(sc)
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # observer's step
+        # the input the plant holds until the next command takes effect, and the latencies
+        # the plant felt lately (what latency compensation expects, "measured")
+        self._u_held = np.zeros(NA)
+        self._felt: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self.configure(sc)
 
     # ------------------------------------------------------------ configure
@@ -284,6 +291,8 @@ class ClosedLoop:
         else:
             self.open_loop.reset(believed[A], believed[MU])
         self._last = None  # the observer's previous step
+        # until step 0's command: in stance the device drove the activations it believes in
+        self._u_held = believed[A].copy()
         return ctl.start(believed)
 
     @_one_blas_thread
@@ -313,11 +322,11 @@ class ClosedLoop:
                    unit="step", disable=(None if progress is None else not progress),
                    leave=False)
         halved_before = ctl.solver.counters()["halved_steps"]
-        u_prev = plant.state[A].copy()  # in stance the device drove the initial activations
         late_by = 0.0  # [s] how late this step's work starts (the last ones overran)
         for k in range(n_max):
             s = plant.state.copy()  # the truth
             q, dq, late = self.sensor.measure()
+            u_prev = self._u_held  # what the plant holds until this step's command
             u_held = ctl.held_input()  # what the device applies if this command comes late
             t0 = time.perf_counter()
             s_ctl, d = self.decide(k, q, dq, late)
@@ -327,6 +336,7 @@ class ClosedLoop:
             timing = step_timing(self.scenario.controller.latency, ctl.dt, t_command - t0,
                                  t_done - t0, late_by)
             late_by = timing.late_by_next
+            self._felt.append(timing.applied)
             toe_pred = self.predicted_toe(d)
             rec.step(k * ctl.dt, s, s_ctl, d, toe_pred, timing)
             if on_step is not None:
@@ -337,7 +347,6 @@ class ClosedLoop:
             except PlantDiverged as exc:
                 error = f"{exc} at control step {k}; the run stopped there"
                 break
-            u_prev = d.u
             self.sensor.record(step.samples)
             # ω: the controller's nominal model run from what it believed at the step's start
             self.omega.update(s_ctl, d.u, p_k, step.samples)
@@ -363,7 +372,22 @@ class ClosedLoop:
         update and the solver's feedback — the latency a device feels. Returns the belief the
         controller worked from and its decision (``d.u`` within bounds)."""
         s_ctl = self._belief(q, dq, late)
-        return s_ctl, self.controller.step(k, s_ctl)
+        x0 = s_ctl
+        h = self.expected_latency()
+        if h > 0.0 and self.scenario.controller.latency_compensation:
+            x0 = self.controller.ahead(k, s_ctl, self._u_held, h)
+        return s_ctl, self.controller.step(k, x0)
+
+    def expected_latency(self) -> float:
+        """The latency [s] the next command is expected to take effect after its measurement
+        (``[controller] latency``: 0 for none, the fixed time, or the median of the last
+        :data:`LATENCY_WINDOW` steps' felt latencies when measured)."""
+        mode = self.scenario.controller.latency
+        if mode == "none":
+            return 0.0
+        if mode == "measured":
+            return float(np.median(self._felt)) if self._felt else 0.0
+        return float(mode)
 
     def predicted_toe(self, d: Decision) -> np.ndarray | None:
         """The toe path (N + 1, 2) [m] of decision d's plan on the controller's leg (None
@@ -381,6 +405,7 @@ class ClosedLoop:
         if self._last is not None and self.observer.enabled:
             ctl.set_accel_bias(k + 1, self.observer.update(*self._last, s_ctl))
         self._last = (s_ctl, d.u, p_k)
+        self._u_held = d.u  # until the next command takes effect
         if self.filtering:
             self._adapt(k, d, d.solution.X if d.solution is not None else None)
             self.ekf.advance(d.u, p_k)

@@ -119,3 +119,30 @@ def test_the_first_plan_is_prepared_before_toe_off(loop):
     # RTI's ten initial SQP iterations ran before step 0 (its preparation counted them when
     # they ran inside it): step 0 reuses the prepared plan like every later step
     assert s["start_time_s"] > 3 * r["preparation_time_s"][0] > 0.0
+
+
+def test_the_plan_starts_where_the_leg_will_be_when_its_command_acts(loop):
+    ctl = loop.controller
+    s = loop.initial_state()
+    s[6:9] = (1.5, -2.0, 0.5)  # joint rates [rad/s]: the leg moves during the latency
+    u = np.array([0.4, 0.1, 0.0, -0.3, 0.2, 0.1])
+    p = ctl.parameters(0)[0]
+    x_dt = np.asarray(loop.controller.problem.model_integrator()(s, u, p)[0]).ravel()
+    # over a whole interval the predictor is the OCP's own RK4
+    np.testing.assert_allclose(ctl.ahead(0, s, u, ctl.dt), x_dt, rtol=1e-12, atol=1e-12)
+    assert ctl.ahead(0, s, u, 0.0) is s
+    half = ctl.ahead(0, s, u, 0.005)
+    assert 0.0 < np.linalg.norm(half[:3] - s[:3]) < np.linalg.norm(x_dt[:3] - s[:3])
+    # in the loop: a fixed latency's plan starts from the prediction, not the measurement
+    plans: list[np.ndarray] = []
+    loop.configure(override(PAPER, {"controller.latency": 0.005}))
+    r = loop.run(progress=False, on_step=lambda k, st, d, toe: plans.append(d.solution.X[0]))
+    believed = np.column_stack([r[f"q_{j}"] for j in ("hip", "knee", "ankle")])
+    gaps = [np.linalg.norm(plans[k][:3] - believed[k]) for k in range(1, len(plans))]
+    assert max(gaps) > 1e-4  # later plans start ahead of the measured q
+    loop.configure(override(PAPER, {"controller.latency": 0.005,
+                                    "controller.latency_compensation": False}))
+    plans.clear()
+    r = loop.run(progress=False, on_step=lambda k, st, d, toe: plans.append(d.solution.X[0]))
+    believed = np.column_stack([r[f"q_{j}"] for j in ("hip", "knee", "ankle")])
+    np.testing.assert_array_equal(np.array(plans)[:, :3], believed[:len(plans)])
