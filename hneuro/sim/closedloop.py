@@ -330,17 +330,18 @@ class ClosedLoop:
             u_held = ctl.held_input()  # what the device applies if this command comes late
             t0 = time.perf_counter()
             s_ctl, d = self.decide(k, q, dq, late)
-            t_command = time.perf_counter()
-            p_k = self.after_command(k, s_ctl, d)
-            t_done = time.perf_counter()
-            timing = step_timing(self.scenario.controller.latency, ctl.dt, t_command - t0,
-                                 t_done - t0, late_by)
-            late_by = timing.late_by_next
-            self._felt.append(timing.applied)
+            latency = time.perf_counter() - t0
             toe_pred = self.predicted_toe(d)
-            rec.step(k * ctl.dt, s, s_ctl, d, toe_pred, timing)
+            rec.step(k * ctl.dt, s, s_ctl, d, toe_pred)  # the estimate the command came from
             if on_step is not None:
                 on_step(k, s, d, toe_pred)
+            t1 = time.perf_counter()
+            p_k = self.after_command(k, s_ctl, d)
+            timing = step_timing(self.scenario.controller.latency, ctl.dt, latency,
+                                 latency + time.perf_counter() - t1, late_by)
+            rec.timed(timing)
+            late_by = timing.late_by_next
+            self._felt.append(timing.applied)
             try:
                 step = apply_period(plant, d.u, u_prev if u_held is None or not timing.missed
                                     else u_held, timing, ctl.dt)

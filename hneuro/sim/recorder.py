@@ -11,7 +11,7 @@ observer and ω meter), never changes it, and does not import it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -102,6 +102,7 @@ class SwingRecorder:
         self.u_ok = True
         # the EKF's errors against the truth, normalised by its σ, per step and quantity
         self.z_scores: list[np.ndarray] = []
+        self._pending: TrajectoryStep | None = None  # a step's row waiting for its timing
         self.truth_log = (log_ratios(loop.system.numbers, loop.plant_system.numbers)
                           if loop.filtering else None)
 
@@ -109,24 +110,37 @@ class SwingRecorder:
              toe_pred: np.ndarray | None = None, timing: Any = None) -> None:
         """Control step at time t [s]: the true state s, the controller's belief s_ctl, its
         decision d (None: the final state, after the last step) and the step's
-        :class:`~hneuro.sim.closedloop.StepTiming`."""
+        :class:`~hneuro.sim.closedloop.StepTiming` — or, when the timing is known only after
+        the step's remaining work (which moves the estimator on), record now and give it to
+        :meth:`timed`."""
         loop = self.loop
         z = loop.plant_system.leg.fk(s[Q])
         g = loop.controller.grid
         zd = g.z[min(len(self.rows), len(g.z) - 1)]
         est = _estimate(loop, s, self.truth_log, self.z_scores)
-        self.rows.append(_trajectory_step(t, s, z, zd, d, loop.barriers(z, s),
-                                          loop.clearance(z)[0], s_ctl,
-                                          loop.system.leg.fk(s_ctl[Q]), est,
-                                          timing).values())
+        row = _trajectory_step(t, s, z, zd, d, loop.barriers(z, s), loop.clearance(z)[0],
+                               s_ctl, loop.system.leg.fk(s_ctl[Q]), est)
         if d is None:
+            self.rows.append(row.values())
             return
-        self.timings.append(timing)
+        self._pending = row
+        if timing is not None:
+            self.timed(timing)
         self.decisions.append(d)
         self.predicted.append(toe_pred)
         sys = loop.system
         self.u_ok &= bool(np.all(np.isfinite(d.u)) and np.all(d.u >= sys.u_min)
                           and np.all(d.u <= sys.u_max))
+
+    def timed(self, timing: Any) -> None:
+        """The last step's :class:`~hneuro.sim.closedloop.StepTiming`: its row is written."""
+        row, self._pending = self._pending, None
+        if row is None:
+            raise RuntimeError("timed() needs a step() with a decision before it")
+        self.rows.append(replace(row, latency_s=timing.latency, cycle_s=timing.cycle,
+                                 applied_latency_s=timing.applied,
+                                 deadline_miss=float(timing.missed)).values())
+        self.timings.append(timing)
 
     def samples(self, step: PlantStep) -> None:
         """The plant samples of one control step (the first is the last one seen)."""
@@ -272,8 +286,7 @@ def _estimate(loop: Any, s: np.ndarray, truth_log: np.ndarray | None,
 
 def _trajectory_step(t: float, s: np.ndarray, z: np.ndarray, zd: np.ndarray,
                      d: Decision | None, h: np.ndarray, clearance: float, s_ctl: np.ndarray,
-                     z_model: np.ndarray, estimate: tuple | None = None,
-                     timing: Any = None) -> TrajectoryStep:
+                     z_model: np.ndarray, estimate: tuple | None = None) -> TrajectoryStep:
     """One row of ``trajectory.csv``: the true state s at time t [s], the true toe z and its
     reference zd [m], barriers h, clearance [m], and what the controller believed: s_ctl,
     toe z_model [m], the EKF's ``estimate`` (:func:`_estimate`); d None: the final state, no
@@ -289,11 +302,7 @@ def _trajectory_step(t: float, s: np.ndarray, z: np.ndarray, zd: np.ndarray,
         feedback_time_s=None if d is None else d.feedback_time_s,
         iterations=None if d is None else d.iterations,
         fallback=None if d is None else float(d.fallback),
-        slack_active=None if d is None else float(d.slack_active),
-        latency_s=None if timing is None else timing.latency,
-        cycle_s=None if timing is None else timing.cycle,
-        applied_latency_s=None if timing is None else timing.applied,
-        deadline_miss=None if timing is None else float(timing.missed))
+        slack_active=None if d is None else float(d.slack_active))
 
 
 def _obstacle_record(obstacle: ObstacleShape | None) -> Obstacle | None:

@@ -131,7 +131,7 @@ def test_the_bias_enters_the_next_preparation_not_the_measured_steps_feedback(ex
     result = _swing(loop, OBSERVER_S, on_step=lambda k, s, d, toe: steps.append(
                           (d.fallback, d.solution.stats.extra["prepared_in_advance"])))
     assert result.summary["accel_bias_inf_rad_s2"] > 1.0  # the bias changed every plan
-    assert not steps[0][1]  # the first step initializes after its measurement
+    assert steps[0][1]  # the first plan was prepared before toe-off (ClosedLoop.begin_controller)
     after_a_solved_step = [ahead for (failed, _), (_, ahead)
                            in zip(steps[:-1], steps[1:], strict=True) if not failed]
     assert len(after_a_solved_step) > 20 and all(after_a_solved_step)
