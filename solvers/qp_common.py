@@ -236,10 +236,15 @@ class StagewiseQp(ReusableQp):
         Jt = J.transpose(0, 2, 1)
         # batched matmul, not einsum: 0.24 -> 0.05 ms at N = 20 (experiments/tail_speed); the
         # sums run in BLAS's order, so the values differ from einsum's in the last bits
-        Hs = Jt @ J + self.reg * np.eye(J.shape[2])
-        HN = lin.JN.T @ lin.JN + self.reg * np.eye(lin.JN.shape[1])
-        gs = (Jt @ lin.r[:, :, None])[:, :, 0]
-        return [Hs, self._H_slack, HN[None]], gs, lin.JN.T @ lin.rN
+        # sums run in BLAS's order, so the values differ from einsum's in the last bits. A plan
+        # where the model overflows gives non-finite blocks silently, as einsum did: the QP
+        # then fails on them, the path such a plan takes (solvers.rti's halving, a fallback).
+        with np.errstate(over="ignore", invalid="ignore"):
+            Hs = Jt @ J + self.reg * np.eye(J.shape[2])
+            HN = lin.JN.T @ lin.JN + self.reg * np.eye(lin.JN.shape[1])
+            gs = (Jt @ lin.r[:, :, None])[:, :, 0]
+            gN = lin.JN.T @ lin.rN
+        return [Hs, self._H_slack, HN[None]], gs, gN
 
     def step(self, out: QpOutcome, dx0: FloatArray) -> QpStep:
         d = self.tr.desc
