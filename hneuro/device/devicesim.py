@@ -267,6 +267,7 @@ class _Swing:
         last_fresh = 0.0  # [s] device time of the newest fresh command (toe-off: the first plan)
         self.say("toe-off")
         seq = 0
+        felt: float | None = None  # how far into its period the last fresh command acted
         for k in range(n_max):
             t_k = k * dt
             _sleep_until(t0 + t_k)
@@ -283,7 +284,8 @@ class _Swing:
                 row["seq"] = seq
                 sent = time.perf_counter()
                 self.link.send({"type": "measurement", "seq": seq, "t_s": t_k,
-                                "sent_wall_s": wall0 + sent, "q": q, "dq": dq})
+                                "sent_wall_s": wall0 + sent, "q": q, "dq": dq,
+                                **({} if felt is None else {"felt_latency_s": felt})})
                 watchdog_at = last_fresh + WATCHDOG_PERIODS * dt
                 until = t0 + min(t_k + dt, watchdog_at)
                 answer = self.link.wait(until, seq)
@@ -324,6 +326,7 @@ class _Swing:
                            else np.asarray(answer["toe_path"], float))
                     self.latencies.append(latency)
                     self.decide.append(answer["decide_s"])
+                    felt = applied
                     row |= {"fresh": 1, "latency_s": latency, "applied_latency_s": applied,
                             "plan_age": plan_age}
                     do = StepTiming(latency, 0.0, applied, False, 0.0)

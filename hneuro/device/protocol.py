@@ -110,6 +110,9 @@ MESSAGES: dict[str, Message] = {m.type: m for m in (
         Entry("sent_wall_s", "float", "s", "wall-clock time of sending (Unix epoch): the "
               "server refuses one older than one period"),
         _Q, _DQ,
+        Entry("felt_latency_s", "float", "s", "how far into the previous period its command "
+              "took effect (the device's clock): with latency = \"measured\" the server's "
+              "latency compensation expects the median of the last ones", optional=True),
         Entry("tau", "vector", "N·m", "measured motor torques (hm, km), when the device "
               "measures them (checked, not used by this controller)", len(MOTORS),
               optional=True),

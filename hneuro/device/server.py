@@ -134,6 +134,8 @@ class ControllerServer:
         self._in_order(msg, received)
         loop, ctl = self.loop, self.loop.controller
         q, dq = np.asarray(msg["q"], float), np.asarray(msg["dq"], float)
+        if "felt_latency_s" in msg:  # what the last command's latency was, at the device
+            loop.note_latency(float(msg["felt_latency_s"]))
         s_ctl, d = loop.decide(k, q, dq)
         self._last_k = k
         self._plan_age = 0 if not d.fallback else self._plan_age + 1

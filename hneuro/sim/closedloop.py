@@ -341,7 +341,7 @@ class ClosedLoop:
                                  latency + time.perf_counter() - t1, late_by)
             rec.timed(timing)
             late_by = timing.late_by_next
-            self._felt.append(timing.applied)
+            self.note_latency(timing.applied)
             try:
                 step = apply_period(plant, d.u, u_prev if u_held is None or not timing.missed
                                     else u_held, timing, ctl.dt)
@@ -378,6 +378,12 @@ class ClosedLoop:
         if h > 0.0 and self.scenario.controller.latency_compensation:
             x0 = self.controller.ahead(k, s_ctl, self._u_held, h)
         return s_ctl, self.controller.step(k, x0)
+
+    def note_latency(self, felt: float) -> None:
+        """How far into its period [s] the last command took effect (what the plant, or a
+        device over the socket, felt): what ``latency = "measured"`` compensation expects."""
+        if np.isfinite(felt) and felt >= 0.0:
+            self._felt.append(float(felt))
 
     def expected_latency(self) -> float:
         """The latency [s] the next command is expected to take effect after its measurement

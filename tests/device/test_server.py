@@ -122,3 +122,16 @@ def test_a_controller_error_is_a_refusal(loop, monkeypatch):
     reply = _ask(server, _measurement(loop, 1, 0, clock.now))
     assert reply["type"] == "refused" and "solver exploded" in reply["reason"]
     assert msgpack.unpackb(P.encode(reply))["seq"] is None
+
+
+def test_the_latency_the_device_felt_is_what_a_measured_loop_compensates(example_subject):
+    loop = ClosedLoop(example_subject, override(PAPER, {"controller.latency": "measured"}))
+    server = ControllerServer(loop, Clock())
+    _ask(server, {"type": "hello", "protocol": P.PROTOCOL_VERSION, "subject": "example"})
+    _ask(server, {"type": "start"})
+    assert loop.expected_latency() == 0.0  # nothing felt yet
+    for k, felt in enumerate((0.004, 0.006, 0.005)):
+        reply = _ask(server, _measurement(loop, k + 1, k, server.clock())
+                     | {"felt_latency_s": felt})
+        assert reply["type"] == "command"
+    assert loop.expected_latency() == pytest.approx(0.005)  # their median
