@@ -147,7 +147,28 @@ def run_summary_text(summary: Mapping[str, Any], folder: str | Path | None = Non
         extra.append(f"safety constraints relaxed (slack) at {summary['slack_steps']} steps")
     if extra:
         lines.append("        " + "; ".join(extra) + ".")
+    lines += _timing_lines(summary)
     return _closing(lines, summary, folder, "{:.2f} s of swing")
+
+
+def _timing_lines(summary: Mapping[str, Any]) -> list[str]:
+    """The device's timing, two lines (none in folders written before it was recorded)."""
+    lat, mode = summary.get("latency_s"), summary.get("latency_mode")
+    if not lat or mode is None:
+        return []
+    felt = {"none": "applied at once (latency none)",
+            "measured": "applied when computed (latency measured)"}.get(mode)
+    if felt is None:
+        applied = _number((summary.get("applied_latency_s") or {}).get("max"))
+        felt = (f"applied {1e3 * applied:g} ms into the period" if applied is not None
+                else "applied after a fixed latency")
+    misses = summary.get("deadline_misses") or 0
+    second = f"        {felt}; {misses} deadline miss{'es' if misses != 1 else ''}"
+    start = _number(summary.get("start_time_s"))
+    if start:
+        second += f"; first plan {1e3 * start:.0f} ms before toe-off"
+    return [f"Timing: measurement to command {1e3 * lat['p50']:.1f} ms median, "
+            f"{1e3 * lat['p99']:.1f} ms p99, {1e3 * lat['max']:.1f} ms max;", second + "."]
 
 
 def _closing(lines: list[str], summary: Mapping[str, Any], folder: str | Path | None,

@@ -146,3 +146,18 @@ def test_a_session_summary_without_steps(session):
     text = session_summary_text(session.summary)
     _check_shape(text)
     assert f"Obstacle: {session.summary['collisions']} of 3 swings collided." in text
+
+
+def test_the_devices_timing_is_told_when_recorded(real):
+    assert not any(line.startswith("Timing:") for line in run_summary_text(real).splitlines())
+    s = copy.deepcopy(real) | {
+        "latency_mode": "fixed", "latency_s": {"p50": 0.0052, "p99": 0.0079, "max": 0.0081},
+        "applied_latency_s": {"p50": 0.01, "p99": 0.01, "max": 0.01}, "deadline_misses": 2,
+        "start_time_s": 0.094}
+    lines = _check_shape(run_summary_text(s, folder="/tmp/run"))
+    i = next(i for i, line in enumerate(lines) if line.startswith("Timing:"))
+    assert lines[i] == ("Timing: measurement to command 5.2 ms median, 7.9 ms p99, 8.1 ms "
+                        "max;")
+    assert "applied 10 ms into the period; 2 deadline misses; first plan 94 ms" in lines[i + 1]
+    measured = run_summary_text(s | {"latency_mode": "measured", "deadline_misses": 1})
+    assert "applied when computed (latency measured); 1 deadline miss;" in measured
