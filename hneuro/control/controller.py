@@ -33,6 +33,7 @@ from hneuro.io.scenario import ControllerSettings, Scenario
 from hneuro.model.layout import MU, NA, NS, A, Q, V
 from hneuro.model.obstacle import ObstacleShape
 from hneuro.model.system import Neuroprosthesis
+from hneuro.solvers.buffered import BufferedFunction
 from hneuro.solvers.description import OcpDescription
 from hneuro.solvers.ipopt import IpoptSolver
 from hneuro.solvers.protocol import OcpSolver
@@ -139,7 +140,7 @@ class MpcController:
 
         self._build = build
         self._built: dict[Structure, tuple[MpcProblem, OcpSolver]] = {}
-        self._predictors: dict[Structure, object] = {}  # per OCP structure (ahead)
+        self._predictors: dict[Structure, BufferedFunction] = {}  # per OCP structure (ahead)
         self.problem, self.solver = self._structure(self._flags(safety or c.safety).structure)
         n_steps = int(np.ceil(scenario.time_limit / self.dt)) + 1
         self.P_all = np.zeros((n_steps + self.N, self.problem.layout.size))
@@ -163,7 +164,7 @@ class MpcController:
         """The OCP and solver of a structure (robust-relaxed's ω, backing rows), built once."""
         if structure not in self._built:
             self._built[structure] = self._build(structure)
-            self._predictors[structure] = self._built[structure][0].predictor()
+            self._predictors[structure] = BufferedFunction(self._built[structure][0].predictor())
         self._predictor = self._predictors[structure]
         return self._built[structure]
 
@@ -331,7 +332,7 @@ class MpcController:
         effect h after its measurement starts from (latency compensation). h = 0: s itself."""
         if h <= 0.0:
             return s
-        x = np.asarray(self._predictor(s, u, self.parameters(k)[0], h)).ravel()
+        x = self._predictor(s, u, self.parameters(k)[0], np.array([h]))[0].ravel()
         return x if np.all(np.isfinite(x)) else s
 
     def held_input(self) -> np.ndarray | None:

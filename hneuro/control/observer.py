@@ -28,6 +28,7 @@ import casadi as cs
 import numpy as np
 
 from hneuro.model.layout import NQ, V
+from hneuro.solvers.buffered import BufferedFunction
 
 # 4× the default swing's peak |q̈_d| (~54 rad/s²): more than any model error of mismatch.toml's
 # ranges asks for, and a bound on what a faulty rate sensor can do to the prediction.
@@ -45,7 +46,8 @@ class AccelerationBiasObserver:
 
     def __init__(self, integrator: cs.Function, bias: slice, dt: float,
                  time_constant_s: float):
-        self.F, self.bias, self.dt = integrator, bias, float(dt)
+        # through numpy buffers: 0.1 ms a call, not 0.3 ms through DMs (experiments/tail_speed)
+        self.F, self.bias, self.dt = BufferedFunction(integrator), bias, float(dt)
         self.set_time_constant(time_constant_s)
         self.reset()
 
@@ -71,7 +73,7 @@ class AccelerationBiasObserver:
             return self.d
         p = np.array(p, float)
         p[self.bias] = self.d
-        predicted = np.asarray(self.F(s_prev, u, p)[0]).ravel()
+        predicted = self.F(s_prev, u, p)[0].ravel()
         innovation = (np.asarray(s_now)[V] - predicted[V]) / self.dt
         if np.all(np.isfinite(innovation)):  # a non-finite measurement teaches nothing
             self.d = np.clip(self.d + self.gain * innovation, -BIAS_LIMIT_RAD_S2,
