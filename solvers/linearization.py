@@ -114,10 +114,10 @@ class Linearizer:
         self._out = [o.reshape((self._stage.size1_out(i), self._stage.size2_out(i)), order="F")
                      for i, o in enumerate(flat)]
         rN = d.terminal_residual(x, p)
-        self._term = cs.Function("lin_term", [x, p],
-                                 [cs.densify(rN), cs.densify(cs.jacobian(rN, x))])
+        term = cs.Function("lin_term", [x, p],
+                           [cs.densify(rN), cs.densify(cs.jacobian(rN, x))])
         # through buffers: the DM call took 0.11 ms a step, 10x its evaluation
-        self._term = BufferedFunction(self._term.expand())
+        self._term = BufferedFunction(term.expand())
 
     def __call__(self, X: FloatArray, U: FloatArray, P: FloatArray) -> Linearization:
         """Linearize about X (N+1,nx), U (N,nu) with parameters P (N,np)."""
