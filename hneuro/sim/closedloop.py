@@ -335,8 +335,12 @@ class ClosedLoop:
             rec.step(k * ctl.dt, s, s_ctl, d, toe_pred)  # the estimate the command came from
             if on_step is not None:
                 on_step(k, s, d, toe_pred)
+            felt = step_timing(self.scenario.controller.latency, ctl.dt, latency, latency,
+                               late_by)  # what the plant gets is known once the command is
             t1 = time.perf_counter()
-            p_k = self.after_command(k, s_ctl, d)
+            p_k = self.after_command(k, s_ctl, d, applied_s=felt.applied,
+                                     u_before=u_held if felt.missed and u_held is not None
+                                     else u_prev)
             timing = step_timing(self.scenario.controller.latency, ctl.dt, latency,
                                  latency + time.perf_counter() - t1, late_by)
             rec.timed(timing)
@@ -402,22 +406,35 @@ class ClosedLoop:
         X = d.solution.X if d.solution is not None else None
         return np.asarray(self._fk_nodes(X[:, Q].T)).T if X is not None else None
 
-    def after_command(self, k: int, s_ctl: np.ndarray, d: Decision) -> np.ndarray:
+    def after_command(self, k: int, s_ctl: np.ndarray, d: Decision, *,
+                      applied_s: float | None = None,
+                      u_before: np.ndarray | None = None) -> np.ndarray:
         """The work after step k's command has left, before the next measurement: the bias
         observer (its estimate in the plans from k + 1 on: RTI prepares step k + 1 next), the
         estimator's numbers and margins, its prediction over the period, and the next RTI
-        preparation. Returns step k's own parameter row (what the model predicted from)."""
+        preparation. Returns step k's own parameter row (what the model predicted from).
+
+        The estimator and the observer predict the period with the input the plant got: the
+        previous one (``u_before``, default the last command) for ``applied_s`` [s] (default
+        :meth:`expected_latency`; the period on a deadline miss), then ``d.u`` — as its
+        period's mean, the zero-order hold to first order. Told the command acted all period,
+        the filter learnt the latency as the person (10 ms: the EKF's default collided in 6 of
+        6 people where its consider form, which learns nothing, cleared all by 63-97 mm)."""
         ctl = self.controller
         p_k = ctl.parameters(k)[0].copy()
+        h = self.expected_latency() if applied_s is None else applied_s
+        before = self._u_held if u_before is None else u_before
+        w = min(max(h / ctl.dt, 0.0), 1.0)
+        u_eff = d.u if w == 0.0 else w * before + (1.0 - w) * d.u
         if self._last is not None and self.observer.enabled:
             ctl.set_accel_bias(k + 1, self.observer.update(*self._last, s_ctl))
-        self._last = (s_ctl, d.u, p_k)
+        self._last = (s_ctl, u_eff, p_k)
         self._u_held = d.u  # until the next command takes effect
         if self.filtering:
             self._adapt(k, d, d.solution.X if d.solution is not None else None)
-            self.ekf.advance(d.u, p_k)
+            self.ekf.advance(u_eff, p_k)
         else:
-            self.open_loop.advance(d.u, ctl.dt)
+            self.open_loop.advance(u_eff, ctl.dt)
         ctl.prepare(k + 1)  # RTI: the next linearization while the plant moves
         return p_k
 

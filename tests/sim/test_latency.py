@@ -146,3 +146,21 @@ def test_the_plan_starts_where_the_leg_will_be_when_its_command_acts(loop):
     r = loop.run(progress=False, on_step=lambda k, st, d, toe: plans.append(d.solution.X[0]))
     believed = np.column_stack([r[f"q_{j}"] for j in ("hip", "knee", "ankle")])
     np.testing.assert_array_equal(np.array(plans)[:, :3], believed[:len(plans)])
+
+
+def test_the_estimator_predicts_with_the_input_the_plant_got(loop, monkeypatch):
+    """5 ms of a 20 ms period on the previous command: the estimate (and the observer) move
+    with the period's mean input, not with the new command alone."""
+    got: list[np.ndarray] = []
+    advance = loop.open_loop.advance
+    monkeypatch.setattr(loop.open_loop, "advance",
+                        lambda u, dt: (got.append(np.array(u)), advance(u, dt))[1])
+    r = _swing(loop, {"controller.latency": 0.005})
+    U = np.column_stack([r[f"u_{n}"] for n in ("hm", "kf", "ke", "km", "pf", "df")])[:-1]
+    assert len(got) == len(U)
+    for k in range(1, len(U)):
+        np.testing.assert_allclose(got[k], 0.25 * U[k - 1] + 0.75 * U[k], rtol=0, atol=1e-15)
+    got.clear()
+    r = _swing(loop, {})
+    U = np.column_stack([r[f"u_{n}"] for n in ("hm", "kf", "ke", "km", "pf", "df")])[:-1]
+    np.testing.assert_array_equal(np.array(got), U)  # without latency: the command itself
