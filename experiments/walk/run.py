@@ -68,7 +68,9 @@ def make_walk(subject, scenario, session, *, fatigue_cbf: bool):
     from hneuro.io.scenario import override
     from hneuro.sim.walk import Walk
 
-    sc = override(scenario, {"controller.solver": "rti", "controller.fatigue_cbf": fatigue_cbf})
+    # latency none: the loop of its committed run (before issue 31 made 10 ms the default)
+    sc = override(scenario, {"controller.solver": "rti", "controller.fatigue_cbf": fatigue_cbf,
+                             "controller.latency": "none"})
     return Walk(subject, sc, session)
 
 

@@ -531,10 +531,13 @@ SCENARIO = Schema("scenario", "Scenario file", (
     # What the device feels between a measurement and its command (hneuro.sim.closedloop):
     # "none" applies each input the instant it is computed (the paper's simulation); a number
     # [s] holds the previous input that long into each period; "measured" uses each step's own
-    # wall time and counts a step whose work runs past the period as a deadline miss.
+    # wall time and counts a step whose work runs past the period as a deadline miss. 10 ms by
+    # data: half the period, the budget a device's p99 must meet; on 300 mismatched people the
+    # default with 10 ms collided in 0 (none: 1, "measured" on a loaded machine: 1, with 606
+    # deadline misses), reproducibly where "measured" is one machine's load (experiments/latency).
     Setting("controller.latency", "choice_or_number", "s",
             "measurement-to-command latency: none, measured (each step's own computation, "
-            "deadline misses counted) or a fixed time [s]", "none",
+            "deadline misses counted) or a fixed time [s]", 0.01,
             Bounds(0.0, 0.2, open_hi=True), choices=LATENCY_MODES,
             rule="a fixed latency < controller.dt_s"),
     # A command computed from a measurement at t reaches the plant at t + latency: the plan
