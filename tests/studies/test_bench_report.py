@@ -29,10 +29,17 @@ from hneuro.studies.bench import (
 ROOT = Path(__file__).resolve().parents[2]
 BENCH_JSON = ROOT / COMMITTED_BENCH
 DOCS = ROOT / "docs" / "speed.md"
+OLD_BENCH_JSON = Path(__file__).with_name("bench_before_issue31.json")
 
 
 def _committed() -> dict:
     return json.loads(BENCH_JSON.read_text())
+
+
+def _old() -> dict:
+    """A bench.json of before issue 31 (no p99, max, device rows or peers; the committed run
+    of 2026-12-22 07:29): what the format-dependent tests below start from."""
+    return json.loads(OLD_BENCH_JSON.read_text())
 
 
 def test_docs_speed_block_is_the_committed_bench_regenerated():
@@ -88,7 +95,7 @@ def _check_speed_table(results: dict) -> None:
 
 
 def test_speed_table_has_a_row_per_horizon_with_each_solvers_times():
-    _check_speed_table(_committed())
+    _check_speed_table(_old())
 
 
 def _new_format(results: dict) -> dict:
@@ -132,15 +139,15 @@ def test_stats_are_median_p95_p99_and_max_in_ms():
 
 
 def test_new_records_show_median_p99_and_max():
-    results = _new_format(_committed())
+    results = _new_format(_old())
     _check_speed_table(results)
     assert "times are median / p99 / max controller time" in bench_report(results)
     assert "p95" not in speed_table(results)
-    assert "this bench.json has no p99" in bench_report(_committed())
+    assert "this bench.json has no p99" in bench_report(_old())
 
 
 def test_device_table_shows_cycle_latency_and_the_solver():
-    results = _new_format(_committed())
+    results = _new_format(_old())
     table = device_table(results).splitlines()
     dev = results["device_rows"]
     assert len(table) == 2 + len(dev)
@@ -160,17 +167,17 @@ def test_device_table_shows_cycle_latency_and_the_solver():
     report = bench_report(results)
     assert "## The device's loop" in report and device_table(results) in report
     assert "estimator `ekf`, margins κ = 3" in report
-    assert device_table(_committed()) == "" and "device's loop" not in bench_report(_committed())
+    assert device_table(_old()) == "" and "device's loop" not in bench_report(_old())
 
 
 def test_docs_block_carries_the_device_rows_and_acados_times_when_the_json_has_them(tmp_path):
     path = tmp_path / "bench.json"
-    path.write_text(json.dumps(_with_peers(_new_format(_committed()))))
+    path.write_text(json.dumps(_with_peers(_new_format(_old()))))
     block = docs_speed_block(path)
     results = json.loads(path.read_text())
     assert device_table(results) in block and acados_time_table(results) in block
     assert speed_table(results) in block
-    assert "device" not in docs_speed_block(BENCH_JSON)  # the committed run has none
+    assert "device" not in docs_speed_block(OLD_BENCH_JSON)  # a run without device rows
 
 
 def _with_peers(results: dict) -> dict:
@@ -200,7 +207,7 @@ def _with_peers(results: dict) -> dict:
 
 
 def test_report_with_peers_shows_their_columns_and_cross_checks():
-    results = _with_peers(_committed())
+    results = _with_peers(_old())
     table = speed_table(results).splitlines()
     assert "acados, full condensing" in table[0] and "ours (HPIPM) ÷ acados partial" in table[0]
     assert table[2].endswith("| 0.73× |") and "18 fallbacks" in table[2]
@@ -209,11 +216,11 @@ def test_report_with_peers_shows_their_columns_and_cross_checks():
     assert "## Peers" in report and "do-mpc 4.6 at N = 20" in report
     assert report.count("| partial | 1.0e-04 | 0.0004 | yes |") == len(table) - 2
     assert "not run." not in report
-    assert "not run." in bench_report(_committed())  # the committed run is --no-peer
+    assert "not run." in bench_report(_old())  # the committed run is --no-peer
 
 
 def test_acados_time_table_gives_the_wrapper_time_and_time_tot_per_row():
-    results = _with_peers(_new_format(_committed()))
+    results = _with_peers(_new_format(_old()))
     acados = sorted((r for r in results["rows"] if r["solver"] == "acados"),
                     key=lambda r: (r["N"], r["condensing"]))
     table = acados_time_table(results).splitlines()
@@ -229,7 +236,7 @@ def test_acados_time_table_gives_the_wrapper_time_and_time_tot_per_row():
         assert _numbers(cells[3])[0] != pytest.approx(_numbers(cells[2])[0], abs=0.05)
         assert cells[4] == "1e-08, 150" and cells[5] == str(r["qp_iter_cap_reached"])
     assert acados_time_table(results) in bench_report(results)
-    assert acados_time_table(_committed()) == ""
+    assert acados_time_table(_old()) == ""
 
 
 def test_acados_own_times_are_per_step_and_count_the_capped_qps():
@@ -281,7 +288,7 @@ def test_device_row_times_the_cycle_and_latency_columns_without_the_final_row():
 
 
 def test_old_bench_json_without_machine_fields_still_reports():
-    results = _committed()
+    results = _old()
     del results["machine"], results["settings"]
     report = bench_report(results)
     assert "not recorded" in report and speed_table(results) in report
