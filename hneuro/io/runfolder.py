@@ -343,8 +343,10 @@ class RunSummary(Record):
     every solver reported both).
     """
 
-    status: str  # "ok" or "diverged" (the plant's state became non-finite)
-    error: str | None  # what diverged, and when
+    # "ok", "diverged" (the plant's state became non-finite) or, a device over the socket
+    # (hneuro device-sim), "watchdog": no fresh command within 1.5 periods, stimulation off
+    status: str
+    error: str | None  # what diverged or tripped, and when
     subject: str
     # The plant's subject (the controller's name when the plant is its model) and the
     # [mismatch] factors applied to it, every key (hneuro.io.mismatch.MISMATCH_KEYS), 1

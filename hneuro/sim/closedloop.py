@@ -416,10 +416,12 @@ class ClosedLoop:
 
         The estimator and the observer predict the period with the input the plant got: the
         previous one (``u_before``, default the last command) for ``applied_s`` [s] (default
-        :meth:`expected_latency`; the period on a deadline miss), then ``d.u`` — as its
-        period's mean, the zero-order hold to first order. Told the command acted all period,
-        the filter learnt the latency as the person (10 ms: the EKF's default collided in 6 of
-        6 people where its consider form, which learns nothing, cleared all by 63-97 mm)."""
+        :meth:`expected_latency`; the period on a deadline miss), then ``d.u`` — the open-loop
+        estimate exactly, in two parts; the EKF and the observer, whose transitions are the
+        OCP's interval, with the period's mean input, the zero-order hold to first order. Told
+        the command acted all period, the filter learnt the latency as the person (10 ms: the
+        EKF's default collided in 6 of 6 people where its consider form, which learns nothing,
+        cleared all by 63-97 mm)."""
         ctl = self.controller
         p_k = ctl.parameters(k)[0].copy()
         h = self.expected_latency() if applied_s is None else applied_s
@@ -433,8 +435,11 @@ class ClosedLoop:
         if self.filtering:
             self._adapt(k, d, d.solution.X if d.solution is not None else None)
             self.ekf.advance(u_eff, p_k)
+        elif 0.0 < w < 1.0:  # the open-loop estimate integrates in closed form: exactly
+            self.open_loop.advance(before, w * ctl.dt)
+            self.open_loop.advance(d.u, (1.0 - w) * ctl.dt)
         else:
-            self.open_loop.advance(u_eff, ctl.dt)
+            self.open_loop.advance(before if w == 1.0 else d.u, ctl.dt)
         ctl.prepare(k + 1)  # RTI: the next linearization while the plant moves
         return p_k
 

@@ -329,7 +329,9 @@ def test_a_trial_runs_on_given_draws(tmp_path):
     wider = run_setting(spec, v, replace(setting, values={**setting.values,
                                                           "obstacle.radius_m": radius}))
     assert wider["obstacle.radius_m"] == radius
-    assert wider["min_clearance_m"] < sampled["min_clearance_m"]
+    # the changed draw reached the swing (which way its clearance moves is the closed loop's:
+    # a controller that sees the wider disc may steer around it further)
+    assert wider["min_clearance_m"] != sampled["min_clearance_m"]
 
 
 def test_injected_fault_raises_in_the_trial(tmp_path, monkeypatch):

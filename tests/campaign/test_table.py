@@ -190,7 +190,7 @@ def test_every_summary_column_is_a_declared_summary_field(spec, names):
     values = {d.key: 1.0 + 0.01 * i for i, d in enumerate(spec.draws)}
     setting = TrialSetting(index=3, subject_file=Path("subjects/tall.toml"), height_m=1.9,
                            mass_kg=80.0, values=values, sensing_seed=7)
-    assert len(FROM_SUMMARY) == 70 and names[-len(FROM_SUMMARY):] == tuple(FROM_SUMMARY)
+    assert len(FROM_SUMMARY) == 76 and names[-len(FROM_SUMMARY):] == tuple(FROM_SUMMARY)
     for json_form in (False, True):
         row = result_row(spec, variant, setting, summary.to_dict() if json_form else summary,
                          1)

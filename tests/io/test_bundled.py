@@ -182,7 +182,8 @@ def test_every_bundled_session_loads(name, tmp_path, monkeypatch):
 REALISTIC = {"controller.gamma_obstacle": (30.0, 1500.0),
              "controller.length_uncertainty": (0.03, 0.0),
              "controller.observer_time_constant_s": (0.05, 0.0),
-             "controller.margin_kappa": (3.0, 0.0), "sensing.q_noise_rad": (0.005, 0.0),
+             "controller.margin_kappa": (3.0, 0.0), "controller.latency": (0.01, "none"),
+             "sensing.q_noise_rad": (0.005, 0.0),
              "sensing.dq_noise_rad_s": (0.03, 0.0), "sensing.delay_s": (0.003, 0.0),
              "estimator.kind": ("ekf", "open-loop")}
 
@@ -194,7 +195,8 @@ def test_the_paper_scenario_is_the_defaults_but_the_device_loop():
     for key, (device, ideal) in REALISTIC.items():
         assert SCENARIO.default(key) == device and setting_of(paper, key) == ideal, key
     assert replace(paper.controller, gamma_obstacle=30.0, length_uncertainty=0.03,
-                   observer_time_constant_s=0.05, margin_kappa=3.0) == defaults.controller
+                   observer_time_constant_s=0.05, margin_kappa=3.0,
+                   latency=0.01) == defaults.controller
     assert replace(paper.sensing, q_noise_rad=0.005, dq_noise_rad_s=0.03, delay_s=0.003) == \
         defaults.sensing
     assert replace(paper.estimator, kind="ekf") == defaults.estimator

@@ -99,6 +99,9 @@ def _valid(s: Setting, tmp_path: Path):
         return "someone"
     if k == "choice":
         return next(c for c in s.choices if c != s.default)
+    if k == "choice_or_number":  # a number when the default is a choice, else a choice
+        return next(c for c in s.choices if c != s.default) if isinstance(s.default, float) \
+            else _number(s)
     if k == "vector":
         if s.choices:
             return [s.choices[i % 2 - 1] for i in range(s.length)]  # -1, 1, -1

@@ -400,8 +400,8 @@ def test_a_runaway_first_plan_is_halved_and_the_toe_stays_out(name, trial, safet
 def test_hpipm_and_the_condensed_qp_give_the_same_swing_where_the_toe_rides_the_disc():
     """forms_hpipm trial 108 (robust-relaxed): the toe slides along the disc at ~1 mm for 35
     steps. When HPIPM stopped at a 1e-6 KKT residual (steps 5e-3 from the QP's optimum) its swing
-    entered the disc by 0.32 mm and the condensed ProxQP's cleared by 0.88 mm; aiming at 1e-8
-    (qp_hpipm.HPIPM_TOL) the two solvers' swings agree."""
+    entered the disc by 0.32 mm and the condensed ProxQP's cleared by 0.88 mm; aiming at
+    qp_hpipm.HPIPM_TOL (1e-8, 1e-9 since dx_0 left HPIPM's QP) the two solvers' swings agree."""
     from hneuro.solvers.qp_hpipm import HpipmQp
 
     clearance = {}

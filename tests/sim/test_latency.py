@@ -149,18 +149,28 @@ def test_the_plan_starts_where_the_leg_will_be_when_its_command_acts(loop):
 
 
 def test_the_estimator_predicts_with_the_input_the_plant_got(loop, monkeypatch):
-    """5 ms of a 20 ms period on the previous command: the estimate (and the observer) move
-    with the period's mean input, not with the new command alone."""
-    got: list[np.ndarray] = []
+    """5 ms of a 20 ms period on the previous command: the open-loop estimate moves 5 ms with
+    it and 15 ms with the new one; the bias observer (the OCP's interval) with their mean."""
+    got: list[tuple[np.ndarray, float]] = []
     advance = loop.open_loop.advance
     monkeypatch.setattr(loop.open_loop, "advance",
-                        lambda u, dt: (got.append(np.array(u)), advance(u, dt))[1])
-    r = _swing(loop, {"controller.latency": 0.005})
+                        lambda u, dt: (got.append((np.array(u), dt)), advance(u, dt))[1])
+    seen: dict[int, np.ndarray] = {}  # what the observer predicts step k − 1 with, at step k
+    loop.configure(override(PAPER, {"controller.latency": 0.005,
+                                    "controller.observer_time_constant_s": 0.05}))
+    r = loop.run(progress=False, on_step=lambda k, st, d, toe: seen.__setitem__(
+        k, None if loop._last is None else loop._last[1].copy()))
     U = np.column_stack([r[f"u_{n}"] for n in ("hm", "kf", "ke", "km", "pf", "df")])[:-1]
-    assert len(got) == len(U)
+    assert len(got) == 2 * len(U)  # step 0 too: the stance activations before its command
     for k in range(1, len(U)):
-        np.testing.assert_allclose(got[k], 0.25 * U[k - 1] + 0.75 * U[k], rtol=0, atol=1e-15)
+        (u1, h1), (u2, h2) = got[2 * k], got[2 * k + 1]
+        np.testing.assert_array_equal(u1, U[k - 1])
+        np.testing.assert_array_equal(u2, U[k])
+        assert (h1, h2) == pytest.approx((0.005, 0.015))
+    for k in range(2, len(U)):
+        np.testing.assert_allclose(seen[k], 0.25 * U[k - 2] + 0.75 * U[k - 1], rtol=0,
+                                   atol=1e-15)
     got.clear()
     r = _swing(loop, {})
     U = np.column_stack([r[f"u_{n}"] for n in ("hm", "kf", "ke", "km", "pf", "df")])[:-1]
-    np.testing.assert_array_equal(np.array(got), U)  # without latency: the command itself
+    np.testing.assert_array_equal(np.array([u for u, _ in got]), U)  # no latency: the command
