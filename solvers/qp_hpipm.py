@@ -52,13 +52,13 @@ HPIPM_INF = 1e6
 #: at steps 5e-3 (median, in input units) from the QP's optimum on a leg's swing, where the
 #: condensed ProxQP QP was 1e-6 from it, and the closed loops of the two solvers drifted apart
 #: (one swing entered the disc by 0.32 mm on HPIPM and cleared by 0.88 mm on ProxQP).
-#: At 1e-8: 7e-5 (1e-9: 5e-6), for 13 instead of 11 iterations (median); then 1e-9 stalled (10 of
-#: a robust-relaxed swing's 70 QPs at the iteration cap). Since dx_0 left the QP (stage 0 without
-#: a state), 1e-8 let that swing (forms_hpipm trial 108, the toe riding the disc) clear by
-#: 0.43 mm on HPIPM against 0.88 on ProxQP again; at 1e-9 the two agree to 6 µm, with no QP at
-#: the cap and one iteration more (median 16 against 15 on the default loop, 12 against 11 on
-#: the paper's).
-HPIPM_TOL = 1e-9
+#: At 1e-8: 7e-5 (1e-9: 5e-6), for 13 instead of 11 iterations (median). Tighter targets stall:
+#: at 1e-9, 10 of a robust-relaxed swing's 70 QPs reached the iteration cap. Since dx_0 left the
+#: QP (stage 0 without a state) 1e-9 still stalls now and then (in 40 swings of a walking session
+#: one QP ran 119 iterations, 74 ms, against 25 at most at 1e-8), and 1e-8 lets forms_hpipm trial
+#: 108, where the toe rides the disc, clear by 0.43 mm on HPIPM against 0.88 mm on ProxQP (both
+#: clear; 1e-9: within 6 µm). Real time first: 1e-8.
+HPIPM_TOL = 1e-8
 #: The tightest KKT residual tolerance HPIPM is given (a tighter QpSettings.eps_abs is raised).
 HPIPM_MIN_TOL = 1e-9
 #: HPIPM's iteration cap (QpSettings.max_iter counts ProxQP's outer iterations, another unit).
