@@ -611,16 +611,20 @@ def _out_folder(p: argparse.ArgumentParser, output: _Output, help: str, **kw: An
 
 
 # ----------------------------------------------------------------------------- the parser
-def _loop_arguments(p: argparse.ArgumentParser, *, solver: str | None, seed_help: str) -> None:
-    """The arguments of a closed loop, shared by ``run`` and ``walk``."""
+def _loop_arguments(p: argparse.ArgumentParser, *, solver: str | None, seed_help: str,
+                    plant: bool = True) -> None:
+    """The arguments of a closed loop, shared by ``run``, ``walk``, ``serve`` and
+    ``device-sim`` (``plant``: the command simulates the person)."""
     p.add_argument("subject", metavar="SUBJECT", help=_SUBJECT_HELP)
     p.add_argument("--scenario", default=None, metavar="SCENARIO",
                    help="scenario TOML file or bundled name: each swing's controller, "
-                        "disturbance, fatigue floors (default: the paper's Section V)")
-    p.add_argument("--plant-subject", default=None, metavar="PERSON",
-                   help="the person the plant simulates (a subject file or bundled name; "
-                        "default SUBJECT, the controller's model); a scenario [mismatch] "
-                        "applies to it")
+                        "disturbance, fatigue floors (default: the device's loop; `paper`: "
+                        "the paper's Section V)")
+    if plant:
+        p.add_argument("--plant-subject", default=None, metavar="PERSON",
+                       help="the person the plant simulates (a subject file or bundled name; "
+                            "default SUBJECT, the controller's model); a scenario [mismatch] "
+                            "applies to it")
     p.add_argument("--safety", choices=SAFETY_FORMS, default=None,
                    help="safety form (default: the scenario's [controller] safety)")
     p.add_argument("--no-fatigue-cbf", action="store_true",
@@ -709,7 +713,8 @@ def _device_commands(sub) -> None:
               "reachable from other machines, unauthenticated")
     p = sub.add_parser("serve", help="run the controller as a ZeroMQ server a device's loop "
                                      "talks to (docs/device.md)")
-    _scenario_arguments(p, plant=False)
+    _loop_arguments(p, solver=None, plant=False,
+                    seed_help="draw random disturbance phases from this seed")
     p.add_argument("--bind", default=DEFAULT_ENDPOINT, metavar="ENDPOINT",
                    help=f"where to listen (default {DEFAULT_ENDPOINT}; tcp://127.0.0.1:* "
                         "picks a free port and prints it)")
@@ -718,7 +723,8 @@ def _device_commands(sub) -> None:
 
     p = sub.add_parser("device-sim", help="a simulated device: one swing against hneuro serve "
                                           "in wall-clock time; a run folder plus device.csv")
-    _scenario_arguments(p, plant=True)
+    _loop_arguments(p, solver=None,
+                    seed_help="draw random disturbance phases from this seed")
     p.add_argument("--connect", default=DEFAULT_ENDPOINT, metavar="ENDPOINT",
                    help=f"the server's endpoint (default {DEFAULT_ENDPOINT})")
     p.add_argument("--allow-remote", action="store_true", help=remote)
@@ -727,31 +733,6 @@ def _device_commands(sub) -> None:
     _out_folder(p, _Output("--out", "out", folder=True, kind="run folder", previous=_is_run),
                 help="run folder (summary.json, trajectory.csv, device.csv, ...)", required=True)
     p.set_defaults(func=_cmd_device_sim)
-
-
-def _scenario_arguments(p: argparse.ArgumentParser, *, plant: bool) -> None:
-    """SUBJECT and the scenario's options of ``serve`` and ``device-sim`` (both sides must give
-    the same)."""
-    p.add_argument("subject", metavar="SUBJECT", help=_SUBJECT_HELP)
-    p.add_argument("--scenario", default=None, metavar="SCENARIO",
-                   help="scenario TOML file or bundled name (default: the device's loop); "
-                        "serve and device-sim must be given the same")
-    if plant:
-        p.add_argument("--plant-subject", default=None, metavar="PERSON",
-                       help="the person the plant simulates (default SUBJECT); a scenario "
-                            "[mismatch] applies to it")
-    p.add_argument("--safety", choices=SAFETY_FORMS, default=None,
-                   help="safety form (default: the scenario's [controller] safety)")
-    p.add_argument("--no-fatigue-cbf", action="store_true",
-                   help="drop the fatigue ZCBFs (μ_pf, μ_df ≥ μ₀) from the MPC")
-    p.add_argument("--solver", choices=SOLVERS, default=None, help=_solver_help(None))
-    p.add_argument("--no-disturbance", action="store_true",
-                   help="switch the scenario's disturbance off")
-    p.add_argument("--seed", type=int, default=None, metavar="SEED",
-                   help="draw random disturbance phases from this seed")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="set any scenario key (hneuro schema scenario), e.g. --set "
-                        "controller.latency=0.005; repeatable")
 
 
 def _calibration_commands(sub) -> None:

@@ -238,6 +238,15 @@ def trajectory_columns(rows: Sequence[Sequence[float]]) -> dict[str, np.ndarray]
 
 
 
+def _median_percentile_max(values: Sequence[float] | np.ndarray,
+                           q: float) -> tuple[float, float, float]:
+    """(median, q-th percentile, max) of ``values``; NaNs for none."""
+    x = np.asarray(values, float)
+    if x.size == 0:
+        return math.nan, math.nan, math.nan
+    return float(np.median(x)), float(np.percentile(x, q)), float(np.max(x))
+
+
 @dataclass(frozen=True)
 class Stats(Record):
     """Median, 95th percentile and maximum of a per-step quantity, in that quantity's unit."""
@@ -249,10 +258,7 @@ class Stats(Record):
     @classmethod
     def of(cls, values: Sequence[float] | np.ndarray) -> Stats:
         """The statistics of ``values``; NaN for none (a swing that stopped at once)."""
-        x = np.asarray(values, float)
-        if x.size == 0:
-            return cls(math.nan, math.nan, math.nan)
-        return cls(float(np.median(x)), float(np.percentile(x, 95)), float(np.max(x)))
+        return cls(*_median_percentile_max(values, 95))
 
 
 @dataclass(frozen=True)
@@ -267,10 +273,7 @@ class Quantiles(Record):
     @classmethod
     def of(cls, values: Sequence[float] | np.ndarray) -> Quantiles:
         """The quantiles of ``values``; NaN for none."""
-        x = np.asarray(values, float)
-        if x.size == 0:
-            return cls(math.nan, math.nan, math.nan)
-        return cls(float(np.median(x)), float(np.percentile(x, 99)), float(np.max(x)))
+        return cls(*_median_percentile_max(values, 99))
 
 
 @dataclass(frozen=True)

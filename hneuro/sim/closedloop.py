@@ -56,8 +56,8 @@ from hneuro.sim.recorder import RunResult, SwingRecorder
 from hneuro.sim.sensing import Sensor
 from hneuro.sim.theorems import OmegaMeter
 
-__all__ = ["ClosedLoop", "RunResult", "StepTiming", "SwingStart", "apply_period", "run",
-           "step_timing", "structure_key"]
+__all__ = ["ClosedLoop", "RunResult", "StepTiming", "SwingStart", "apply_period",
+           "felt_latency", "run", "step_timing", "structure_key"]
 
 # The QPs' matrices are small (N·nu ≈ 120 rows), so BLAS threads only contend: with another
 # process on this 2-core machine, OpenBLAS's two threads made the RTI preparation 5× slower
@@ -335,14 +335,14 @@ class ClosedLoop:
             rec.step(k * ctl.dt, s, s_ctl, d, toe_pred)  # the estimate the command came from
             if on_step is not None:
                 on_step(k, s, d, toe_pred)
-            felt = step_timing(self.scenario.controller.latency, ctl.dt, latency, latency,
-                               late_by)  # what the plant gets is known once the command is
+            mode = self.scenario.controller.latency
+            applied, missed = felt_latency(mode, ctl.dt, latency, late_by)
             t1 = time.perf_counter()
-            p_k = self.after_command(k, s_ctl, d, applied_s=felt.applied,
-                                     u_before=u_held if felt.missed and u_held is not None
+            p_k = self.after_command(k, s_ctl, d, applied_s=applied,
+                                     u_before=u_held if missed and u_held is not None
                                      else u_prev)
-            timing = step_timing(self.scenario.controller.latency, ctl.dt, latency,
-                                 latency + time.perf_counter() - t1, late_by)
+            timing = step_timing(mode, ctl.dt, latency, latency + time.perf_counter() - t1,
+                                 late_by)
             rec.timed(timing)
             late_by = timing.late_by_next
             self.note_latency(timing.applied)
@@ -493,14 +493,22 @@ def step_timing(mode: str | float, dt: float, latency: float, cycle: float,
 
     Measured: the plant feels ``late_by + latency``; at or past the period the command missed
     it, and whatever of ``late_by + cycle`` runs past the period delays the next step."""
+    applied, missed = felt_latency(mode, dt, latency, late_by)
+    late_by_next = max(0.0, late_by + cycle - dt) if mode == "measured" else 0.0
+    return StepTiming(latency, cycle, applied, missed, late_by_next)
+
+
+def felt_latency(mode: str | float, dt: float, latency: float,
+                 late_by: float) -> tuple[float, bool]:
+    """How far into its period [s] a command computed in ``latency`` [s] takes effect, and
+    whether it missed the period (then: the whole period), under ``[controller] latency =
+    mode`` (:func:`step_timing`); known as soon as the command is."""
     if mode == "none":
-        return StepTiming(latency, cycle, 0.0, False, 0.0)
+        return 0.0, False
     if mode == "measured":
         felt = late_by + latency
-        missed = felt >= dt
-        return StepTiming(latency, cycle, dt if missed else felt, missed,
-                          max(0.0, late_by + cycle - dt))
-    return StepTiming(latency, cycle, float(mode), False, 0.0)
+        return (dt, True) if felt >= dt else (felt, False)
+    return float(mode), False
 
 
 def apply_period(plant: Plant, u: np.ndarray, u_before: np.ndarray, timing: StepTiming,
